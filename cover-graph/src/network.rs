@@ -1,0 +1,360 @@
+//! Physical and communication networks.
+
+use crate::{ComponentInfo, EdgeList, GraphError};
+
+/// Compressed sparse rows: the sorted, de-duplicated neighbour list of every
+/// node, without self-loops.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Adjacency {
+    offsets: Vec<usize>,
+    targets: Vec<u32>,
+}
+
+impl Adjacency {
+    /// Builds rows from `(row, entry)` pairs; repeats and `row == entry`
+    /// are dropped. Every id must be below `nodes`.
+    pub(crate) fn from_pairs(nodes: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> Self {
+        let mut counts = vec![0usize; nodes + 1];
+        for (r, e) in pairs.clone() {
+            if r != e {
+                counts[r as usize + 1] += 1;
+            }
+        }
+        for i in 0..nodes {
+            counts[i + 1] += counts[i];
+        }
+        let mut fill = counts.clone();
+        let mut targets = vec![0u32; counts[nodes]];
+        for (r, e) in pairs {
+            if r != e {
+                targets[fill[r as usize]] = e;
+                fill[r as usize] += 1;
+            }
+        }
+        // sort and de-duplicate each row, compacting in place
+        let mut offsets = Vec::with_capacity(nodes + 1);
+        offsets.push(0);
+        let mut write = 0;
+        for i in 0..nodes {
+            let (s, e) = (counts[i], counts[i + 1]);
+            targets[s..e].sort_unstable();
+            let mut last = u32::MAX;
+            for k in s..e {
+                let v = targets[k];
+                if v != last {
+                    targets[write] = v;
+                    write += 1;
+                    last = v;
+                }
+            }
+            offsets.push(write);
+        }
+        targets.truncate(write);
+        targets.shrink_to_fit();
+        Adjacency { offsets, targets }
+    }
+
+    /// Number of rows (nodes).
+    pub fn nodes(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// Row `i`: sorted, distinct, never containing `i`.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[u32] {
+        &self.targets[self.offsets[i]..self.offsets[i + 1]]
+    }
+
+    /// Total number of entries.
+    pub fn entries(&self) -> usize {
+        self.targets.len()
+    }
+}
+
+fn check_range(list: &EdgeList, nodes: usize) -> Result<(), GraphError> {
+    if let Some(m) = list.max_id() {
+        if m as usize >= nodes {
+            return Err(GraphError::NodeOutOfRange {
+                id: u64::from(m),
+                nodes,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The physical network: `N_i`, the nodes whose state enters node `i`'s
+/// dynamics (MODEL.md §1). Self-loops are ignored, repeated edges merged.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PhysicalNetwork {
+    inn: Adjacency,
+    directed: bool,
+}
+
+impl PhysicalNetwork {
+    /// Builds the network from an edge list. Undirected: `s,t` puts each in
+    /// the other's `N`. Directed: `s,t` means `s`'s state enters `t`'s
+    /// dynamics (`s ∈ N_t`).
+    ///
+    /// # Errors
+    /// [`GraphError::NodeOutOfRange`] if an id is not below `nodes`.
+    ///
+    /// # Example
+    /// ```
+    /// use cover_graph::{EdgeList, PhysicalNetwork};
+    /// let l = EdgeList { edges: vec![(0, 1), (1, 2)] };
+    /// let p = PhysicalNetwork::from_edges(3, &l, true).unwrap();
+    /// assert_eq!(p.neighbors(1), &[0]);   // 0 enters 1
+    /// assert_eq!(p.neighbors(0), &[] as &[u32]);
+    /// ```
+    pub fn from_edges(nodes: usize, list: &EdgeList, directed: bool) -> Result<Self, GraphError> {
+        check_range(list, nodes)?;
+        let e = &list.edges;
+        let inn = if directed {
+            Adjacency::from_pairs(nodes, e.iter().map(|&(s, t)| (t, s)))
+        } else {
+            Adjacency::from_pairs(
+                nodes,
+                e.iter().flat_map(|&(s, t)| [(s, t), (t, s)]),
+            )
+        };
+        Ok(PhysicalNetwork { inn, directed })
+    }
+
+    /// Builds the (directed) network from the block sparsity of a system
+    /// matrix: `blocks` lists the `(i, j)` with `A_ij != 0`, so `j ∈ N_i`.
+    /// Diagonal blocks are ignored.
+    ///
+    /// # Errors
+    /// [`GraphError::NodeOutOfRange`] if an index is not below `nodes`.
+    pub fn from_block_sparsity(
+        nodes: usize,
+        blocks: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Result<Self, GraphError> {
+        let mut edges = Vec::new();
+        for (i, j) in blocks {
+            let m = i.max(j);
+            if m >= nodes {
+                return Err(GraphError::NodeOutOfRange { id: m as u64, nodes });
+            }
+            edges.push((j as u32, i as u32));
+        }
+        Self::from_edges(nodes, &EdgeList { edges }, true)
+    }
+
+    /// Number of nodes.
+    pub fn nodes(&self) -> usize {
+        self.inn.nodes()
+    }
+
+    /// Whether the network was built as directed.
+    pub fn is_directed(&self) -> bool {
+        self.directed
+    }
+
+    /// `N_i`, sorted.
+    #[inline]
+    pub fn neighbors(&self, i: usize) -> &[u32] {
+        self.inn.row(i)
+    }
+
+    /// The rows `N_i` as an [`Adjacency`].
+    pub fn adjacency(&self) -> &Adjacency {
+        &self.inn
+    }
+
+    /// Number of distinct edges (directed pairs if directed, unordered pairs
+    /// otherwise).
+    pub fn edge_count(&self) -> usize {
+        if self.directed {
+            self.inn.entries()
+        } else {
+            self.inn.entries() / 2
+        }
+    }
+
+    /// The distinct undirected pairs `(u, v)`, `u < v`, sorted; a directed
+    /// edge counts as its undirected pair.
+    pub fn undirected_edges(&self) -> Vec<(u32, u32)> {
+        let mut v: Vec<(u32, u32)> = (0..self.nodes())
+            .flat_map(|i| {
+                self.neighbors(i)
+                    .iter()
+                    .map(move |&j| ((i as u32).min(j), (i as u32).max(j)))
+            })
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+}
+
+/// The communication network: undirected, simple, connected (MODEL.md §1,
+/// Assumption 2). `C_i` = [`CommNetwork::neighbors`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CommNetwork {
+    adj: Adjacency,
+}
+
+impl CommNetwork {
+    /// Builds and checks the network. A repeated edge line is the same edge.
+    ///
+    /// # Errors
+    /// [`GraphError::SelfLoop`] naming the nodes with a self-loop,
+    /// [`GraphError::Disconnected`] with every component's size and lowest
+    /// node, [`GraphError::NodeOutOfRange`].
+    ///
+    /// # Example
+    /// ```
+    /// use cover_graph::{CommNetwork, EdgeList, GraphError};
+    /// let ok = CommNetwork::from_edges(3, &EdgeList { edges: vec![(0, 1), (2, 1)] }).unwrap();
+    /// assert_eq!(ok.neighbors(1), &[0, 2]);
+    /// let e = CommNetwork::from_edges(4, &EdgeList { edges: vec![(0, 1), (2, 3)] }).unwrap_err();
+    /// assert!(matches!(e, GraphError::Disconnected { .. }));
+    /// ```
+    pub fn from_edges(nodes: usize, list: &EdgeList) -> Result<Self, GraphError> {
+        check_range(list, nodes)?;
+        let mut loops: Vec<u32> = list.edges.iter().filter(|e| e.0 == e.1).map(|e| e.0).collect();
+        if !loops.is_empty() {
+            loops.sort_unstable();
+            loops.dedup();
+            return Err(GraphError::SelfLoop { nodes: loops });
+        }
+        let adj = Adjacency::from_pairs(
+            nodes,
+            list.edges.iter().flat_map(|&(s, t)| [(s, t), (t, s)]),
+        );
+        let comps = components(&adj);
+        if comps.len() > 1 {
+            return Err(GraphError::Disconnected { components: comps });
+        }
+        Ok(CommNetwork { adj })
+    }
+
+    /// Number of nodes.
+    pub fn nodes(&self) -> usize {
+        self.adj.nodes()
+    }
+
+    /// `C_i`, sorted.
+    #[inline]
+    pub fn neighbors(&self, i: usize) -> &[u32] {
+        self.adj.row(i)
+    }
+
+    /// The rows `C_i` as an [`Adjacency`].
+    pub fn adjacency(&self) -> &Adjacency {
+        &self.adj
+    }
+
+    /// Number of distinct undirected edges.
+    pub fn edge_count(&self) -> usize {
+        self.adj.entries() / 2
+    }
+
+    /// The edges `(u, v)`, `u < v`, sorted.
+    pub fn edges(&self) -> Vec<(u32, u32)> {
+        (0..self.nodes())
+            .flat_map(|i| {
+                self.neighbors(i)
+                    .iter()
+                    .filter(move |&&j| j > i as u32)
+                    .map(move |&j| (i as u32, j))
+            })
+            .collect()
+    }
+
+    /// The network as a petgraph graph (node weights = ids), for use with
+    /// petgraph's algorithms.
+    pub fn to_petgraph(&self) -> petgraph::graph::UnGraph<u32, ()> {
+        let mut g = petgraph::graph::UnGraph::<u32, ()>::with_capacity(self.nodes(), self.edge_count());
+        for i in 0..self.nodes() {
+            g.add_node(i as u32);
+        }
+        for (u, v) in self.edges() {
+            g.add_edge(u.into(), v.into(), ());
+        }
+        g
+    }
+}
+
+/// Connected components of an undirected adjacency, largest first, ties by
+/// lowest node.
+pub(crate) fn components(adj: &Adjacency) -> Vec<ComponentInfo> {
+    let n = adj.nodes();
+    let mut seen = vec![false; n];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    for s in 0..n {
+        if seen[s] {
+            continue;
+        }
+        seen[s] = true;
+        stack.push(s as u32);
+        let mut size = 0;
+        while let Some(u) = stack.pop() {
+            size += 1;
+            for &v in adj.row(u as usize) {
+                if !seen[v as usize] {
+                    seen[v as usize] = true;
+                    stack.push(v);
+                }
+            }
+        }
+        out.push(ComponentInfo {
+            size,
+            representative: s as u32,
+        });
+    }
+    out.sort_by(|a, b| b.size.cmp(&a.size).then(a.representative.cmp(&b.representative)));
+    out
+}
+
+/// Network similarity `S_pc = 2 |E_c ∩ E_p| / (|E_c| + |E_p|)` over
+/// undirected edge sets (MODEL.md §1); `1` when both are empty.
+///
+/// # Example
+/// ```
+/// use cover_graph::{similarity, CommNetwork, EdgeList, PhysicalNetwork};
+/// let p = PhysicalNetwork::from_edges(3, &EdgeList { edges: vec![(0, 1), (1, 2)] }, false).unwrap();
+/// let c = CommNetwork::from_edges(3, &EdgeList { edges: vec![(0, 1), (0, 2)] }).unwrap();
+/// assert!((similarity(&p, &c) - 0.5).abs() < 1e-15);
+/// ```
+pub fn similarity(phys: &PhysicalNetwork, comm: &CommNetwork) -> f64 {
+    let ep = phys.undirected_edges();
+    let ec = comm.edges();
+    if ep.is_empty() && ec.is_empty() {
+        return 1.0;
+    }
+    let (mut a, mut b, mut common) = (0, 0, 0usize);
+    while a < ep.len() && b < ec.len() {
+        match ep[a].cmp(&ec[b]) {
+            std::cmp::Ordering::Less => a += 1,
+            std::cmp::Ordering::Greater => b += 1,
+            std::cmp::Ordering::Equal => {
+                common += 1;
+                a += 1;
+                b += 1;
+            }
+        }
+    }
+    2.0 * common as f64 / (ep.len() + ec.len()) as f64
+}
+
+/// The node count for a pair of edge lists: the largest id in either + 1,
+/// or `requested` if given (which must be large enough).
+///
+/// # Errors
+/// [`GraphError::TooFewNodes`] if `requested` is too small.
+pub fn node_count(lists: &[&EdgeList], requested: Option<usize>) -> Result<usize, GraphError> {
+    let max = lists.iter().filter_map(|l| l.max_id()).max();
+    match (requested, max) {
+        (Some(r), Some(m)) if r <= m as usize => Err(GraphError::TooFewNodes {
+            requested: r,
+            max_id: m,
+        }),
+        (Some(r), _) => Ok(r),
+        (None, Some(m)) => Ok(m as usize + 1),
+        (None, None) => Ok(0),
+    }
+}
