@@ -1,0 +1,257 @@
+//! Validity (MODEL.md §2), local Pareto-optimality and pruning.
+
+use cover_graph::{induced_connected, BfsScratch, CommNetwork, PhysicalNetwork};
+use serde::Serialize;
+
+use crate::cover::is_subset;
+use crate::{Cover, CoverProblem};
+
+/// One way in which a cover is not valid.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "violation", rename_all = "snake_case")]
+pub enum Violation {
+    /// Condition 1: the node is in no cover set.
+    Uncovered {
+        /// The node.
+        node: u32,
+    },
+    /// Condition 2: the set does not induce a connected subgraph of the
+    /// communication network.
+    Disconnected {
+        /// The set's id.
+        set: usize,
+    },
+    /// Condition 3: a physical neighbour `j ∈ N_i` is in none of `i`'s sets.
+    MissingNeighbor {
+        /// The node `i`.
+        node: u32,
+        /// The neighbour `j` missing from `O(P_i)`.
+        neighbor: u32,
+    },
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Violation::Uncovered { node } => write!(f, "node {node} is in no cover set"),
+            Violation::Disconnected { set } => {
+                write!(f, "cover set {set} is not connected in the communication network")
+            }
+            Violation::MissingNeighbor { node, neighbor } => write!(
+                f,
+                "node {node} needs its physical neighbour {neighbor}, which none of its sets contains"
+            ),
+        }
+    }
+}
+
+/// Every violation of MODEL.md §2's validity conditions, in the order:
+/// uncovered nodes, disconnected sets, missing neighbours (each ascending).
+/// An empty list means the cover is valid.
+///
+/// # Complexity
+/// `O(sum_i D(P_i) + sum of degrees)`.
+///
+/// # Example
+/// ```
+/// use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
+/// use cover_solver::{validate, Cover, CoverProblem, Violation};
+/// let e = EdgeList { edges: vec![(0, 1), (1, 2)] };
+/// let (p, c) = (PhysicalNetwork::from_edges(3, &e, false).unwrap(), CommNetwork::from_edges(3, &e).unwrap());
+/// let pr = CoverProblem::new(&p, &c).unwrap();
+/// assert!(validate(&pr, &Cover::from_sets(3, vec![vec![0, 1], vec![1, 2]]).unwrap()).is_empty());
+/// let bad = Cover::from_sets(3, vec![vec![0, 2], vec![1]]).unwrap();
+/// assert!(validate(&pr, &bad).contains(&Violation::Disconnected { set: 0 }));
+/// ```
+pub fn validate(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<Violation> {
+    let (phys, comm) = (problem.physical(), problem.communication());
+    let n = problem.nodes();
+    let mut out = Vec::new();
+    if cover.nodes() != n {
+        // a cover of the wrong size: every node beyond it is uncovered
+        for i in cover.nodes()..n {
+            out.push(Violation::Uncovered { node: i as u32 });
+        }
+    }
+    let n_check = n.min(cover.nodes());
+    for i in 0..n_check {
+        if cover.memberships(i).is_empty() {
+            out.push(Violation::Uncovered { node: i as u32 });
+        }
+    }
+    let mut scratch = BfsScratch::new(n.max(cover.nodes()));
+    for (p, s) in cover.sets().iter().enumerate() {
+        if s.iter().any(|&v| v as usize >= n) || !induced_connected(comm, s, None, &mut scratch) {
+            out.push(Violation::Disconnected { set: p });
+        }
+    }
+    let mut mark = vec![u32::MAX; n];
+    for i in 0..n_check {
+        for &p in cover.memberships(i) {
+            for &v in cover.set(p as usize) {
+                if (v as usize) < n {
+                    mark[v as usize] = i as u32;
+                }
+            }
+        }
+        for &j in phys.neighbors(i) {
+            if mark[j as usize] != i as u32 {
+                out.push(Violation::MissingNeighbor {
+                    node: i as u32,
+                    neighbor: j,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// An improving move of MODEL.md §2: it lowers some `D(P_i)`, raises none
+/// and keeps the cover valid.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "move", rename_all = "snake_case")]
+pub enum ParetoMove {
+    /// (a) delete `node` from cover set `set`.
+    DeleteNode {
+        /// The set's id.
+        set: usize,
+        /// The node.
+        node: u32,
+    },
+    /// (b) delete cover set `set`, which is a subset of (or equal to) set
+    /// `superset` (the lowest such id).
+    DeleteSet {
+        /// The set's id.
+        set: usize,
+        /// The lowest-id other set that contains it.
+        superset: usize,
+    },
+}
+
+/// Whether deleting node `v` from set `p` keeps the cover valid (it always
+/// lowers `D` of every member of `p` and raises none). Needs `|O_p| >= 2`.
+fn can_delete_node(
+    phys: &PhysicalNetwork,
+    comm: &CommNetwork,
+    cover: &Cover,
+    p: usize,
+    v: u32,
+    scratch: &mut BfsScratch,
+) -> bool {
+    let s = cover.set(p);
+    let vu = v as usize;
+    // v must stay covered
+    if cover.memberships(vu).len() < 2 {
+        return false;
+    }
+    // v's neighbours that it saw only through p
+    for &j in phys.neighbors(vu) {
+        if s.binary_search(&j).is_ok() && cover.shared_sets(vu, j as usize) < 2 {
+            return false;
+        }
+    }
+    // members of p that need v and see it only through p
+    for &k in s {
+        if k != v
+            && phys.neighbors(k as usize).binary_search(&v).is_ok()
+            && cover.shared_sets(k as usize, vu) < 2
+        {
+            return false;
+        }
+    }
+    induced_connected(comm, s, Some(v), scratch)
+}
+
+/// The lowest-id other non-empty set that contains set `p`, if any.
+fn superset_of(cover: &Cover, p: usize) -> Option<usize> {
+    let s = cover.set(p);
+    let &first = s.first()?;
+    cover
+        .memberships(first as usize)
+        .iter()
+        .map(|&q| q as usize)
+        .find(|&q| q != p && is_subset(s, cover.set(q)))
+}
+
+/// Every improving move of kinds (a) and (b) on `cover`, which must be
+/// valid: for each set in id order, its node deletions (ascending node,
+/// only for sets of at least 2 nodes), then its deletion if it is contained
+/// in another set. Each move is judged on `cover` as it is (applying one may
+/// invalidate another: [`prune`] applies them one at a time).
+///
+/// # Complexity
+/// `O(sum_p |O_p| (|O_p| + degrees) log)`, i.e. about the total observer
+/// dimension.
+pub fn pareto_check(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<ParetoMove> {
+    let (phys, comm) = (problem.physical(), problem.communication());
+    let mut scratch = BfsScratch::new(problem.nodes());
+    let mut out = Vec::new();
+    for p in 0..cover.sets().len() {
+        let s = cover.set(p);
+        if s.len() >= 2 {
+            for &v in s {
+                if can_delete_node(phys, comm, cover, p, v, &mut scratch) {
+                    out.push(ParetoMove::DeleteNode { set: p, node: v });
+                }
+            }
+        }
+        if let Some(q) = superset_of(cover, p) {
+            out.push(ParetoMove::DeleteSet { set: p, superset: q });
+        }
+    }
+    out
+}
+
+/// What [`prune`] did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct PruneReport {
+    /// Sets deleted (move (b)).
+    pub sets_deleted: usize,
+    /// Node deletions applied (move (a)).
+    pub nodes_deleted: usize,
+    /// Passes over the cover.
+    pub passes: usize,
+}
+
+/// Applies improving moves until none is left: in each pass, every set
+/// contained in another is deleted, then node deletions are tried set by
+/// set (ascending ids, nodes descending by `D(P_v)`, ties by id) and applied
+/// at once when valid. Passes repeat until one changes nothing; empty sets
+/// are then dropped (ids renumbered in order). The result is valid (if the
+/// input was), has no improving move, and no `D(P_i)` is higher than
+/// before.
+pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
+    let (phys, comm) = (problem.physical(), problem.communication());
+    let mut scratch = BfsScratch::new(problem.nodes());
+    let mut report = PruneReport::default();
+    loop {
+        report.passes += 1;
+        let mut changed = false;
+        for p in 0..cover.sets().len() {
+            if superset_of(cover, p).is_some() {
+                cover.replace_set(p, Vec::new());
+                report.sets_deleted += 1;
+                changed = true;
+            }
+        }
+        for p in 0..cover.sets().len() {
+            if cover.set(p).len() < 2 {
+                continue;
+            }
+            let mut nodes: Vec<u32> = cover.set(p).to_vec();
+            nodes.sort_by_key(|&v| (std::cmp::Reverse(cover.d(v as usize)), v));
+            for v in nodes {
+                if cover.set(p).len() >= 2 && can_delete_node(phys, comm, cover, p, v, &mut scratch) {
+                    cover.remove_node(p, v);
+                    report.nodes_deleted += 1;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    cover.compact();
+    report
+}

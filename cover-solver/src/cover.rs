@@ -1,0 +1,215 @@
+//! The [`Cover`] type.
+
+use crate::CoverError;
+
+/// A cover: a list of cover sets `O_0, O_1, ...` over the nodes `0..N`
+/// (MODEL.md §2), with each node's memberships `P_i` and
+/// `D(P_i) = sum_{O ∈ P_i} |O|` kept up to date.
+///
+/// Sets are stored sorted and distinct; empty sets are allowed while a
+/// strategy works but [`Cover::compact`] drops them.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Cover {
+    nodes: usize,
+    sets: Vec<Vec<u32>>,
+    member: Vec<Vec<u32>>,
+    d: Vec<usize>,
+}
+
+impl Cover {
+    /// An empty cover (no sets) of `nodes` nodes.
+    pub fn empty(nodes: usize) -> Self {
+        Cover {
+            nodes,
+            sets: Vec::new(),
+            member: vec![Vec::new(); nodes],
+            d: vec![0; nodes],
+        }
+    }
+
+    /// A cover from its sets (each is sorted and de-duplicated here).
+    ///
+    /// # Errors
+    /// [`CoverError::NodeOutOfRange`] if a set names a node `>= nodes`.
+    ///
+    /// # Example
+    /// ```
+    /// let c = cover_solver::Cover::from_sets(4, vec![vec![2, 0, 1], vec![3, 2]]).unwrap();
+    /// assert_eq!(c.set(0), &[0, 1, 2]);
+    /// assert_eq!(c.memberships(2), &[0, 1]);
+    /// assert_eq!(c.d(2), 5);
+    /// ```
+    pub fn from_sets(nodes: usize, sets: Vec<Vec<u32>>) -> Result<Self, CoverError> {
+        let mut c = Cover::empty(nodes);
+        for (p, mut s) in sets.into_iter().enumerate() {
+            s.sort_unstable();
+            s.dedup();
+            if let Some(&v) = s.iter().find(|&&v| v as usize >= nodes) {
+                return Err(CoverError::NodeOutOfRange { set: p, node: v as usize, nodes });
+            }
+            c.push_set(s);
+        }
+        Ok(c)
+    }
+
+    /// The traditional observer's cover: one set of all nodes.
+    pub fn full(nodes: usize) -> Self {
+        let mut c = Cover::empty(nodes);
+        if nodes > 0 {
+            c.push_set((0..nodes as u32).collect());
+        }
+        c
+    }
+
+    /// Appends a set (must be sorted, distinct, in range); returns its id.
+    pub(crate) fn push_set(&mut self, set: Vec<u32>) -> usize {
+        let id = self.sets.len();
+        for &v in &set {
+            self.member[v as usize].push(id as u32);
+            self.d[v as usize] += set.len();
+        }
+        self.sets.push(set);
+        id
+    }
+
+    /// Number of nodes.
+    pub fn nodes(&self) -> usize {
+        self.nodes
+    }
+
+    /// The cover sets, in order (sorted node ids each).
+    pub fn sets(&self) -> &[Vec<u32>] {
+        &self.sets
+    }
+
+    /// Cover set `p`.
+    pub fn set(&self, p: usize) -> &[u32] {
+        &self.sets[p]
+    }
+
+    /// `P_i`: the ids of the sets containing node `i`, ascending.
+    pub fn memberships(&self, i: usize) -> &[u32] {
+        &self.member[i]
+    }
+
+    /// `D(P_i)`: the sum of the sizes of the sets containing `i`.
+    pub fn d(&self, i: usize) -> usize {
+        self.d[i]
+    }
+
+    /// `D(P_i)` for every node.
+    pub fn d_all(&self) -> &[usize] {
+        &self.d
+    }
+
+    /// `sum_p |O_p|^2 = sum_i D(P_i)`: the total observer dimension (in
+    /// units of `n`).
+    pub fn total(&self) -> usize {
+        self.d.iter().sum()
+    }
+
+    /// `O(P_i)`: the union of the sets containing `i`, sorted.
+    pub fn union_of(&self, i: usize) -> Vec<u32> {
+        let mut u: Vec<u32> = self.member[i]
+            .iter()
+            .flat_map(|&p| self.sets[p as usize].iter().copied())
+            .collect();
+        u.sort_unstable();
+        u.dedup();
+        u
+    }
+
+    /// Number of sets containing both `a` and `b` (`|P_a ∩ P_b|`).
+    pub fn shared_sets(&self, a: usize, b: usize) -> usize {
+        intersect_count(&self.member[a], &self.member[b])
+    }
+
+    /// Replaces set `p` by `set` (sorted, distinct), updating `P` and `D`.
+    pub(crate) fn replace_set(&mut self, p: usize, set: Vec<u32>) {
+        let old = std::mem::take(&mut self.sets[p]);
+        for &v in &old {
+            let m = &mut self.member[v as usize];
+            if let Ok(k) = m.binary_search(&(p as u32)) {
+                m.remove(k);
+            }
+            self.d[v as usize] -= old.len();
+        }
+        for &v in &set {
+            let m = &mut self.member[v as usize];
+            if let Err(k) = m.binary_search(&(p as u32)) {
+                m.insert(k, p as u32);
+            }
+            self.d[v as usize] += set.len();
+        }
+        self.sets[p] = set;
+    }
+
+    /// Removes node `v` from set `p`.
+    pub(crate) fn remove_node(&mut self, p: usize, v: u32) {
+        let mut s = std::mem::take(&mut self.sets[p]);
+        if let Ok(k) = s.binary_search(&v) {
+            s.remove(k);
+            // every other member loses one; v loses the old size
+            for &w in &s {
+                self.d[w as usize] -= 1;
+            }
+            self.d[v as usize] -= s.len() + 1;
+            let m = &mut self.member[v as usize];
+            if let Ok(k) = m.binary_search(&(p as u32)) {
+                m.remove(k);
+            }
+        }
+        self.sets[p] = s;
+    }
+
+    /// Drops empty sets; the others keep their relative order and are
+    /// renumbered densely. Returns the old id of each new set.
+    pub fn compact(&mut self) -> Vec<usize> {
+        let kept: Vec<usize> = (0..self.sets.len()).filter(|&p| !self.sets[p].is_empty()).collect();
+        let sets: Vec<Vec<u32>> = kept.iter().map(|&p| std::mem::take(&mut self.sets[p])).collect();
+        *self = Cover::empty(self.nodes);
+        for s in sets {
+            self.push_set(s);
+        }
+        kept
+    }
+}
+
+/// Size of the intersection of two sorted slices.
+pub(crate) fn intersect_count(a: &[u32], b: &[u32]) -> usize {
+    let (mut i, mut j, mut c) = (0, 0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => {
+                c += 1;
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    c
+}
+
+/// Intersection of two sorted slices into `out`.
+pub(crate) fn intersect_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
+    out.clear();
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => {
+                out.push(a[i]);
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+}
+
+/// Whether sorted `a` is a subset of sorted `b`.
+pub(crate) fn is_subset(a: &[u32], b: &[u32]) -> bool {
+    a.len() <= b.len() && intersect_count(a, b) == a.len()
+}

@@ -1,0 +1,265 @@
+//! The paper's coverage algorithm, made deterministic by MODEL.md §3.
+
+use cover_graph::{path_union, BfsScratch};
+use serde::Serialize;
+
+use crate::cover::intersect_into;
+use crate::{Cover, CoverError, CoverProblem, CoverSolution, CoverStrategy, SolveInfo};
+
+/// Settings of [`PaperGreedy`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PaperGreedySettings {
+    /// Limit on `|M_i|`, the merge candidates of one node (default 4096).
+    /// The first `merge_limit` qualifying subsets in DFS pre-order are kept;
+    /// the hit is reported only when a further qualifying subset exists.
+    pub merge_limit: usize,
+    /// Stop after phase 1 and the singleton fill-in (no merging).
+    pub phase1_only: bool,
+}
+
+impl Default for PaperGreedySettings {
+    fn default() -> Self {
+        PaperGreedySettings {
+            merge_limit: 4096,
+            phase1_only: false,
+        }
+    }
+}
+
+/// One merge applied in phase 2.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct MergeRecord {
+    /// The node `i` whose `M_i` held the subset.
+    pub node: u32,
+    /// The subset `J`, in phase-1 set ids, ascending.
+    #[serde(rename = "J")]
+    pub subset: Vec<u32>,
+    /// The set id that became the union `U`.
+    pub into: u32,
+    /// `D* = |U|`.
+    pub size: usize,
+}
+
+/// The paper's greedy cover (MODEL.md §3): phase 1 builds, for each node in
+/// the order `(|C_i|, -|N_i|, i)`, one set from the BFS paths to the
+/// physical neighbours it does not yet see; uncovered nodes get singletons;
+/// phase 2 merges sets around each node (order `(-|C_i|, -|N_i|, i)`) when
+/// conditions `c1` and `c2` hold.
+///
+/// # Complexity
+/// Phase 1: one early-stopping BFS per node that needs a set, plus
+/// `O(sum_i D(P_i))` for the membership tests. Phase 2: per node, at most
+/// `merge_limit + |P_i|` intersections. No `N × N` storage.
+///
+/// # Example
+/// ```
+/// use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
+/// use cover_solver::{CoverProblem, CoverStrategy, PaperGreedy};
+/// // two triangles joined by an edge (the paper's first example, 0-based)
+/// let e = EdgeList::parse("0,1\n1,2\n0,2\n3,4\n4,5\n3,5\n2,3\n", "x").unwrap();
+/// let p = PhysicalNetwork::from_edges(6, &e, false).unwrap();
+/// let c = CommNetwork::from_edges(6, &e).unwrap();
+/// let sol = PaperGreedy::default().solve(&CoverProblem::new(&p, &c).unwrap()).unwrap();
+/// assert_eq!(sol.cover.sets(), &[vec![0, 1, 2], vec![3, 4, 5], vec![2, 3]]);
+/// ```
+#[derive(Debug, Clone, Default)]
+pub struct PaperGreedy {
+    /// The settings.
+    pub settings: PaperGreedySettings,
+}
+
+impl PaperGreedy {
+    /// The strategy with the given settings.
+    pub fn new(settings: PaperGreedySettings) -> Self {
+        PaperGreedy { settings }
+    }
+}
+
+impl CoverStrategy for PaperGreedy {
+    fn name(&self) -> &str {
+        if self.settings.phase1_only {
+            "paper-phase1"
+        } else {
+            "paper"
+        }
+    }
+
+    fn solve(&self, problem: &CoverProblem<'_>) -> Result<CoverSolution, CoverError> {
+        let mut info = SolveInfo::new(self.name());
+        let mut cover = phase1(problem, &mut info);
+        info.phase1_sets = Some(cover.sets().to_vec());
+        if !self.settings.phase1_only {
+            phase2(problem, &mut cover, self.settings.merge_limit, &mut info);
+        }
+        info.merge_limit = self.settings.merge_limit;
+        cover.compact();
+        Ok(CoverSolution { cover, info })
+    }
+}
+
+/// Phase 1 and the singleton fill-in.
+pub(crate) fn phase1(problem: &CoverProblem<'_>, info: &mut SolveInfo) -> Cover {
+    let (phys, comm) = (problem.physical(), problem.communication());
+    let n = problem.nodes();
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.sort_by_key(|&i| {
+        let i = i as usize;
+        (comm.neighbors(i).len(), std::cmp::Reverse(phys.neighbors(i).len()), i)
+    });
+    let mut cover = Cover::empty(n);
+    let mut scratch = BfsScratch::new(n);
+    let mut mark = vec![u32::MAX; n];
+    let mut missing = Vec::new();
+    let mut path = Vec::new();
+    for &i in &order {
+        let iu = i as usize;
+        for &p in cover.memberships(iu) {
+            for &v in cover.set(p as usize) {
+                mark[v as usize] = i;
+            }
+        }
+        missing.clear();
+        missing.extend(phys.neighbors(iu).iter().copied().filter(|&j| mark[j as usize] != i));
+        if missing.is_empty() {
+            continue;
+        }
+        path_union(comm, i, &missing, &mut scratch, &mut path);
+        cover.push_set(path.clone());
+    }
+    for i in 0..n {
+        if cover.memberships(i).is_empty() {
+            cover.push_set(vec![i as u32]);
+            info.singletons_added += 1;
+        }
+    }
+    cover
+}
+
+/// Phase 2: merging (sets are emptied, not removed; ids stay).
+pub(crate) fn phase2(
+    problem: &CoverProblem<'_>,
+    cover: &mut Cover,
+    limit: usize,
+    info: &mut SolveInfo,
+) {
+    let (phys, comm) = (problem.physical(), problem.communication());
+    let n = problem.nodes();
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.sort_by_key(|&i| {
+        let i = i as usize;
+        (
+            std::cmp::Reverse(comm.neighbors(i).len()),
+            std::cmp::Reverse(phys.neighbors(i).len()),
+            i,
+        )
+    });
+    let mut enumerator = SubsetEnumerator::default();
+    let mut union = Vec::new();
+    for &i in &order {
+        let iu = i as usize;
+        let s: Vec<u32> = cover.memberships(iu).to_vec();
+        if s.len() < 2 {
+            continue;
+        }
+        let hit = enumerator.enumerate(cover, &s, limit);
+        if hit {
+            info.merge_limit_hit.push(i);
+        }
+        let mut subsets = std::mem::take(&mut enumerator.found);
+        subsets.sort_by(|a, b| a.len().cmp(&b.len()).then_with(|| a.cmp(b)));
+        for j in &subsets {
+            let live: Vec<u32> = j.iter().copied().filter(|&p| !cover.set(p as usize).is_empty()).collect();
+            if live.len() < 2 {
+                continue;
+            }
+            union.clear();
+            for &p in &live {
+                union.extend_from_slice(cover.set(p as usize));
+            }
+            union.sort_unstable();
+            union.dedup();
+            let dstar = union.len() as i64;
+            let di = cover.d(iu) as i64;
+            let c1 = union
+                .iter()
+                .filter(|&&l| l != i)
+                .all(|&l| dstar - cover.d(l as usize) as i64 <= di - dstar);
+            if !c1 {
+                continue;
+            }
+            let sum: i64 = union.iter().map(|&l| cover.d(l as usize) as i64).sum();
+            if dstar * dstar > sum {
+                continue;
+            }
+            let into = live[0];
+            for &p in &live[1..] {
+                cover.replace_set(p as usize, Vec::new());
+            }
+            cover.replace_set(into as usize, union.clone());
+            info.merges.push(MergeRecord {
+                node: i,
+                subset: j.clone(),
+                into,
+                size: union.len(),
+            });
+        }
+        enumerator.found = subsets;
+        enumerator.found.clear();
+    }
+}
+
+/// Depth-first enumeration of `M_i` with intersection pruning.
+#[derive(Default)]
+struct SubsetEnumerator {
+    found: Vec<Vec<u32>>,
+    stack: Vec<Vec<u32>>,
+    prefix: Vec<u32>,
+}
+
+impl SubsetEnumerator {
+    /// Fills `found` with the first `limit` qualifying subsets of `s`
+    /// (ascending ids) in pre-order; returns whether a further one exists.
+    fn enumerate(&mut self, cover: &Cover, s: &[u32], limit: usize) -> bool {
+        self.found.clear();
+        self.prefix.clear();
+        if self.stack.len() < s.len() + 1 {
+            self.stack.resize(s.len() + 1, Vec::new());
+        }
+        for a in 0..s.len() {
+            let base = cover.set(s[a] as usize);
+            if base.len() < 2 {
+                continue;
+            }
+            self.stack[0].clear();
+            self.stack[0].extend_from_slice(base);
+            self.prefix.push(s[a]);
+            let hit = self.extend(cover, s, a + 1, 0, limit);
+            self.prefix.pop();
+            if hit {
+                return true;
+            }
+        }
+        false
+    }
+
+    fn extend(&mut self, cover: &Cover, s: &[u32], from: usize, depth: usize, limit: usize) -> bool {
+        for b in from..s.len() {
+            let (lo, hi) = self.stack.split_at_mut(depth + 1);
+            intersect_into(&lo[depth], cover.set(s[b] as usize), &mut hi[0]);
+            if hi[0].len() < 2 {
+                continue;
+            }
+            if self.found.len() == limit {
+                return true;
+            }
+            self.prefix.push(s[b]);
+            self.found.push(self.prefix.clone());
+            let hit = self.extend(cover, s, b + 1, depth + 1, limit);
+            self.prefix.pop();
+            if hit {
+                return true;
+            }
+        }
+        false
+    }
+}
