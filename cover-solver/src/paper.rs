@@ -172,23 +172,8 @@ pub(crate) fn phase2(
             if live.len() < 2 {
                 continue;
             }
-            union.clear();
-            for &p in &live {
-                union.extend_from_slice(cover.set(p as usize));
-            }
-            union.sort_unstable();
-            union.dedup();
-            let dstar = union.len() as i64;
-            let di = cover.d(iu) as i64;
-            let c1 = union
-                .iter()
-                .filter(|&&l| l != i)
-                .all(|&l| dstar - cover.d(l as usize) as i64 <= di - dstar);
-            if !c1 {
-                continue;
-            }
-            let sum: i64 = union.iter().map(|&l| cover.d(l as usize) as i64).sum();
-            if dstar * dstar > sum {
+            let check = check_merge(cover, i, &live, &mut union);
+            if !(check.c1 && check.c2) {
                 continue;
             }
             let into = live[0];
@@ -205,6 +190,38 @@ pub(crate) fn phase2(
         }
         enumerator.found = subsets;
         enumerator.found.clear();
+    }
+}
+
+/// The outcome of conditions `c1` and `c2` for merging the (non-empty)
+/// sets `live` around node `i`; the union is left in `union`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct MergeCheck {
+    pub c1: bool,
+    pub c2: bool,
+}
+
+/// Evaluates MODEL.md §3 phase 2 step 2 for the sets `live` (all non-empty)
+/// on the cover as it is: `U` = their union, `D* = |U|`,
+/// `c1`: `D* - D(P_l) <= D(P_i) - D*` for every `l ∈ U`, `l ≠ i`;
+/// `c2`: `D*^2 <= sum_{l ∈ U} D(P_l)`.
+pub(crate) fn check_merge(cover: &Cover, i: u32, live: &[u32], union: &mut Vec<u32>) -> MergeCheck {
+    union.clear();
+    for &p in live {
+        union.extend_from_slice(cover.set(p as usize));
+    }
+    union.sort_unstable();
+    union.dedup();
+    let dstar = union.len() as i64;
+    let di = cover.d(i as usize) as i64;
+    let c1 = union
+        .iter()
+        .filter(|&&l| l != i)
+        .all(|&l| dstar - cover.d(l as usize) as i64 <= di - dstar);
+    let sum: i64 = union.iter().map(|&l| cover.d(l as usize) as i64).sum();
+    MergeCheck {
+        c1,
+        c2: dstar * dstar <= sum,
     }
 }
 
@@ -261,5 +278,82 @@ impl SubsetEnumerator {
             }
         }
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
+
+    fn path(n: u32) -> EdgeList {
+        EdgeList { edges: (1..n).map(|k| (k - 1, k)).collect() }
+    }
+
+    #[test]
+    fn merge_passing_both_conditions() {
+        // sets {0,1,2} and {1,2,3} around node 1: U = {0,1,2,3}, D* = 4,
+        // D(P_1) = 6: c1 needs 4 - D(P_l) <= 2 (D = 3, 6, 3 -> ok),
+        // c2: 16 <= 3 + 6 + 6 + 3 = 18.
+        let c = Cover::from_sets(4, vec![vec![0, 1, 2], vec![1, 2, 3]]).unwrap();
+        let mut u = Vec::new();
+        assert_eq!(check_merge(&c, 1, &[0, 1], &mut u), MergeCheck { c1: true, c2: true });
+        assert_eq!(u, vec![0, 1, 2, 3]);
+        // and phase 2 applies it
+        let e = path(4);
+        let (p, g) = (PhysicalNetwork::from_edges(4, &e, false).unwrap(), CommNetwork::from_edges(4, &e).unwrap());
+        let problem = CoverProblem::new(&p, &g).unwrap();
+        let mut cover = c.clone();
+        let mut info = SolveInfo::new("t");
+        phase2(&problem, &mut cover, 4096, &mut info);
+        cover.compact();
+        assert_eq!(cover.sets(), &[vec![0, 1, 2, 3]]);
+        assert_eq!(info.merges, vec![MergeRecord { node: 1, subset: vec![0, 1], into: 0, size: 4 }]);
+    }
+
+    #[test]
+    fn merge_failing_c2_only() {
+        // {0,1,2,3} and {2,3,4,5} around node 2: D* = 6, D(P_2) = 8:
+        // c1: 6 - 4 <= 2 holds for 0,1,4,5 and 6 - 8 <= 2 for 3;
+        // c2: 36 <= 4 + 4 + 8 + 8 + 4 + 4 = 32 fails.
+        let c = Cover::from_sets(6, vec![vec![0, 1, 2, 3], vec![2, 3, 4, 5]]).unwrap();
+        let mut u = Vec::new();
+        assert_eq!(check_merge(&c, 2, &[0, 1], &mut u), MergeCheck { c1: true, c2: false });
+    }
+
+    #[test]
+    fn merge_failing_c1_only() {
+        // {0,1,2} and {1,2,3,4,5} around node 1, with {3,...,8} raising the
+        // D of 3, 4, 5: D* = 6, D(P_1) = 8, so c1 needs 6 - D(P_l) <= 2, and
+        // node 0 has D = 3: fails; c2: 36 <= 3 + 8 + 8 + 11 + 11 + 11 = 52.
+        let c = Cover::from_sets(9, vec![vec![0, 1, 2], vec![1, 2, 3, 4, 5], vec![3, 4, 5, 6, 7, 8]]).unwrap();
+        let mut u = Vec::new();
+        assert_eq!(check_merge(&c, 1, &[0, 1], &mut u), MergeCheck { c1: false, c2: true });
+        // phase 2 around node 1 must then leave the sets alone
+        let e = path(9);
+        let (p, g) = (PhysicalNetwork::from_edges(9, &e, false).unwrap(), CommNetwork::from_edges(9, &e).unwrap());
+        let problem = CoverProblem::new(&p, &g).unwrap();
+        let mut cover = c.clone();
+        let mut info = SolveInfo::new("t");
+        phase2(&problem, &mut cover, 4096, &mut info);
+        assert!(info.merges.iter().all(|m| m.node != 1), "{:?}", info.merges);
+    }
+
+    #[test]
+    fn enumeration_is_preorder_with_pruning_and_limit() {
+        // sets 0..3 all share {0, 1}; set 3 shares only node 0 with the rest.
+        let c = Cover::from_sets(
+            6,
+            vec![vec![0, 1, 2], vec![0, 1, 3], vec![0, 1, 4], vec![0, 5]],
+        )
+        .unwrap();
+        let mut e = SubsetEnumerator::default();
+        assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4096));
+        assert_eq!(e.found, vec![vec![0, 1], vec![0, 1, 2], vec![0, 2], vec![1, 2]]);
+        // limit 3: the fourth qualifying subset exists, so the hit counts
+        assert!(e.enumerate(&c, &[0, 1, 2, 3], 3));
+        assert_eq!(e.found, vec![vec![0, 1], vec![0, 1, 2], vec![0, 2]]);
+        // limit 4 keeps all four: no further one, no hit
+        assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4));
     }
 }

@@ -1,0 +1,98 @@
+//! Property tests on random networks: validity, determinism, pruning, and
+//! the merge limit on adversarial hubs.
+
+use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
+use cover_solver::{pareto_check, prune, validate, CoverProblem, CoverStrategy, PaperGreedy, PaperGreedySettings};
+use proptest::prelude::*;
+
+/// A random connected communication network (random tree plus extra edges)
+/// and a random physical network, directed or not.
+fn networks() -> impl Strategy<Value = (usize, EdgeList, EdgeList, bool)> {
+    (2usize..200).prop_flat_map(|n| {
+        let tree = proptest::collection::vec(any::<prop::sample::Index>(), n - 1);
+        let extra = proptest::collection::vec((0..n as u32, 0..n as u32), 0..n);
+        let phys = proptest::collection::vec((0..n as u32, 0..n as u32), 0..2 * n);
+        (Just(n), tree, extra, phys, any::<bool>()).prop_map(|(n, tree, extra, phys, directed)| {
+            let mut comm: Vec<(u32, u32)> =
+                tree.iter().enumerate().map(|(k, ix)| (ix.index(k + 1) as u32, k as u32 + 1)).collect();
+            comm.extend(extra.into_iter().filter(|e| e.0 != e.1));
+            (n, EdgeList { edges: comm }, EdgeList { edges: phys }, directed)
+        })
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    #[test]
+    fn paper_cover_is_valid_deterministic_and_prunes_cleanly((n, comm, phys, directed) in networks()) {
+        let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
+        let c = CommNetwork::from_edges(n, &comm).unwrap();
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        for settings in [PaperGreedySettings::default(), PaperGreedySettings { phase1_only: true, ..Default::default() }] {
+            let s = PaperGreedy::new(settings);
+            let a = s.solve(&problem).unwrap();
+            let b = s.solve(&problem).unwrap();
+            prop_assert_eq!(a.cover.sets(), b.cover.sets());
+            let v = validate(&problem, &a.cover);
+            prop_assert!(v.is_empty(), "invalid: {:?}", v);
+            let mut pruned = a.cover.clone();
+            prune(&problem, &mut pruned);
+            prop_assert!(validate(&problem, &pruned).is_empty());
+            prop_assert!(pareto_check(&problem, &pruned).is_empty());
+            for i in 0..n {
+                prop_assert!(pruned.d(i) <= a.cover.d(i));
+            }
+        }
+    }
+
+    #[test]
+    fn every_reported_move_is_improving_and_valid((n, comm, phys, directed) in networks()) {
+        let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
+        let c = CommNetwork::from_edges(n, &comm).unwrap();
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let cover = PaperGreedy::default().solve(&problem).unwrap().cover;
+        for mv in pareto_check(&problem, &cover) {
+            let mut sets = cover.sets().to_vec();
+            match mv {
+                cover_solver::ParetoMove::DeleteNode { set, node } => sets[set].retain(|&v| v != node),
+                cover_solver::ParetoMove::DeleteSet { set, .. } => { sets.remove(set); }
+            }
+            let after = cover_solver::Cover::from_sets(n, sets).unwrap();
+            prop_assert!(validate(&problem, &after).is_empty(), "{:?} breaks validity", mv);
+            prop_assert!((0..n).all(|i| after.d(i) <= cover.d(i)));
+            prop_assert!(after.total() < cover.total());
+        }
+    }
+}
+
+/// `L` sets `{0, 1, k}` all sharing the pair `{0, 1}`: every subset of the
+/// hub's sets qualifies for `M_0` (`2^L - L - 1` of them).
+fn adversarial_hub(leaves: u32) -> (PhysicalNetwork, CommNetwork) {
+    let n = leaves as usize + 2;
+    let comm = EdgeList { edges: std::iter::once((0, 1)).chain((2..n as u32).map(|k| (0, k))).collect() };
+    let phys = EdgeList { edges: (2..n as u32).flat_map(|k| [(0, k), (1, k)]).collect() };
+    (PhysicalNetwork::from_edges(n, &phys, true).unwrap(), CommNetwork::from_edges(n, &comm).unwrap())
+}
+
+#[test]
+fn merge_limit_bounds_adversarial_hubs() {
+    for (leaves, limit) in [(60u32, 4096usize), (200, 4096), (60, 10)] {
+        let (p, c) = adversarial_hub(leaves);
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let t = std::time::Instant::now();
+        let sol = PaperGreedy::new(PaperGreedySettings { merge_limit: limit, phase1_only: false })
+            .solve(&problem)
+            .unwrap();
+        assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
+        assert!(sol.info.merge_limit_hit.contains(&0), "hits: {:?}", sol.info.merge_limit_hit);
+        assert!(validate(&problem, &sol.cover).is_empty());
+    }
+    // with few enough sets, no hit: 5 sets give 2^5 - 6 = 26 subsets
+    let (p, c) = adversarial_hub(5);
+    let problem = CoverProblem::new(&p, &c).unwrap();
+    let sol = PaperGreedy::new(PaperGreedySettings { merge_limit: 26, phase1_only: false }).solve(&problem).unwrap();
+    assert!(sol.info.merge_limit_hit.is_empty());
+    let sol = PaperGreedy::new(PaperGreedySettings { merge_limit: 25, phase1_only: false }).solve(&problem).unwrap();
+    assert_eq!(sol.info.merge_limit_hit, vec![0]);
+}
