@@ -186,28 +186,41 @@ mod tests {
 
     #[test]
     fn accepts_separators_comments_and_blank_lines() {
-        let l = EdgeList::parse(
-            "# header\n\n0,1\n 2 3 \n4, 5 # tail\r\n6\t,7\n\n",
-            "x",
-        )
-        .unwrap();
+        let l = EdgeList::parse("# header\n\n0,1\n 2 3 \n4, 5 # tail\r\n6\t,7\n\n", "x").unwrap();
         assert_eq!(l.edges, vec![(0, 1), (2, 3), (4, 5), (6, 7)]);
         assert_eq!(l.max_id(), Some(7));
     }
 
     #[test]
     fn reports_line_and_problem() {
-        assert_eq!(err("0,1\n\n3\n"), "f.csv:3: expected two node ids, found one (3)");
-        assert_eq!(err("0,1,2\n"), "f.csv:1: expected two node ids, found more: '0,1,2'");
-        assert_eq!(err("-1,2\n"), "f.csv:1: expected a non-negative integer node id, found '-1'");
-        assert_eq!(err("1.5,2\n"), "f.csv:1: expected a non-negative integer node id, found '1.5'");
-        assert_eq!(err("1,,2\n"), "f.csv:1: expected a non-negative integer node id, found ','");
+        assert_eq!(
+            err("0,1\n\n3\n"),
+            "f.csv:3: expected two node ids, found one (3)"
+        );
+        assert_eq!(
+            err("0,1,2\n"),
+            "f.csv:1: expected two node ids, found more: '0,1,2'"
+        );
+        assert_eq!(
+            err("-1,2\n"),
+            "f.csv:1: expected a non-negative integer node id, found '-1'"
+        );
+        assert_eq!(
+            err("1.5,2\n"),
+            "f.csv:1: expected a non-negative integer node id, found '1.5'"
+        );
+        assert_eq!(
+            err("1,,2\n"),
+            "f.csv:1: expected a non-negative integer node id, found ','"
+        );
         assert!(err("1,99999999999\n").starts_with("f.csv:1: node id 99999999999 is too large"));
     }
 
     #[test]
     fn round_trips_through_writer() {
-        let l = EdgeList { edges: vec![(0, 1), (5, 2)] };
+        let l = EdgeList {
+            edges: vec![(0, 1), (5, 2)],
+        };
         let mut buf = Vec::new();
         l.write_to(&mut buf, &["made by a test"]).unwrap();
         let text = String::from_utf8(buf).unwrap();

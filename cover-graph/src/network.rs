@@ -13,7 +13,10 @@ pub struct Adjacency {
 impl Adjacency {
     /// Builds rows from `(row, entry)` pairs; repeats and `row == entry`
     /// are dropped. Every id must be below `nodes`.
-    pub(crate) fn from_pairs(nodes: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> Self {
+    pub(crate) fn from_pairs(
+        nodes: usize,
+        pairs: impl Iterator<Item = (u32, u32)> + Clone,
+    ) -> Self {
         let mut counts = vec![0usize; nodes + 1];
         for (r, e) in pairs.clone() {
             if r != e {
@@ -113,10 +116,7 @@ impl PhysicalNetwork {
         let inn = if directed {
             Adjacency::from_pairs(nodes, e.iter().map(|&(s, t)| (t, s)))
         } else {
-            Adjacency::from_pairs(
-                nodes,
-                e.iter().flat_map(|&(s, t)| [(s, t), (t, s)]),
-            )
+            Adjacency::from_pairs(nodes, e.iter().flat_map(|&(s, t)| [(s, t), (t, s)]))
         };
         Ok(PhysicalNetwork { inn, directed })
     }
@@ -135,7 +135,10 @@ impl PhysicalNetwork {
         for (i, j) in blocks {
             let m = i.max(j);
             if m >= nodes {
-                return Err(GraphError::NodeOutOfRange { id: m as u64, nodes });
+                return Err(GraphError::NodeOutOfRange {
+                    id: m as u64,
+                    nodes,
+                });
             }
             edges.push((j as u32, i as u32));
         }
@@ -214,7 +217,12 @@ impl CommNetwork {
     /// ```
     pub fn from_edges(nodes: usize, list: &EdgeList) -> Result<Self, GraphError> {
         check_range(list, nodes)?;
-        let mut loops: Vec<u32> = list.edges.iter().filter(|e| e.0 == e.1).map(|e| e.0).collect();
+        let mut loops: Vec<u32> = list
+            .edges
+            .iter()
+            .filter(|e| e.0 == e.1)
+            .map(|e| e.0)
+            .collect();
         if !loops.is_empty() {
             loops.sort_unstable();
             loops.dedup();
@@ -267,7 +275,8 @@ impl CommNetwork {
     /// The network as a petgraph graph (node weights = ids), for use with
     /// petgraph's algorithms.
     pub fn to_petgraph(&self) -> petgraph::graph::UnGraph<u32, ()> {
-        let mut g = petgraph::graph::UnGraph::<u32, ()>::with_capacity(self.nodes(), self.edge_count());
+        let mut g =
+            petgraph::graph::UnGraph::<u32, ()>::with_capacity(self.nodes(), self.edge_count());
         for i in 0..self.nodes() {
             g.add_node(i as u32);
         }
@@ -306,7 +315,11 @@ pub(crate) fn components(adj: &Adjacency) -> Vec<ComponentInfo> {
             representative: s as u32,
         });
     }
-    out.sort_by(|a, b| b.size.cmp(&a.size).then(a.representative.cmp(&b.representative)));
+    out.sort_by(|a, b| {
+        b.size
+            .cmp(&a.size)
+            .then(a.representative.cmp(&b.representative))
+    });
     out
 }
 

@@ -196,7 +196,10 @@ pub fn pareto_check(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<ParetoMove
             }
         }
         if let Some(q) = superset_of(cover, p) {
-            out.push(ParetoMove::DeleteSet { set: p, superset: q });
+            out.push(ParetoMove::DeleteSet {
+                set: p,
+                superset: q,
+            });
         }
     }
     out
@@ -241,7 +244,8 @@ pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
             let mut nodes: Vec<u32> = cover.set(p).to_vec();
             nodes.sort_by_key(|&v| (std::cmp::Reverse(cover.d(v as usize)), v));
             for v in nodes {
-                if cover.set(p).len() >= 2 && can_delete_node(phys, comm, cover, p, v, &mut scratch) {
+                if cover.set(p).len() >= 2 && can_delete_node(phys, comm, cover, p, v, &mut scratch)
+                {
                     cover.remove_node(p, v);
                     report.nodes_deleted += 1;
                     changed = true;

@@ -45,7 +45,11 @@ impl Cover {
             s.sort_unstable();
             s.dedup();
             if let Some(&v) = s.iter().find(|&&v| v as usize >= nodes) {
-                return Err(CoverError::NodeOutOfRange { set: p, node: v as usize, nodes });
+                return Err(CoverError::NodeOutOfRange {
+                    set: p,
+                    node: v as usize,
+                    nodes,
+                });
             }
             c.push_set(s);
         }
@@ -165,8 +169,13 @@ impl Cover {
     /// Drops empty sets; the others keep their relative order and are
     /// renumbered densely. Returns the old id of each new set.
     pub fn compact(&mut self) -> Vec<usize> {
-        let kept: Vec<usize> = (0..self.sets.len()).filter(|&p| !self.sets[p].is_empty()).collect();
-        let sets: Vec<Vec<u32>> = kept.iter().map(|&p| std::mem::take(&mut self.sets[p])).collect();
+        let kept: Vec<usize> = (0..self.sets.len())
+            .filter(|&p| !self.sets[p].is_empty())
+            .collect();
+        let sets: Vec<Vec<u32>> = kept
+            .iter()
+            .map(|&p| std::mem::take(&mut self.sets[p]))
+            .collect();
         *self = Cover::empty(self.nodes);
         for s in sets {
             self.push_set(s);

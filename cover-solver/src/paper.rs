@@ -104,7 +104,11 @@ pub(crate) fn phase1(problem: &CoverProblem<'_>, info: &mut SolveInfo) -> Cover 
     let mut order: Vec<u32> = (0..n as u32).collect();
     order.sort_by_key(|&i| {
         let i = i as usize;
-        (comm.neighbors(i).len(), std::cmp::Reverse(phys.neighbors(i).len()), i)
+        (
+            comm.neighbors(i).len(),
+            std::cmp::Reverse(phys.neighbors(i).len()),
+            i,
+        )
     });
     let mut cover = Cover::empty(n);
     let mut scratch = BfsScratch::new(n);
@@ -119,7 +123,12 @@ pub(crate) fn phase1(problem: &CoverProblem<'_>, info: &mut SolveInfo) -> Cover 
             }
         }
         missing.clear();
-        missing.extend(phys.neighbors(iu).iter().copied().filter(|&j| mark[j as usize] != i));
+        missing.extend(
+            phys.neighbors(iu)
+                .iter()
+                .copied()
+                .filter(|&j| mark[j as usize] != i),
+        );
         if missing.is_empty() {
             continue;
         }
@@ -168,7 +177,11 @@ pub(crate) fn phase2(
         let mut subsets = std::mem::take(&mut enumerator.found);
         subsets.sort_by(|a, b| a.len().cmp(&b.len()).then_with(|| a.cmp(b)));
         for j in &subsets {
-            let live: Vec<u32> = j.iter().copied().filter(|&p| !cover.set(p as usize).is_empty()).collect();
+            let live: Vec<u32> = j
+                .iter()
+                .copied()
+                .filter(|&p| !cover.set(p as usize).is_empty())
+                .collect();
             if live.len() < 2 {
                 continue;
             }
@@ -259,7 +272,14 @@ impl SubsetEnumerator {
         false
     }
 
-    fn extend(&mut self, cover: &Cover, s: &[u32], from: usize, depth: usize, limit: usize) -> bool {
+    fn extend(
+        &mut self,
+        cover: &Cover,
+        s: &[u32],
+        from: usize,
+        depth: usize,
+        limit: usize,
+    ) -> bool {
         for b in from..s.len() {
             let (lo, hi) = self.stack.split_at_mut(depth + 1);
             intersect_into(&lo[depth], cover.set(s[b] as usize), &mut hi[0]);
@@ -287,7 +307,9 @@ mod tests {
     use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 
     fn path(n: u32) -> EdgeList {
-        EdgeList { edges: (1..n).map(|k| (k - 1, k)).collect() }
+        EdgeList {
+            edges: (1..n).map(|k| (k - 1, k)).collect(),
+        }
     }
 
     #[test]
@@ -297,18 +319,32 @@ mod tests {
         // c2: 16 <= 3 + 6 + 6 + 3 = 18.
         let c = Cover::from_sets(4, vec![vec![0, 1, 2], vec![1, 2, 3]]).unwrap();
         let mut u = Vec::new();
-        assert_eq!(check_merge(&c, 1, &[0, 1], &mut u), MergeCheck { c1: true, c2: true });
+        assert_eq!(
+            check_merge(&c, 1, &[0, 1], &mut u),
+            MergeCheck { c1: true, c2: true }
+        );
         assert_eq!(u, vec![0, 1, 2, 3]);
         // and phase 2 applies it
         let e = path(4);
-        let (p, g) = (PhysicalNetwork::from_edges(4, &e, false).unwrap(), CommNetwork::from_edges(4, &e).unwrap());
+        let (p, g) = (
+            PhysicalNetwork::from_edges(4, &e, false).unwrap(),
+            CommNetwork::from_edges(4, &e).unwrap(),
+        );
         let problem = CoverProblem::new(&p, &g).unwrap();
         let mut cover = c.clone();
         let mut info = SolveInfo::new("t");
         phase2(&problem, &mut cover, 4096, &mut info);
         cover.compact();
         assert_eq!(cover.sets(), &[vec![0, 1, 2, 3]]);
-        assert_eq!(info.merges, vec![MergeRecord { node: 1, subset: vec![0, 1], into: 0, size: 4 }]);
+        assert_eq!(
+            info.merges,
+            vec![MergeRecord {
+                node: 1,
+                subset: vec![0, 1],
+                into: 0,
+                size: 4
+            }]
+        );
     }
 
     #[test]
@@ -318,7 +354,13 @@ mod tests {
         // c2: 36 <= 4 + 4 + 8 + 8 + 4 + 4 = 32 fails.
         let c = Cover::from_sets(6, vec![vec![0, 1, 2, 3], vec![2, 3, 4, 5]]).unwrap();
         let mut u = Vec::new();
-        assert_eq!(check_merge(&c, 2, &[0, 1], &mut u), MergeCheck { c1: true, c2: false });
+        assert_eq!(
+            check_merge(&c, 2, &[0, 1], &mut u),
+            MergeCheck {
+                c1: true,
+                c2: false
+            }
+        );
     }
 
     #[test]
@@ -326,12 +368,25 @@ mod tests {
         // {0,1,2} and {1,2,3,4,5} around node 1, with {3,...,8} raising the
         // D of 3, 4, 5: D* = 6, D(P_1) = 8, so c1 needs 6 - D(P_l) <= 2, and
         // node 0 has D = 3: fails; c2: 36 <= 3 + 8 + 8 + 11 + 11 + 11 = 52.
-        let c = Cover::from_sets(9, vec![vec![0, 1, 2], vec![1, 2, 3, 4, 5], vec![3, 4, 5, 6, 7, 8]]).unwrap();
+        let c = Cover::from_sets(
+            9,
+            vec![vec![0, 1, 2], vec![1, 2, 3, 4, 5], vec![3, 4, 5, 6, 7, 8]],
+        )
+        .unwrap();
         let mut u = Vec::new();
-        assert_eq!(check_merge(&c, 1, &[0, 1], &mut u), MergeCheck { c1: false, c2: true });
+        assert_eq!(
+            check_merge(&c, 1, &[0, 1], &mut u),
+            MergeCheck {
+                c1: false,
+                c2: true
+            }
+        );
         // phase 2 around node 1 must then leave the sets alone
         let e = path(9);
-        let (p, g) = (PhysicalNetwork::from_edges(9, &e, false).unwrap(), CommNetwork::from_edges(9, &e).unwrap());
+        let (p, g) = (
+            PhysicalNetwork::from_edges(9, &e, false).unwrap(),
+            CommNetwork::from_edges(9, &e).unwrap(),
+        );
         let problem = CoverProblem::new(&p, &g).unwrap();
         let mut cover = c.clone();
         let mut info = SolveInfo::new("t");
@@ -349,7 +404,10 @@ mod tests {
         .unwrap();
         let mut e = SubsetEnumerator::default();
         assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4096));
-        assert_eq!(e.found, vec![vec![0, 1], vec![0, 1, 2], vec![0, 2], vec![1, 2]]);
+        assert_eq!(
+            e.found,
+            vec![vec![0, 1], vec![0, 1, 2], vec![0, 2], vec![1, 2]]
+        );
         // limit 3: the fourth qualifying subset exists, so the hit counts
         assert!(e.enumerate(&c, &[0, 1, 2, 3], 3));
         assert_eq!(e.found, vec![vec![0, 1], vec![0, 1, 2], vec![0, 2]]);

@@ -5,7 +5,9 @@ mod common;
 
 use common::{data_dir, load_grid, GRIDS};
 use cover_graph::similarity;
-use cover_solver::{pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy, PaperGreedy};
+use cover_solver::{
+    pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy, PaperGreedy,
+};
 use serde_json::Value;
 
 fn reference(name: &str) -> Value {
@@ -29,9 +31,22 @@ fn paper_cover_matches_reference_on_every_grid() {
             &as_sets(&r["phase1_sets"]),
             "{name}: phase 1 differs"
         );
-        let log: Vec<Value> = sol.info.merges.iter().map(|m| serde_json::to_value(m).unwrap()).collect();
-        assert_eq!(&Value::Array(log), &r["merge_log"], "{name}: merge log differs");
-        assert_eq!(sol.cover.sets(), as_sets(&r["sets"]).as_slice(), "{name}: sets differ");
+        let log: Vec<Value> = sol
+            .info
+            .merges
+            .iter()
+            .map(|m| serde_json::to_value(m).unwrap())
+            .collect();
+        assert_eq!(
+            &Value::Array(log),
+            &r["merge_log"],
+            "{name}: merge log differs"
+        );
+        assert_eq!(
+            sol.cover.sets(),
+            as_sets(&r["sets"]).as_slice(),
+            "{name}: sets differ"
+        );
         let d: Vec<usize> = serde_json::from_value(r["d"].clone()).unwrap();
         assert_eq!(sol.cover.d_all(), d.as_slice(), "{name}: d differs");
         assert!(validate(&problem, &sol.cover).is_empty(), "{name}: invalid");
@@ -40,16 +55,39 @@ fn paper_cover_matches_reference_on_every_grid() {
         let hits: Vec<u32> = serde_json::from_value(r["merge_limit_hit"].clone()).unwrap();
         assert_eq!(sol.info.merge_limit_hit, hits);
         let sim = r["similarity"].as_f64().unwrap();
-        assert!((similarity(&p, &c) - sim).abs() < 1e-12, "{name}: similarity");
+        assert!(
+            (similarity(&p, &c) - sim).abs() < 1e-12,
+            "{name}: similarity"
+        );
         let stats = CoverStats::new(&problem, &sol.cover, 2);
         let rs = &r["stats"];
-        assert_eq!(stats.max_dim as u64, rs["max_dim"].as_u64().unwrap(), "{name}");
-        assert_eq!(stats.min_dim as u64, rs["min_dim"].as_u64().unwrap(), "{name}");
-        assert!((stats.mean_dim - rs["mean_dim"].as_f64().unwrap()).abs() < 1e-9, "{name}");
-        assert_eq!(stats.lower_bound_sum as u64, rs["lower_bound_sum"].as_u64().unwrap());
-        assert_eq!(stats.nodes_at_lower_bound as u64, rs["nodes_at_lower_bound"].as_u64().unwrap());
+        assert_eq!(
+            stats.max_dim as u64,
+            rs["max_dim"].as_u64().unwrap(),
+            "{name}"
+        );
+        assert_eq!(
+            stats.min_dim as u64,
+            rs["min_dim"].as_u64().unwrap(),
+            "{name}"
+        );
+        assert!(
+            (stats.mean_dim - rs["mean_dim"].as_f64().unwrap()).abs() < 1e-9,
+            "{name}"
+        );
+        assert_eq!(
+            stats.lower_bound_sum as u64,
+            rs["lower_bound_sum"].as_u64().unwrap()
+        );
+        assert_eq!(
+            stats.nodes_at_lower_bound as u64,
+            rs["nodes_at_lower_bound"].as_u64().unwrap()
+        );
         assert!((stats.max_reduction_pct - rs["max_reduction_pct"].as_f64().unwrap()).abs() < 1e-9);
-        assert_eq!(sol.info.singletons_added as u64, rs["singletons_added"].as_u64().unwrap());
+        assert_eq!(
+            sol.info.singletons_added as u64,
+            rs["singletons_added"].as_u64().unwrap()
+        );
         println!(
             "{name:>15}: N={:5} sets={:4} n*D max/mean/min = {}/{:.2}/{} (traditional {}), lower-bound sum {} vs {} (gap {:.0} %), Pareto moves {}",
             problem.nodes(), stats.sets_count, stats.max_dim, stats.mean_dim, stats.min_dim,
@@ -70,7 +108,10 @@ fn prune_removes_every_move_on_the_grids() {
         let rep = prune(&problem, &mut cover);
         assert!(validate(&problem, &cover).is_empty(), "{name}");
         assert!(pareto_check(&problem, &cover).is_empty(), "{name}");
-        assert!(cover.d_all().iter().zip(&before).all(|(a, b)| a <= b), "{name}: prune raised a D");
+        assert!(
+            cover.d_all().iter().zip(&before).all(|(a, b)| a <= b),
+            "{name}: prune raised a D"
+        );
         if had > 0 {
             assert!(rep.nodes_deleted + rep.sets_deleted > 0, "{name}");
             assert!(cover.total() < before.iter().sum::<usize>(), "{name}");

@@ -3,7 +3,9 @@
 mod common;
 
 use common::one_based;
-use cover_solver::{pareto_check, validate, CoverProblem, CoverStrategy, PaperGreedy, PaperGreedySettings};
+use cover_solver::{
+    pareto_check, validate, CoverProblem, CoverStrategy, PaperGreedy, PaperGreedySettings,
+};
 
 fn solve(p: &cover_graph::PhysicalNetwork, c: &cover_graph::CommNetwork) -> Vec<Vec<u32>> {
     let problem = CoverProblem::new(p, c).unwrap();
@@ -17,7 +19,10 @@ fn solve(p: &cover_graph::PhysicalNetwork, c: &cover_graph::CommNetwork) -> Vec<
 fn two_triangles_joined_by_an_edge() {
     let e = [(1, 2), (2, 3), (1, 3), (4, 5), (5, 6), (4, 6), (3, 4)];
     let (p, c) = one_based(6, &e, &e, false);
-    assert_eq!(solve(&p, &c), vec![vec![0, 1, 2], vec![3, 4, 5], vec![2, 3]]);
+    assert_eq!(
+        solve(&p, &c),
+        vec![vec![0, 1, 2], vec![3, 4, 5], vec![2, 3]]
+    );
 }
 
 #[test]
@@ -41,7 +46,10 @@ fn two_cliques_over_two_paths() {
     phys.push((3, 5));
     let comm = [(1, 2), (2, 3), (3, 4), (5, 6), (6, 7), (7, 8), (3, 5)];
     let (p, c) = one_based(8, &phys, &comm, false);
-    assert_eq!(solve(&p, &c), vec![vec![0, 1, 2, 3], vec![4, 5, 6, 7], vec![2, 4]]);
+    assert_eq!(
+        solve(&p, &c),
+        vec![vec![0, 1, 2, 3], vec![4, 5, 6, 7], vec![2, 4]]
+    );
 }
 
 #[test]
@@ -52,9 +60,12 @@ fn phase1_only_keeps_the_unmerged_sets() {
     let phys = [(2, 1), (3, 1), (2, 4), (3, 4)];
     let (p, c) = one_based(4, &phys, &comm, true);
     let problem = CoverProblem::new(&p, &c).unwrap();
-    let only1 = PaperGreedy::new(PaperGreedySettings { phase1_only: true, ..Default::default() })
-        .solve(&problem)
-        .unwrap();
+    let only1 = PaperGreedy::new(PaperGreedySettings {
+        phase1_only: true,
+        ..Default::default()
+    })
+    .solve(&problem)
+    .unwrap();
     let merged = PaperGreedy::default().solve(&problem).unwrap();
     assert_eq!(only1.cover.sets(), &[vec![0, 1, 2], vec![1, 2, 3]]);
     assert_eq!(merged.cover.sets(), &[vec![0, 1, 2, 3]]);

@@ -2,7 +2,9 @@
 //! the merge limit on adversarial hubs.
 
 use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
-use cover_solver::{pareto_check, prune, validate, CoverProblem, CoverStrategy, PaperGreedy, PaperGreedySettings};
+use cover_solver::{
+    pareto_check, prune, validate, CoverProblem, CoverStrategy, PaperGreedy, PaperGreedySettings,
+};
 use proptest::prelude::*;
 
 /// A random connected communication network (random tree plus extra edges)
@@ -13,10 +15,18 @@ fn networks() -> impl Strategy<Value = (usize, EdgeList, EdgeList, bool)> {
         let extra = proptest::collection::vec((0..n as u32, 0..n as u32), 0..n);
         let phys = proptest::collection::vec((0..n as u32, 0..n as u32), 0..2 * n);
         (Just(n), tree, extra, phys, any::<bool>()).prop_map(|(n, tree, extra, phys, directed)| {
-            let mut comm: Vec<(u32, u32)> =
-                tree.iter().enumerate().map(|(k, ix)| (ix.index(k + 1) as u32, k as u32 + 1)).collect();
+            let mut comm: Vec<(u32, u32)> = tree
+                .iter()
+                .enumerate()
+                .map(|(k, ix)| (ix.index(k + 1) as u32, k as u32 + 1))
+                .collect();
             comm.extend(extra.into_iter().filter(|e| e.0 != e.1));
-            (n, EdgeList { edges: comm }, EdgeList { edges: phys }, directed)
+            (
+                n,
+                EdgeList { edges: comm },
+                EdgeList { edges: phys },
+                directed,
+            )
         })
     })
 }
@@ -70,9 +80,18 @@ proptest! {
 /// hub's sets qualifies for `M_0` (`2^L - L - 1` of them).
 fn adversarial_hub(leaves: u32) -> (PhysicalNetwork, CommNetwork) {
     let n = leaves as usize + 2;
-    let comm = EdgeList { edges: std::iter::once((0, 1)).chain((2..n as u32).map(|k| (0, k))).collect() };
-    let phys = EdgeList { edges: (2..n as u32).flat_map(|k| [(0, k), (1, k)]).collect() };
-    (PhysicalNetwork::from_edges(n, &phys, true).unwrap(), CommNetwork::from_edges(n, &comm).unwrap())
+    let comm = EdgeList {
+        edges: std::iter::once((0, 1))
+            .chain((2..n as u32).map(|k| (0, k)))
+            .collect(),
+    };
+    let phys = EdgeList {
+        edges: (2..n as u32).flat_map(|k| [(0, k), (1, k)]).collect(),
+    };
+    (
+        PhysicalNetwork::from_edges(n, &phys, true).unwrap(),
+        CommNetwork::from_edges(n, &comm).unwrap(),
+    )
 }
 
 #[test]
@@ -81,18 +100,35 @@ fn merge_limit_bounds_adversarial_hubs() {
         let (p, c) = adversarial_hub(leaves);
         let problem = CoverProblem::new(&p, &c).unwrap();
         let t = std::time::Instant::now();
-        let sol = PaperGreedy::new(PaperGreedySettings { merge_limit: limit, phase1_only: false })
-            .solve(&problem)
-            .unwrap();
+        let sol = PaperGreedy::new(PaperGreedySettings {
+            merge_limit: limit,
+            phase1_only: false,
+        })
+        .solve(&problem)
+        .unwrap();
         assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
-        assert!(sol.info.merge_limit_hit.contains(&0), "hits: {:?}", sol.info.merge_limit_hit);
+        assert!(
+            sol.info.merge_limit_hit.contains(&0),
+            "hits: {:?}",
+            sol.info.merge_limit_hit
+        );
         assert!(validate(&problem, &sol.cover).is_empty());
     }
     // with few enough sets, no hit: 5 sets give 2^5 - 6 = 26 subsets
     let (p, c) = adversarial_hub(5);
     let problem = CoverProblem::new(&p, &c).unwrap();
-    let sol = PaperGreedy::new(PaperGreedySettings { merge_limit: 26, phase1_only: false }).solve(&problem).unwrap();
+    let sol = PaperGreedy::new(PaperGreedySettings {
+        merge_limit: 26,
+        phase1_only: false,
+    })
+    .solve(&problem)
+    .unwrap();
     assert!(sol.info.merge_limit_hit.is_empty());
-    let sol = PaperGreedy::new(PaperGreedySettings { merge_limit: 25, phase1_only: false }).solve(&problem).unwrap();
+    let sol = PaperGreedy::new(PaperGreedySettings {
+        merge_limit: 25,
+        phase1_only: false,
+    })
+    .solve(&problem)
+    .unwrap();
     assert_eq!(sol.info.merge_limit_hit, vec![0]);
 }

@@ -21,12 +21,27 @@ pub fn load_grid(name: &str) -> (PhysicalNetwork, CommNetwork) {
 }
 
 /// Networks from 1-based edge lists (as the paper writes them).
-pub fn one_based(nodes: usize, phys: &[(u32, u32)], comm: &[(u32, u32)], directed: bool) -> (PhysicalNetwork, CommNetwork) {
-    let z = |e: &[(u32, u32)]| EdgeList { edges: e.iter().map(|&(a, b)| (a - 1, b - 1)).collect() };
+pub fn one_based(
+    nodes: usize,
+    phys: &[(u32, u32)],
+    comm: &[(u32, u32)],
+    directed: bool,
+) -> (PhysicalNetwork, CommNetwork) {
+    let z = |e: &[(u32, u32)]| EdgeList {
+        edges: e.iter().map(|&(a, b)| (a - 1, b - 1)).collect(),
+    };
     (
         PhysicalNetwork::from_edges(nodes, &z(phys), directed).unwrap(),
         CommNetwork::from_edges(nodes, &z(comm)).unwrap(),
     )
 }
 
-pub const GRIDS: [&str; 7] = ["case14", "case30", "case39", "case57", "case118", "case300", "case1354pegase"];
+pub const GRIDS: [&str; 7] = [
+    "case14",
+    "case30",
+    "case39",
+    "case57",
+    "case118",
+    "case300",
+    "case1354pegase",
+];

@@ -1,0 +1,236 @@
+//! `cbdo cover`.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::Args;
+use cover_graph::{node_count, similarity, CommNetwork, EdgeList, PhysicalNetwork};
+use cover_solver::{
+    pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy, PaperGreedy,
+    PaperGreedySettings,
+};
+use serde::Serialize;
+
+use super::CliError;
+
+/// Compute the cover of a network pair and report its quality.
+///
+/// Reads the physical network (whose state enters whose dynamics) and the
+/// communication network (who can talk to whom; undirected, connected),
+/// runs the paper's coverage algorithm (MODEL.md §3), checks the result for
+/// validity and local Pareto-optimality and prints a summary: observer
+/// dimension per agent (max / mean / min) against the traditional observer
+/// (n·N on every agent) and against the per-agent lower bound n·|N_i ∪ {i}|.
+///
+/// Example:
+///
+///   cbdo cover --physical data/grids/case118.csv --comm data/grids/case118.comm.csv --json cover.json
+#[derive(Debug, Args)]
+pub struct CoverArgs {
+    /// Physical network edge list.
+    #[arg(long, value_name = "FILE")]
+    physical: PathBuf,
+    /// Communication network edge list (undirected, connected, no self-loops).
+    #[arg(long, value_name = "FILE")]
+    comm: PathBuf,
+    /// Read physical edges `s,t` as directed: s's state enters t's dynamics.
+    #[arg(long)]
+    directed: bool,
+    /// Node count (default: the largest id in either file + 1).
+    #[arg(long, value_name = "N")]
+    nodes: Option<usize>,
+    /// State dimension of each subsystem, for the statistics.
+    #[arg(long = "n", value_name = "DIM", default_value_t = 2)]
+    n: usize,
+    /// Stop after phase 1 (no merging), as the paper's "before merging".
+    #[arg(long)]
+    phase1_only: bool,
+    /// Limit on the merge candidates |M_i| of one node.
+    #[arg(long, value_name = "K", default_value_t = 4096)]
+    merge_limit: usize,
+    /// Apply improving Pareto moves until none is left.
+    #[arg(long)]
+    prune: bool,
+    /// Cover strategy.
+    #[arg(long, value_name = "NAME", default_value = "paper", value_parser = ["paper"])]
+    strategy: String,
+    /// Write the cover and its statistics as JSON to this file.
+    #[arg(long, value_name = "OUT")]
+    json: Option<PathBuf>,
+}
+
+#[derive(Serialize)]
+struct CoverJson<'a> {
+    nodes: usize,
+    strategy: &'a str,
+    sets: &'a [Vec<u32>],
+    d: &'a [usize],
+    valid: bool,
+    validity_errors: Vec<String>,
+    pareto_moves: &'a [cover_solver::ParetoMove],
+    similarity: f64,
+    stats: &'a CoverStats,
+    merge_limit: usize,
+    merge_limit_hit: Vec<u32>,
+    pruned: Option<PruneJson>,
+}
+
+#[derive(Serialize)]
+struct PruneJson {
+    sets_deleted: usize,
+    nodes_deleted: usize,
+}
+
+pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
+    let t0 = Instant::now();
+    let pl = EdgeList::read(&a.physical).map_err(CliError::input)?;
+    let cl = EdgeList::read(&a.comm).map_err(CliError::input)?;
+    let n_nodes = node_count(&[&pl, &cl], a.nodes).map_err(CliError::input)?;
+    let phys = PhysicalNetwork::from_edges(n_nodes, &pl, a.directed).map_err(CliError::input)?;
+    let comm = CommNetwork::from_edges(n_nodes, &cl)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.comm.display())))?;
+    let problem = CoverProblem::new(&phys, &comm).map_err(CliError::input)?;
+    let t_read = t0.elapsed();
+
+    let strategy = PaperGreedy::new(PaperGreedySettings {
+        merge_limit: a.merge_limit,
+        phase1_only: a.phase1_only,
+    });
+    let t1 = Instant::now();
+    let mut sol = strategy.solve(&problem).map_err(CliError::other)?;
+    let pruned = a.prune.then(|| prune(&problem, &mut sol.cover));
+    let t_solve = t1.elapsed();
+    let violations = validate(&problem, &sol.cover);
+    let moves = pareto_check(&problem, &sol.cover);
+    let stats = CoverStats::new(&problem, &sol.cover, a.n);
+    let sim = similarity(&phys, &comm);
+    let mut hits = sol.info.merge_limit_hit.clone();
+    hits.sort_unstable();
+
+    if let Some(path) = &a.json {
+        let j = CoverJson {
+            nodes: n_nodes,
+            strategy: strategy.name(),
+            sets: sol.cover.sets(),
+            d: sol.cover.d_all(),
+            valid: violations.is_empty(),
+            validity_errors: violations.iter().map(|v| v.to_string()).collect(),
+            pareto_moves: &moves,
+            similarity: sim,
+            stats: &stats,
+            merge_limit: a.merge_limit,
+            merge_limit_hit: hits.clone(),
+            pruned: pruned.as_ref().map(|r| PruneJson {
+                sets_deleted: r.sets_deleted,
+                nodes_deleted: r.nodes_deleted,
+            }),
+        };
+        let f = std::fs::File::create(path)
+            .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+        let mut w = std::io::BufWriter::new(f);
+        serde_json::to_writer(&mut w, &j)
+            .map_err(CliError::other)
+            .and_then(|_| w.flush().map_err(CliError::other))?;
+    }
+
+    let out = std::io::stdout();
+    let mut o = out.lock();
+    let pct = |x: f64| format!("{:+.2} %", x);
+    let _ = writeln!(
+        o,
+        "networks: {} nodes; physical {} edges{}; communication {} edges; S_pc = {:.4}",
+        n_nodes,
+        phys.edge_count(),
+        if a.directed { " (directed)" } else { "" },
+        comm.edge_count(),
+        sim
+    );
+    let _ = writeln!(
+        o,
+        "cover ({}{}): {} sets, largest {}, mean size {:.2}",
+        strategy.name(),
+        if pruned.is_some() { " + prune" } else { "" },
+        stats.sets_count,
+        stats.max_set_size,
+        stats.mean_set_size
+    );
+    let _ = writeln!(
+        o,
+        "observer dimension per agent (n = {}): max {} / mean {:.2} / min {}; traditional {}",
+        a.n, stats.max_dim, stats.mean_dim, stats.min_dim, stats.traditional_dim
+    );
+    let _ = writeln!(
+        o,
+        "reduction against traditional: max {}, mean {}",
+        pct(stats.max_reduction_pct),
+        pct(stats.mean_reduction_pct)
+    );
+    let _ = writeln!(
+        o,
+        "lower bound n*|N_i+{{i}}|: max {} / mean {:.2}; total states {} vs bound {} (+{:.1} %); {} of {} agents at their bound",
+        stats.lower_bound_max_dim,
+        stats.lower_bound_mean_dim,
+        stats.total_states,
+        a.n * stats.lower_bound_sum,
+        stats.lower_bound_gap_pct,
+        stats.nodes_at_lower_bound,
+        n_nodes
+    );
+    if let Some(r) = &pruned {
+        let _ = writeln!(
+            o,
+            "prune: deleted {} sets and {} set memberships",
+            r.sets_deleted, r.nodes_deleted
+        );
+    }
+    let (dn, ds) = moves.iter().fold((0, 0), |(a, b), m| match m {
+        cover_solver::ParetoMove::DeleteNode { .. } => (a + 1, b),
+        cover_solver::ParetoMove::DeleteSet { .. } => (a, b + 1),
+    });
+    let _ = writeln!(
+        o,
+        "valid: {}; improving Pareto moves: {} ({} node deletions, {} set deletions){}",
+        if violations.is_empty() { "yes" } else { "NO" },
+        moves.len(),
+        dn,
+        ds,
+        if moves.is_empty() || a.prune {
+            ""
+        } else {
+            " (use --prune to apply them)"
+        }
+    );
+    let _ = writeln!(
+        o,
+        "merge limit {}: {}",
+        a.merge_limit,
+        if hits.is_empty() {
+            "never hit".to_string()
+        } else {
+            format!(
+                "hit at {} node(s): {:?}",
+                hits.len(),
+                &hits[..hits.len().min(10)]
+            )
+        }
+    );
+    let _ = writeln!(
+        o,
+        "time: read {:.1} ms, solve {:.1} ms, total {:.1} ms",
+        t_read.as_secs_f64() * 1e3,
+        t_solve.as_secs_f64() * 1e3,
+        t0.elapsed().as_secs_f64() * 1e3
+    );
+    for v in violations.iter().take(20) {
+        let _ = writeln!(o, "  violation: {v}");
+    }
+    if !violations.is_empty() {
+        return Err(CliError::other(format!(
+            "the cover is not valid ({} violations)",
+            violations.len()
+        )));
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,86 @@
+//! `cbdo generate`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use cover_graph::{random_grid, rewire_communication, similarity, CommNetwork, PhysicalNetwork};
+
+use super::CliError;
+
+/// Generate a seeded grid-like network pair for experiments.
+///
+/// Writes PREFIX.csv (a connected physical network with the given mean
+/// degree) and PREFIX.comm.csv (a communication network with as many
+/// edges, a share of them rewired to nodes at physical distance 2 or 3 so
+/// that the similarity S_pc is close to the target; never disconnected).
+///
+/// Example:
+///
+///   cbdo generate --nodes 10000 --similarity 0.85 --seed 1 --out-prefix net10k
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Number of nodes.
+    #[arg(long, value_name = "N")]
+    nodes: usize,
+    /// Target network similarity S_pc (0..=1).
+    #[arg(long, default_value_t = 0.85)]
+    similarity: f64,
+    /// Mean degree of the physical network (at least 2).
+    #[arg(long, default_value_t = 3.0)]
+    mean_degree: f64,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output prefix: writes PREFIX.csv and PREFIX.comm.csv.
+    #[arg(long, value_name = "PREFIX")]
+    out_prefix: PathBuf,
+}
+
+pub fn run(a: GenerateArgs) -> Result<ExitCode, CliError> {
+    if a.nodes < 2 {
+        return Err(CliError::input("--nodes must be at least 2"));
+    }
+    if !(0.0..=1.0).contains(&a.similarity) {
+        return Err(CliError::input("--similarity must be between 0 and 1"));
+    }
+    let phys = random_grid(a.nodes, a.mean_degree, a.seed);
+    let comm = rewire_communication(a.nodes, &phys, a.similarity, a.seed.wrapping_add(1));
+    let p = PhysicalNetwork::from_edges(a.nodes, &phys, false).map_err(CliError::other)?;
+    let c = CommNetwork::from_edges(a.nodes, &comm).map_err(CliError::other)?;
+    let s = similarity(&p, &c);
+    let pp = a.out_prefix.with_extension("csv");
+    let cp = a.out_prefix.with_extension("comm.csv");
+    let head = format!(
+        "cbdo generate --nodes {} --similarity {} --mean-degree {} --seed {}",
+        a.nodes, a.similarity, a.mean_degree, a.seed
+    );
+    phys.write(
+        &pp,
+        &[
+            &head,
+            &format!("physical: nodes={} edges={}", a.nodes, phys.edges.len()),
+        ],
+    )
+    .map_err(CliError::input)?;
+    comm.write(
+        &cp,
+        &[
+            &head,
+            &format!(
+                "communication: nodes={} edges={} S_pc={s:.4}",
+                a.nodes,
+                comm.edges.len()
+            ),
+        ],
+    )
+    .map_err(CliError::input)?;
+    println!(
+        "wrote {} ({} edges) and {} ({} edges), S_pc = {s:.4}",
+        pp.display(),
+        phys.edges.len(),
+        cp.display(),
+        comm.edges.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,75 @@
+//! Command-line interface.
+
+mod cover;
+mod generate;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// The cover-based distributed observer for large-scale linear systems.
+///
+/// Every agent of a large network of coupled subsystems estimates only the
+/// nodes of its cover sets instead of the whole state. `cbdo cover` computes
+/// the cover of a (physical, communication) network pair and says how good
+/// it is.
+///
+/// Edge lists: one edge per line, two 0-based node ids separated by a comma
+/// and/or spaces; `#` starts a comment. Example files ship in
+/// `data/grids/` (real power grids, with the reference covers).
+#[derive(Debug, Parser)]
+#[command(name = "cbdo", version, about, long_about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    Cover(cover::CoverArgs),
+    Generate(generate::GenerateArgs),
+}
+
+/// An error of the program, with its exit code.
+#[derive(Debug)]
+pub struct CliError {
+    message: String,
+    code: u8,
+}
+
+impl CliError {
+    /// Bad input (files, arguments): exit code 2.
+    pub fn input(e: impl std::fmt::Display) -> Self {
+        CliError {
+            message: e.to_string(),
+            code: 2,
+        }
+    }
+
+    /// Anything else: exit code 1.
+    pub fn other(e: impl std::fmt::Display) -> Self {
+        CliError {
+            message: e.to_string(),
+            code: 1,
+        }
+    }
+
+    /// The process exit code.
+    pub fn exit_code(&self) -> u8 {
+        self.code
+    }
+}
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
+    match cli.command {
+        Command::Cover(a) => cover::run(a),
+        Command::Generate(a) => generate::run(a),
+    }
+}

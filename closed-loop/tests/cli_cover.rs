@@ -1,0 +1,139 @@
+//! `cbdo cover` and `cbdo generate` as a user runs them.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn cbdo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cbdo"))
+}
+
+fn grids() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cbdo-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn cover_json_matches_reference_for_case118() {
+    let out = tmp("c118").join("cover.json");
+    let st = cbdo()
+        .args(["cover", "--physical"])
+        .arg(grids().join("case118.csv"))
+        .arg("--comm")
+        .arg(grids().join("case118.comm.csv"))
+        .arg("--json")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&st.stdout);
+    assert!(
+        stdout.contains("max 64 / mean 17.64 / min 4; traditional 236"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("improving Pareto moves: 3"), "{stdout}");
+    let got: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let want: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(grids().join("case118.cover.json")).unwrap())
+            .unwrap();
+    for key in [
+        "nodes",
+        "sets",
+        "d",
+        "valid",
+        "pareto_moves",
+        "merge_limit_hit",
+    ] {
+        assert_eq!(got[key], want[key], "key {key}");
+    }
+    assert_eq!(got["stats"]["max_dim"], want["stats"]["max_dim"]);
+    assert!(
+        (got["similarity"].as_f64().unwrap() - want["similarity"].as_f64().unwrap()).abs() < 1e-12
+    );
+}
+
+#[test]
+fn prune_leaves_no_moves() {
+    let st = cbdo()
+        .args(["cover", "--prune", "--physical"])
+        .arg(grids().join("case300.csv"))
+        .arg("--comm")
+        .arg(grids().join("case300.comm.csv"))
+        .output()
+        .unwrap();
+    assert!(st.status.success());
+    let s = String::from_utf8_lossy(&st.stdout);
+    assert!(s.contains("improving Pareto moves: 0"), "{s}");
+    assert!(s.contains("prune: deleted"), "{s}");
+}
+
+#[test]
+fn bad_input_gives_file_line_and_exit_code_2() {
+    let d = tmp("bad");
+    let bad = d.join("bad.csv");
+    std::fs::write(&bad, "0,1\n# fine\n1 2 3\n").unwrap();
+    let disc = d.join("disc.csv");
+    std::fs::write(&disc, "0,1\n2,3\n").unwrap();
+    let cases: [(&Path, &Path, &str); 3] = [
+        (&bad, &disc, "bad.csv:3: expected two node ids, found more: '1 2 3'"),
+        (&disc, &disc, "not connected: it has 2 components (2 node(s) including node 0; 2 node(s) including node 2)"),
+        (&disc, &d.join("missing.csv"), "missing.csv"),
+    ];
+    for (p, c, msg) in cases {
+        let st = cbdo()
+            .args(["cover", "--physical"])
+            .arg(p)
+            .arg("--comm")
+            .arg(c)
+            .output()
+            .unwrap();
+        assert_eq!(st.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&st.stderr);
+        assert!(e.starts_with("error: ") && e.contains(msg), "{e}");
+        assert!(!e.contains("panicked"), "{e}");
+    }
+}
+
+#[test]
+fn generate_then_cover() {
+    let d = tmp("gen");
+    let prefix = d.join("net");
+    let st = cbdo()
+        .args([
+            "generate",
+            "--nodes",
+            "500",
+            "--similarity",
+            "0.7",
+            "--seed",
+            "3",
+            "--out-prefix",
+        ])
+        .arg(&prefix)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let st = cbdo()
+        .args(["cover", "--physical"])
+        .arg(d.join("net.csv"))
+        .arg("--comm")
+        .arg(d.join("net.comm.csv"))
+        .output()
+        .unwrap();
+    assert!(st.status.success());
+    let s = String::from_utf8_lossy(&st.stdout);
+    assert!(s.contains("500 nodes") && s.contains("valid: yes"), "{s}");
+}
