@@ -1,4 +1,5 @@
 //! Criterion benchmarks of the paper's cover solver.
+#![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use bench_suite::{cover_pipeline, grid_networks, grid_texts, shipped_grid_texts};
 use cover_solver::{CoverProblem, CoverStrategy, PaperGreedy};

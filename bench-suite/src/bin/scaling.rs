@@ -42,7 +42,7 @@ fn cover(max: usize) {
         });
         println!("{n:>9} {:>12.3}", t * 1e3);
         pts.push((n as f64, t));
-        n *= if n < 1000 { 10 } else { 10 };
+        n *= 10;
     }
     let tail: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 >= 1000.0).collect();
     println!("growth exponent (N >= 1000): {:.2}", fit_exponent(&tail));
