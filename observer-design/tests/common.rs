@@ -1,5 +1,5 @@
 //! Seeded test matrices shared by the integration tests.
-#![allow(dead_code)]
+#![allow(dead_code, missing_docs)]
 
 use faer::Mat;
 use rand::{Rng, SeedableRng};
