@@ -1,14 +1,48 @@
 //! Gain synthesis for the cover-based distributed observer.
-#![doc = include_str!("../README.md")]
+//!
+//! Everything that turns a system and a cover into numbers, usable on its
+//! own as a dense Lyapunov / Sylvester / Riccati solver:
+//!
+//! * [`solve_lyapunov`] (`A^T X + X A + Q = 0`) and [`solve_sylvester`]
+//!   (`A X + X B = C`): Bartels–Stewart on the real Schur form, and a
+//!   scaled sign-function iteration for Hurwitz `A`;
+//! * [`solve_care`] / [`lqr`]: the stabilizing solution of
+//!   `A^T X + X A - X B R^{-1} B^T X + Q = 0` (Hamiltonian sign function +
+//!   Newton–Kleinman refinement);
+//! * [`place`] / [`place_observer`]: single-input (single-output) pole
+//!   placement in controller-Hessenberg form; [`pbh_controllability`],
+//!   [`pbh_observability`]: the PBH test per mode;
+//! * [`BlockSystem`]: `x_i' = sum_j A_ij x_j + B_i u_i`, `y_i = C_i x_i`, and
+//!   the paper's microgrid example ([`microgrid_system`]);
+//! * [`design_node`] / [`design_nodes`]: the per-node high-gain design of
+//!   MODEL.md §4 (`L_i`, `Pt_i^{-1}`, `g = gamma theta^{n-1}`), and
+//!   [`lambda_op`] for Theorem 1;
+//! * controller gains: [`decoupling_gains`] (the example's), [`truncated_lqr`]
+//!   (centralized LQR truncated to the physical neighbourhoods, with its
+//!   cost), [`localized_lqr`] (small Riccati problems on `k`-hop
+//!   neighbourhoods).
+//!
+//! Every solver returns its residual and refuses with a typed
+//! [`DesignError`] (never a panic or NaN) when there is no solution.
+//!
+//! Matrices are faer's (`MatRef` in, `Mat` out). Real Schur forms come from
+//! nalgebra (faer keeps its own private).
 
+mod control;
 mod dense;
 mod error;
+mod highgain;
 pub mod lyapunov;
 pub mod place;
 pub mod riccati;
+mod system;
 
+pub use control::{decoupling_gains, dense_gain, localized_lqr, truncated_lqr, TruncationReport};
 pub use dense::{eigenvalues, fro, spectral_abscissa};
 pub use error::DesignError;
+pub use highgain::{
+    chain_gain, design_node, design_nodes, lambda_op, HighGainSettings, NodeDesign,
+};
 pub use lyapunov::{
     lyapunov_residual, solve_lyapunov, solve_sylvester, LyapunovInfo, LyapunovMethod,
 };
@@ -17,3 +51,4 @@ pub use place::{
     place_observer, PbhReport, PlaceInfo, PBH_TOLERANCE,
 };
 pub use riccati::{lqr, solve_care, CareInfo, CareSettings};
+pub use system::{microgrid_system, Block, BlockSystem, MicrogridParameters};

@@ -1,0 +1,205 @@
+//! Per-node high-gain design, the example's system and controller gains.
+
+mod common;
+
+use common::*;
+use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
+use faer::Mat;
+use observer_design::*;
+use proptest::prelude::*;
+
+fn example(nodes: usize, seed: u64) -> (PhysicalNetwork, BlockSystem, MicrogridParameters) {
+    let e = random_grid(nodes, 3.0, seed);
+    let p = PhysicalNetwork::from_edges(nodes, &e, false).unwrap();
+    let par = MicrogridParameters::random(nodes, seed);
+    let sys = microgrid_system(&p, &par).unwrap();
+    (p, sys, par)
+}
+
+#[test]
+fn chain_gain_is_the_characteristic_polynomial() {
+    assert_eq!(chain_gain(&[-1.0, -2.0]), vec![3.0, 2.0]);
+    assert_eq!(chain_gain(&[-1.0, -2.0, -3.0]), vec![6.0, 11.0, 6.0]);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// A random observable single-output node of order 2..5, in arbitrary
+    /// coordinates: A - L C is Hurwitz, its abscissa grows with theta, and
+    /// P is symmetric positive definite and solves its Lyapunov equation.
+    #[test]
+    fn high_gain_design_properties(seed in any::<u64>(), n in 2usize..5, theta in 1.0f64..30.0) {
+        let mut r = rng(seed);
+        let a = random(n, n, &mut r);
+        let c = random(1, n, &mut r);
+        prop_assume!(check_observable(a.as_ref(), c.as_ref()).is_ok());
+        let s = HighGainSettings { theta, ..Default::default() };
+        let d = match design_node(3, &a, &c, &s) {
+            Ok(d) => d,
+            Err(DesignError::NotHurwitz { node, .. }) => { prop_assert_eq!(node, 3); return Ok(()); }
+            Err(e) => return Err(TestCaseError::fail(e.to_string())),
+        };
+        prop_assert!(d.error_abscissa < 0.0);
+        let sym = (&d.p - d.p.transpose()).norm_l2() / d.p.norm_l2();
+        prop_assert!(sym < 1e-12);
+        let ev = d.p.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+        prop_assert!(ev.iter().all(|&l| l > 0.0));
+        // high gain: at 4x theta the error decays at least twice as fast
+        let d4 = design_node(3, &a, &c, &HighGainSettings { theta: 4.0 * theta, ..Default::default() });
+        if let Ok(d4) = d4 {
+            prop_assert!(d4.error_abscissa < 2.0 * d.error_abscissa.min(-1e-9), "{} vs {}", d4.error_abscissa, d.error_abscissa);
+        }
+    }
+}
+
+#[test]
+fn example_node_matches_model_formulas() {
+    // n = 2: L = [3 theta, 2 theta^2], Lam -> [[-3, 1], [-2, 0]] as theta grows
+    let (_, sys, _) = example(10, 1);
+    for theta in [2.0, 7.0, 15.0] {
+        let s = HighGainSettings {
+            theta,
+            ..Default::default()
+        };
+        let d = design_node(0, sys.a_ii(0), sys.c(0), &s).unwrap();
+        assert!((d.l[(0, 0)] - 3.0 * theta).abs() < 1e-12);
+        assert!((d.l[(1, 0)] - 2.0 * theta * theta).abs() < 1e-9);
+        // P solves P Lam + Lam^T P = -2 gamma I with Lam = theta^-1 Gamma (A - L C) Gamma^-1
+        let g = [theta, 1.0];
+        let e = sys.a_ii(0) - &d.l * sys.c(0);
+        let lam = Mat::from_fn(2, 2, |i, j| g[i] * e[(i, j)] / g[j] / theta);
+        let res =
+            &d.p * &lam + lam.transpose() * &d.p + Mat::<f64>::identity(2, 2) * (2.0 * s.gamma());
+        assert!(res.norm_l2() < 1e-9 * s.gamma(), "{}", res.norm_l2());
+        // Pt^-1 = Gamma^-1 P^-1 Gamma
+        let pinv = faer::linalg::solvers::DenseSolveCore::inverse(&d.p.partial_piv_lu());
+        let want = Mat::from_fn(2, 2, |i, j| pinv[(i, j)] * g[j] / g[i]);
+        assert!((&want - &d.pt_inv).norm_l2() < 1e-12 * want.norm_l2());
+        assert!((s.coupling(2) - 100.0 * theta.powi(3)).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn design_of_all_nodes_and_bad_theta() {
+    let (_, sys, _) = example(200, 2);
+    let ds = design_nodes(&sys, &HighGainSettings::default()).unwrap();
+    assert_eq!(ds.len(), 200);
+    assert!(ds.iter().all(|d| d.lam_abscissa < 0.0));
+    let e = design_nodes(
+        &sys,
+        &HighGainSettings {
+            theta: 0.5,
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, DesignError::InvalidParameter(_)));
+    // an unobservable node is named
+    let a = faer::mat![[-1.0, 0.0], [0.0, -2.0]];
+    let c = faer::mat![[1.0, 0.0]];
+    assert_eq!(
+        design_node(7, &a, &c, &HighGainSettings::default()).unwrap_err(),
+        DesignError::Unobservable { node: 7 }
+    );
+}
+
+#[test]
+fn multi_output_nodes_get_the_decay_rate() {
+    let mut r = rng(9);
+    let a = random(4, 4, &mut r);
+    let c = random(2, 4, &mut r);
+    for theta in [1.0, 5.0, 20.0] {
+        let d = design_node(
+            0,
+            &a,
+            &c,
+            &HighGainSettings {
+                theta,
+                alpha: 1.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            d.error_abscissa <= -theta * (1.0 - 1e-9),
+            "theta {theta}: {}",
+            d.error_abscissa
+        );
+    }
+}
+
+#[test]
+fn decoupling_gain_makes_the_closed_loop_block_diagonal() {
+    let (_, sys, par) = example(30, 3);
+    let k = decoupling_gains(&sys, &par, None).unwrap();
+    let acl = sys.dense_a() + sys.dense_b() * dense_gain(&sys, &k);
+    for i in 0..30 {
+        for j in 0..30 {
+            let blk = Mat::from_fn(2, 2, |r, c| acl[(2 * i + r, 2 * j + c)]);
+            if i != j {
+                assert!(blk.norm_max() < 1e-20, "({i},{j}) {}", blk.norm_max());
+            } else {
+                let mut ev: Vec<f64> = eigenvalues(blk.as_ref()).iter().map(|z| z.0).collect();
+                ev.sort_by(f64::total_cmp);
+                assert!(
+                    (ev[0] + 1.0 / par.tau[i]).abs() < 1e-8 && (ev[1] + 1.0).abs() < 1e-8,
+                    "{ev:?}"
+                );
+            }
+        }
+        let kii = &k.iter().find(|b| b.i == i && b.j == i).unwrap().value;
+        assert!((kii[(0, 0)] + 1.0 / par.tau[i]).abs() < 1e-6 && (kii[(0, 1)] + 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn truncated_and_localized_lqr() {
+    let (p, sys, _) = example(25, 4);
+    let (kt, rep) = truncated_lqr(&sys, 1.0, 1.0).unwrap();
+    assert!(rep.truncated_abscissa < 0.0 && rep.full_abscissa < 0.0);
+    assert!(
+        rep.truncated_cost >= rep.full_cost * (1.0 - 1e-9),
+        "{rep:?}"
+    );
+    // every kept block is in N_i ∪ {i}
+    for b in &kt {
+        assert!(b.i == b.j || p.neighbors(b.i).contains(&(b.j as u32)));
+    }
+    // localized with enough hops reproduces the truncated exact gain
+    let kl = localized_lqr(&sys, 25, 1.0, 1.0).unwrap();
+    let (dt, dl) = (dense_gain(&sys, &kt), dense_gain(&sys, &kl));
+    assert!(
+        (&dt - &dl).norm_l2() < 1e-8 * dt.norm_l2(),
+        "{}",
+        (&dt - &dl).norm_l2()
+    );
+    // two hops: close, and stabilizing
+    let k2 = localized_lqr(&sys, 2, 1.0, 1.0).unwrap();
+    let d2 = dense_gain(&sys, &k2);
+    let err = (&dt - &d2).norm_l2() / dt.norm_l2();
+    assert!(err < 1e-3, "2-hop error {err:e}");
+    let acl = sys.dense_a() + sys.dense_b() * &d2;
+    assert!(spectral_abscissa(acl.as_ref()) < 0.0);
+}
+
+#[test]
+fn lambda_op_is_positive_for_connected_sets() {
+    let e = random_grid(60, 3.0, 5);
+    let c = rewire_communication(60, &e, 0.85, 6);
+    let comm = CommNetwork::from_edges(60, &c).unwrap();
+    let phys = PhysicalNetwork::from_edges(60, &e, false).unwrap();
+    let pr = cover_solver::CoverProblem::new(&phys, &comm).unwrap();
+    use cover_solver::CoverStrategy;
+    let cover = cover_solver::PaperGreedy::default()
+        .solve(&pr)
+        .unwrap()
+        .cover;
+    let l = lambda_op(&comm, cover.sets());
+    assert!(l > 0.0 && l <= 1.0, "{l}");
+    // a single node set: L + S = [1]
+    assert!((lambda_op(&comm, &[vec![0]]) - 1.0).abs() < 1e-12);
+    // a path of two: [[2, -1], [-1, 1]] has smallest eigenvalue (3 - sqrt 5) / 2
+    let (u, v) = comm.edges()[0];
+    assert!((lambda_op(&comm, &[vec![u, v]]) - (3.0 - 5f64.sqrt()) / 2.0).abs() < 1e-12);
+}
