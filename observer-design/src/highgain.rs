@@ -122,13 +122,13 @@ pub fn design_node(
     s: &HighGainSettings,
 ) -> Result<NodeDesign, DesignError> {
     let theta = s.theta;
-    if !(theta >= 1.0 && theta.is_finite()) {
+    if theta.is_nan() || theta < 1.0 || theta.is_infinite() {
         return Err(DesignError::InvalidParameter(format!(
             "theta must be >= 1, got {theta}"
         )));
     }
     let gamma = s.gamma();
-    if !(gamma > 0.0 && gamma.is_finite()) {
+    if gamma.is_nan() || gamma <= 0.0 || gamma.is_infinite() {
         return Err(DesignError::InvalidParameter(format!(
             "gamma must be positive, got {gamma}"
         )));
@@ -156,7 +156,7 @@ fn single_output(
         .chain_poles
         .clone()
         .unwrap_or_else(|| (1..=n).map(|k| -(k as f64)).collect());
-    if poles.len() != n || poles.iter().any(|&p| !(p < 0.0)) {
+    if poles.len() != n || poles.iter().any(|&p| (p.is_nan() || p >= 0.0)) {
         return Err(DesignError::InvalidParameter(format!(
             "need {n} negative chain poles, got {poles:?}"
         )));
@@ -189,7 +189,7 @@ fn single_output(
     }
     let lam = Mat::from_fn(n, n, |i, j| gam[i] * ez[(i, j)] / gam[j] / theta);
     let lam_abscissa = spectral_abscissa(lam.as_ref());
-    if !(lam_abscissa < 0.0) {
+    if (lam_abscissa.is_nan() || lam_abscissa >= 0.0) {
         return Err(DesignError::NotHurwitz {
             node,
             theta,
@@ -240,7 +240,7 @@ fn multi_output(
     let e = a - &l * c;
     let lam = &e * (1.0 / theta);
     let lam_abscissa = spectral_abscissa(lam.as_ref());
-    if !(lam_abscissa < 0.0) {
+    if (lam_abscissa.is_nan() || lam_abscissa >= 0.0) {
         return Err(DesignError::NotHurwitz {
             node,
             theta,
