@@ -131,7 +131,7 @@ pub fn truncated_lqr(
     let acl_f = &a - &b * &kf;
     let acl_t = &a + &b * &kt;
     let truncated_abscissa = spectral_abscissa(acl_t.as_ref());
-    if (truncated_abscissa.is_nan() || truncated_abscissa >= 0.0) {
+    if truncated_abscissa.is_nan() || truncated_abscissa >= 0.0 {
         return Err(DesignError::NotHurwitz {
             node: usize::MAX,
             theta: f64::NAN,

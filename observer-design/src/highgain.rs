@@ -79,7 +79,8 @@ pub struct NodeDesign {
     pub p: Mat<f64>,
     /// Spectral abscissa of `Lam_i(theta)` (negative).
     pub lam_abscissa: f64,
-    /// Spectral abscissa of `A_ii - L_i C_i`.
+    /// Spectral abscissa of `A_ii - L_i C_i` (for single-output nodes
+    /// `theta` times that of `Lam_i`, exact by similarity).
     pub error_abscissa: f64,
 }
 
@@ -156,7 +157,7 @@ fn single_output(
         .chain_poles
         .clone()
         .unwrap_or_else(|| (1..=n).map(|k| -(k as f64)).collect());
-    if poles.len() != n || poles.iter().any(|&p| (p.is_nan() || p >= 0.0)) {
+    if poles.len() != n || poles.iter().any(|&p| p.is_nan() || p >= 0.0) {
         return Err(DesignError::InvalidParameter(format!(
             "need {n} negative chain poles, got {poles:?}"
         )));
@@ -189,7 +190,7 @@ fn single_output(
     }
     let lam = Mat::from_fn(n, n, |i, j| gam[i] * ez[(i, j)] / gam[j] / theta);
     let lam_abscissa = spectral_abscissa(lam.as_ref());
-    if (lam_abscissa.is_nan() || lam_abscissa >= 0.0) {
+    if lam_abscissa.is_nan() || lam_abscissa >= 0.0 {
         return Err(DesignError::NotHurwitz {
             node,
             theta,
@@ -205,7 +206,10 @@ fn single_output(
         None => (lz, pt_inv_z),
         Some(ti) => (ti * &lz, ti * &pt_inv_z * &t),
     };
-    let error_abscissa = spectral_abscissa((a - &l * c).as_ref());
+    // A - L C = theta T^-1 Gamma^-1 Lam Gamma T: its abscissa is exactly
+    // theta times Lam's (computing it from A - L C directly is ill-conditioned
+    // at high gain)
+    let error_abscissa = theta * lam_abscissa;
     Ok(NodeDesign {
         l,
         pt_inv,
@@ -240,7 +244,7 @@ fn multi_output(
     let e = a - &l * c;
     let lam = &e * (1.0 / theta);
     let lam_abscissa = spectral_abscissa(lam.as_ref());
-    if (lam_abscissa.is_nan() || lam_abscissa >= 0.0) {
+    if lam_abscissa.is_nan() || lam_abscissa >= 0.0 {
         return Err(DesignError::NotHurwitz {
             node,
             theta,

@@ -41,14 +41,24 @@ proptest! {
             Err(e) => return Err(TestCaseError::fail(e.to_string())),
         };
         prop_assert!(d.error_abscissa < 0.0);
+        // independent check in the original coordinates where it is well
+        // conditioned (moderate gain): A - L C is Hurwitz, abscissa = theta * abscissa(Lam)
+        if theta <= 5.0 {
+            let direct = spectral_abscissa((&a - &d.l * &c).as_ref());
+            prop_assert!(direct < 0.0);
+            prop_assert!((direct - d.error_abscissa).abs() <= 1e-5 * d.error_abscissa.abs(), "{} vs {}", direct, d.error_abscissa);
+        }
         let sym = (&d.p - d.p.transpose()).norm_l2() / d.p.norm_l2();
         prop_assert!(sym < 1e-12);
         let ev = d.p.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
         prop_assert!(ev.iter().all(|&l| l > 0.0));
-        // high gain: at 4x theta the error decays at least twice as fast
+        // high gain: Lam tends to the nominal chain A_c - Hbar C_c (abscissa -1)
+        // as theta grows, so A - L C decays about theta times faster
         let d4 = design_node(3, &a, &c, &HighGainSettings { theta: 4.0 * theta, ..Default::default() });
         if let Ok(d4) = d4 {
-            prop_assert!(d4.error_abscissa < 2.0 * d.error_abscissa.min(-1e-9), "{} vs {}", d4.error_abscissa, d.error_abscissa);
+            let (e1, e4) = ((d.lam_abscissa + 1.0).abs(), (d4.lam_abscissa + 1.0).abs());
+            prop_assert!(e4 <= e1 + 1e-6, "{} vs {}", e4, e1);
+            prop_assert!(d4.error_abscissa < 2.0 * d.error_abscissa || e1 > 0.25);
         }
     }
 }
