@@ -1,9 +1,19 @@
 //! Closed-loop assembly and simulation of the cover-based distributed
 //! observer, and the `cbdo` command-line program.
 //!
-//! This crate will hold the sparse closed loop of MODEL.md §4–6 (plant plus
-//! every estimate), the stiff integrators and the performance index; the
-//! `cbdo` binary lives here (`src/main.rs`).
+//! * [`assembly`]: the closed loop of MODEL.md §4–6 (plant plus every
+//!   estimate `x^_li^(p)`) as `z' = M z + G sat_M(F z)` with sparse `M`,
+//!   `F`, `G`; the state layout is documented there;
+//! * [`integrate`]: the [`Integrator`](integrate::Integrator) seam, a
+//!   variable-order BDF with error control and a sparse LU, and RK4 for
+//!   validation;
+//! * [`simulate`]: runs, sampled outputs, the performance index `I_x` and
+//!   divergence detection.
+
+pub mod assembly;
+pub mod integrate;
+pub mod scenario;
+pub mod simulate;
 
 #[cfg(doctest)]
 #[doc = include_str!("../../README.md")]

@@ -1,0 +1,623 @@
+//! The closed loop of MODEL.md §4–6 as a sparse operator.
+//!
+//! # State layout
+//!
+//! `z = [x; xhat]`:
+//! * `x` (indices `0 .. nN`): the plant, node-major (`x_i` at `i n`);
+//! * `xhat`: for every cover set `O_p` in cover order, for every member `l`
+//!   (ascending) and every node `i` of `O_p` (ascending), agent `l`'s
+//!   estimate `x^_li^(p)` (`n` entries) at
+//!   `offset_p + (pos(l) |O_p| + pos(i)) n`. Cover set `p` holds
+//!   `n |O_p|^2` states; the total is `n sum_p |O_p|^2 = n sum_i D(P_i)`.
+//!
+//! The dynamics are `z' = M z + G sat_M(F z)`: `M` holds every linear term
+//! (plant coupling, observer copies of the dynamics, output injection
+//! `L_i (y_i - C_i x^_ii)`, consensus, the unsaturated control estimates
+//! `u^`), `F` extracts the fused estimates `x-_ij` (`j ∈ N_i ∪ {i}`) that
+//! the applied control saturates, and `G` applies `B_i K_ij`. Everything is
+//! stored sparse; memory is proportional to the operator's non-zeros.
+
+use cover_solver::Cover;
+use observer_design::{Block, BlockSystem, NodeDesign};
+
+/// Compressed sparse rows.
+#[derive(Debug, Clone, Default)]
+pub struct Csr {
+    /// Row pointers.
+    pub row_ptr: Vec<usize>,
+    /// Column indices.
+    pub col: Vec<u32>,
+    /// Values.
+    pub val: Vec<f64>,
+    /// Number of columns.
+    pub ncols: usize,
+}
+
+impl Csr {
+    /// From triplets (summing duplicates, dropping exact zeros).
+    pub fn from_triplets(nrows: usize, ncols: usize, mut t: Vec<(u32, u32, f64)>) -> Self {
+        t.sort_unstable_by_key(|&(r, c, _)| (r, c));
+        let mut row_ptr = vec![0usize; nrows + 1];
+        let mut col = Vec::with_capacity(t.len());
+        let mut val: Vec<f64> = Vec::with_capacity(t.len());
+        let mut last: Option<(u32, u32)> = None;
+        for (r, c, v) in t {
+            if last == Some((r, c)) {
+                *val.last_mut().expect("a previous entry") += v;
+            } else {
+                col.push(c);
+                val.push(v);
+                row_ptr[r as usize + 1] += 1;
+                last = Some((r, c));
+            }
+        }
+        for i in 0..nrows {
+            row_ptr[i + 1] += row_ptr[i];
+        }
+        Csr { row_ptr, col, val, ncols }
+    }
+
+    /// Number of rows.
+    pub fn nrows(&self) -> usize {
+        self.row_ptr.len() - 1
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.val.len()
+    }
+
+    /// `out = self * x` (overwrite) or `out += self * x` (`add`).
+    #[inline]
+    pub fn apply(&self, x: &[f64], out: &mut [f64], add: bool) {
+        for (r, o) in out.iter_mut().enumerate() {
+            let (s, e) = (self.row_ptr[r], self.row_ptr[r + 1]);
+            let mut acc = 0.0;
+            for k in s..e {
+                acc += self.val[k] * x[self.col[k] as usize];
+            }
+            if add {
+                *o += acc;
+            } else {
+                *o = acc;
+            }
+        }
+    }
+}
+
+/// Options of the closed loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopOptions {
+    /// Saturation level `M`.
+    pub saturation: f64,
+    /// The coupling gain `g = gamma theta^{n-1}`.
+    pub coupling: f64,
+    /// Leader uses the input it actually applies (`u_i`, saturated) instead
+    /// of the unsaturated `u^_ii` (MODEL.md §5 option; default false).
+    pub leader_uses_applied_input: bool,
+}
+
+/// Bad closed-loop input.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum AssemblyError {
+    /// Sizes do not fit.
+    #[error("{0}")]
+    Mismatch(String),
+    /// A gain block outside `N_i ∪ {i}`.
+    #[error("K_({i},{j}) is non-zero but node {j} is not a physical neighbour of node {i}: the control must be truncated to N_i ∪ {{i}}")]
+    NotTruncated {
+        /// Row node.
+        i: usize,
+        /// Column node.
+        j: usize,
+    },
+    /// The cover does not give an agent what it needs.
+    #[error("the cover is not valid for these networks: {0}")]
+    InvalidCover(String),
+}
+
+/// The assembled closed loop.
+#[derive(Debug, Clone)]
+pub struct ClosedLoop {
+    /// State dimension per node.
+    pub n: usize,
+    /// Nodes.
+    pub nodes: usize,
+    /// The cover sets.
+    pub sets: Vec<Vec<u32>>,
+    /// Offset of each set's block of estimates.
+    pub set_offset: Vec<usize>,
+    /// Linear part.
+    pub m: Csr,
+    /// Fused estimates entering the saturation.
+    pub f: Csr,
+    /// Input map of the saturated control.
+    pub g: Csr,
+    /// Saturation level.
+    pub saturation: f64,
+    jac_col_ptr: Vec<usize>,
+    jac_row: Vec<usize>,
+    jac_base: Vec<f64>,
+    /// (CSC position, saturated row k, value G_rk F_kc)
+    jac_terms: Vec<(usize, u32, f64)>,
+}
+
+fn mat_mul(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> faer::Mat<f64> {
+    a * b
+}
+
+impl ClosedLoop {
+    /// Total state dimension (plant + estimates).
+    pub fn dim(&self) -> usize {
+        self.m.nrows()
+    }
+
+    /// Plant dimension `nN`.
+    pub fn plant_dim(&self) -> usize {
+        self.n * self.nodes
+    }
+
+    /// Index of `x^_li^(p)` (first of its `n` entries).
+    pub fn estimate_index(&self, p: usize, l: u32, i: u32) -> Option<usize> {
+        let s = &self.sets[p];
+        let a = s.binary_search(&l).ok()?;
+        let b = s.binary_search(&i).ok()?;
+        Some(self.set_offset[p] + (a * s.len() + b) * self.n)
+    }
+
+    /// Assembles the closed loop.
+    ///
+    /// # Errors
+    /// [`AssemblyError`] for mismatched sizes, an untruncated gain or a cover
+    /// that misses a physical neighbour of an agent.
+    pub fn new(
+        sys: &BlockSystem,
+        comm: &cover_graph::CommNetwork,
+        cover: &Cover,
+        k: &[Block],
+        design: &[NodeDesign],
+        opt: &LoopOptions,
+    ) -> Result<Self, AssemblyError> {
+        let (n, m_in, nodes) = (sys.n(), sys.m(), sys.nodes());
+        if comm.nodes() != nodes || cover.nodes() != nodes || design.len() != nodes {
+            return Err(AssemblyError::Mismatch(format!(
+                "system {nodes} nodes, communication {}, cover {}, design {}",
+                comm.nodes(),
+                cover.nodes(),
+                design.len()
+            )));
+        }
+        let phys = sys.physical_network();
+        // K grouped by row, checked truncated
+        let mut k_rows: Vec<Vec<&Block>> = vec![Vec::new(); nodes];
+        for b in k {
+            if b.i >= nodes || b.j >= nodes || b.value.nrows() != m_in || b.value.ncols() != n {
+                return Err(AssemblyError::Mismatch(format!("gain block K_({},{}) has the wrong size or index", b.i, b.j)));
+            }
+            if b.i != b.j && phys.neighbors(b.i).binary_search(&(b.j as u32)).is_err() {
+                return Err(AssemblyError::NotTruncated { i: b.i, j: b.j });
+            }
+            k_rows[b.i].push(b);
+        }
+        let sets: Vec<Vec<u32>> = cover.sets().to_vec();
+        let mut set_offset = Vec::with_capacity(sets.len());
+        let mut off = n * nodes;
+        for s in &sets {
+            set_offset.push(off);
+            off += n * s.len() * s.len();
+        }
+        let dim = off;
+        let est = |p: usize, a: usize, b: usize| set_offset[p] + (a * sets[p].len() + b) * n;
+        // fused estimates: for agent l, sorted (j, index of x^_lj^(q))
+        let fused: Vec<Vec<(u32, usize)>> = (0..nodes)
+            .map(|l| {
+                let mut v: Vec<(u32, usize)> = Vec::new();
+                for &q in cover.memberships(l) {
+                    let s = &sets[q as usize];
+                    let a = s.binary_search(&(l as u32)).expect("member");
+                    for (b, &j) in s.iter().enumerate() {
+                        v.push((j, est(q as usize, a, b)));
+                    }
+                }
+                v.sort_unstable();
+                v
+            })
+            .collect();
+        let fused_of = |l: usize, j: u32| -> &[(u32, usize)] {
+            let v = &fused[l];
+            let lo = v.partition_point(|e| e.0 < j);
+            let hi = v.partition_point(|e| e.0 <= j);
+            &v[lo..hi]
+        };
+        let mut tm: Vec<(u32, u32, f64)> = Vec::new();
+        let push_block = |t: &mut Vec<(u32, u32, f64)>, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64| {
+            for r in 0..blk.nrows() {
+                for c in 0..blk.ncols() {
+                    let v = blk[(r, c)] * w;
+                    if v != 0.0 {
+                        t.push(((r0 + r) as u32, (c0 + c) as u32, v));
+                    }
+                }
+            }
+        };
+        // plant
+        for blk in sys.a_blocks() {
+            push_block(&mut tm, blk.i * n, blk.j * n, &blk.value, 1.0);
+        }
+        // saturated control: groups (i, j) for each K block
+        let mut tf: Vec<(u32, u32, f64)> = Vec::new();
+        let mut tg: Vec<(u32, u32, f64)> = Vec::new();
+        let mut nsat = 0usize;
+        let mut bk: Vec<Vec<(usize, faer::Mat<f64>)>> = vec![Vec::new(); nodes];
+        for i in 0..nodes {
+            for b in &k_rows[i] {
+                bk[i].push((b.j, mat_mul(sys.b(i), &b.value)));
+            }
+        }
+        let mut leader_sat_cols: Vec<Vec<usize>> = vec![Vec::new(); nodes];
+        for i in 0..nodes {
+            for (j, bkij) in &bk[i] {
+                let terms = fused_of(i, *j as u32);
+                if terms.is_empty() {
+                    return Err(AssemblyError::InvalidCover(format!("agent {i} holds no estimate of node {j}, which its control needs")));
+                }
+                let w = 1.0 / terms.len() as f64;
+                for c in 0..n {
+                    for &(_, e) in terms {
+                        tf.push(((nsat + c) as u32, (e + c) as u32, w));
+                    }
+                }
+                push_block(&mut tg, i * n, nsat, bkij, 1.0);
+                leader_sat_cols[i].push(nsat);
+                nsat += n;
+            }
+        }
+        let lc: Vec<faer::Mat<f64>> = (0..nodes).map(|i| mat_mul(&design[i].l, sys.c(i))).collect();
+        let g = opt.coupling;
+        let eye = faer::Mat::<f64>::identity(n, n);
+        for (p, s) in sets.iter().enumerate() {
+            for (a, &l) in s.iter().enumerate() {
+                for (b, &i) in s.iter().enumerate() {
+                    let r0 = est(p, a, b);
+                    let (iu, lu) = (i as usize, l as usize);
+                    let leader = l == i;
+                    for blk in sys.a_row(iu) {
+                        if blk.j == iu {
+                            push_block(&mut tm, r0, r0, &blk.value, 1.0);
+                            continue;
+                        }
+                        let terms = fused_of(lu, blk.j as u32);
+                        if terms.is_empty() {
+                            if leader {
+                                return Err(AssemblyError::InvalidCover(format!(
+                                    "node {i} needs its physical neighbour {}, which none of its sets contains",
+                                    blk.j
+                                )));
+                            }
+                            continue;
+                        }
+                        let w = 1.0 / terms.len() as f64;
+                        for &(_, e) in terms {
+                            push_block(&mut tm, r0, e, &blk.value, w);
+                        }
+                    }
+                    // control estimate u^_li
+                    if leader && opt.leader_uses_applied_input {
+                        for ((_, bkij), &col) in bk[iu].iter().zip(&leader_sat_cols[iu]) {
+                            push_block(&mut tg, r0, col, bkij, 1.0);
+                        }
+                    } else {
+                        for (j, bkij) in &bk[iu] {
+                            let terms = fused_of(lu, *j as u32);
+                            if terms.is_empty() {
+                                continue;
+                            }
+                            let w = 1.0 / terms.len() as f64;
+                            for &(_, e) in terms {
+                                push_block(&mut tm, r0, e, bkij, w);
+                            }
+                        }
+                    }
+                    if leader {
+                        push_block(&mut tm, r0, iu * n, &lc[iu], 1.0);
+                        push_block(&mut tm, r0, r0, &lc[iu], -1.0);
+                    }
+                    // consensus over communication edges inside O_p
+                    let wmat = if leader { &design[iu].pt_inv } else { &eye };
+                    for &j in comm.neighbors(lu) {
+                        if let Ok(aj) = s.binary_search(&j) {
+                            let c0 = est(p, aj, b);
+                            push_block(&mut tm, r0, c0, wmat, g);
+                            push_block(&mut tm, r0, r0, wmat, -g);
+                        }
+                    }
+                }
+            }
+        }
+        let m = Csr::from_triplets(dim, dim, tm);
+        let f = Csr::from_triplets(nsat, dim, tf);
+        let gm = Csr::from_triplets(dim, nsat, tg);
+        // Jacobian pattern: M ∪ (G F) ∪ diag, in CSC
+        let mut entries: Vec<(u32, u32)> = Vec::with_capacity(m.nnz() + dim);
+        for r in 0..dim {
+            for k in m.row_ptr[r]..m.row_ptr[r + 1] {
+                entries.push((m.col[k], r as u32));
+            }
+            entries.push((r as u32, r as u32));
+        }
+        let mut prod: Vec<(u32, u32, u32, f64)> = Vec::new(); // (col, row, k, value)
+        for r in 0..dim {
+            for kk in gm.row_ptr[r]..gm.row_ptr[r + 1] {
+                let ks = gm.col[kk] as usize;
+                for q in f.row_ptr[ks]..f.row_ptr[ks + 1] {
+                    prod.push((f.col[q], r as u32, ks as u32, gm.val[kk] * f.val[q]));
+                    entries.push((f.col[q], r as u32));
+                }
+            }
+        }
+        entries.sort_unstable();
+        entries.dedup();
+        let mut jac_col_ptr = vec![0usize; dim + 1];
+        let mut jac_row = Vec::with_capacity(entries.len());
+        for &(c, r) in &entries {
+            jac_col_ptr[c as usize + 1] += 1;
+            jac_row.push(r as usize);
+        }
+        for c in 0..dim {
+            jac_col_ptr[c + 1] += jac_col_ptr[c];
+        }
+        let pos = |c: u32, r: u32| -> usize {
+            let (s, e) = (jac_col_ptr[c as usize], jac_col_ptr[c as usize + 1]);
+            s + jac_row[s..e].binary_search(&(r as usize)).expect("entry in pattern")
+        };
+        let mut jac_base = vec![0.0; jac_row.len()];
+        for r in 0..dim {
+            for k in m.row_ptr[r]..m.row_ptr[r + 1] {
+                jac_base[pos(m.col[k], r as u32)] += m.val[k];
+            }
+        }
+        let jac_terms = prod.into_iter().map(|(c, r, k, v)| (pos(c, r), k, v)).collect();
+        Ok(ClosedLoop {
+            n,
+            nodes,
+            sets,
+            set_offset,
+            m,
+            f,
+            g: gm,
+            saturation: opt.saturation,
+            jac_col_ptr,
+            jac_row,
+            jac_base,
+            jac_terms,
+        })
+    }
+
+    /// The initial state: plant `x0`, every estimate of node `i` starting at
+    /// `xhat0[i n ..]`.
+    pub fn initial_state(&self, x0: &[f64], xhat0: &[f64]) -> Vec<f64> {
+        let n = self.n;
+        let mut z = vec![0.0; self.dim()];
+        z[..self.plant_dim()].copy_from_slice(x0);
+        for (p, s) in self.sets.iter().enumerate() {
+            for a in 0..s.len() {
+                for (b, &i) in s.iter().enumerate() {
+                    let e = self.set_offset[p] + (a * s.len() + b) * n;
+                    z[e..e + n].copy_from_slice(&xhat0[i as usize * n..(i as usize + 1) * n]);
+                }
+            }
+        }
+        z
+    }
+
+    /// Fused estimates entering the saturation (`F z`), into `w`.
+    pub fn saturated_inputs(&self, z: &[f64], w: &mut [f64]) {
+        self.f.apply(z, w, false);
+    }
+
+    /// Number of saturated quantities.
+    pub fn saturated_count(&self) -> usize {
+        self.f.nrows()
+    }
+
+    /// The state indices grouped by target node: `x_i` and every estimate
+    /// of node `i`.
+    pub fn target_blocks(&self) -> Vec<Vec<usize>> {
+        let n = self.n;
+        let mut b: Vec<Vec<usize>> = (0..self.nodes).map(|i| (i * n..(i + 1) * n).collect()).collect();
+        for (p, s) in self.sets.iter().enumerate() {
+            for a in 0..s.len() {
+                for (bb, &i) in s.iter().enumerate() {
+                    let e = self.set_offset[p] + (a * s.len() + bb) * n;
+                    b[i as usize].extend(e..e + n);
+                }
+            }
+        }
+        b
+    }
+
+    /// `sum_i ||x^_li^(p) - x_i||^2` over every estimate.
+    pub fn observer_error_sq(&self, z: &[f64]) -> f64 {
+        let n = self.n;
+        let mut s = 0.0;
+        for (p, set) in self.sets.iter().enumerate() {
+            for a in 0..set.len() {
+                for (b, &i) in set.iter().enumerate() {
+                    let e = self.set_offset[p] + (a * set.len() + b) * n;
+                    for c in 0..n {
+                        let d = z[e + c] - z[i as usize * n + c];
+                        s += d * d;
+                    }
+                }
+            }
+        }
+        s
+    }
+}
+
+/// The closed loop as an ODE, with scratch for the saturation.
+pub struct LoopOde<'a> {
+    cl: &'a ClosedLoop,
+    scratch: std::cell::RefCell<(Vec<f64>, Vec<f64>)>,
+}
+
+impl<'a> LoopOde<'a> {
+    /// Wraps an assembled loop.
+    pub fn new(cl: &'a ClosedLoop) -> Self {
+        let k = cl.saturated_count();
+        LoopOde { cl, scratch: std::cell::RefCell::new((vec![0.0; k], vec![0.0; k])) }
+    }
+}
+
+impl crate::integrate::OdeSystem for LoopOde<'_> {
+    fn dim(&self) -> usize {
+        self.cl.dim()
+    }
+
+    fn rhs(&self, _t: f64, y: &[f64], dy: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        let w = &mut s.0;
+        self.cl.f.apply(y, w, false);
+        let mlev = self.cl.saturation;
+        for v in w.iter_mut() {
+            *v = v.clamp(-mlev, mlev);
+        }
+        self.cl.m.apply(y, dy, false);
+        self.cl.g.apply(w, dy, true);
+    }
+
+    fn jacobian_pattern(&self) -> (&[usize], &[usize]) {
+        (&self.cl.jac_col_ptr, &self.cl.jac_row)
+    }
+
+    fn jacobian(&self, _t: f64, y: &[f64], values: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        let w = &mut s.0;
+        self.cl.f.apply(y, w, false);
+        values.copy_from_slice(&self.cl.jac_base);
+        let mlev = self.cl.saturation;
+        for &(pos, k, v) in &self.cl.jac_terms {
+            // derivative of the clamp: 1 inside (-M, M), 0 outside
+            if w[k as usize].abs() < mlev {
+                values[pos] += v;
+            }
+        }
+    }
+
+    /// One block per node `i`: the plant state `x_i` and every estimate of
+    /// it, `x^_li^(p)` for all sets `p ∋ i` and members `l`. The stiff
+    /// couplings (consensus, output injection, the observer's copy of
+    /// `A_ii` and of the control `K_ii`) stay inside a block; what couples
+    /// blocks is `A_ij` and `K_ij`, `j != i`.
+    fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {
+        Some(self.cl.target_blocks())
+    }
+
+    fn same_linear_piece(&self, y: &[f64], y_ref: &[f64]) -> bool {
+        let mut s = self.scratch.borrow_mut();
+        let (w, w2) = &mut *s;
+        self.cl.f.apply(y, w, false);
+        self.cl.f.apply(y_ref, w2, false);
+        let m = self.cl.saturation;
+        w.iter().zip(w2.iter()).all(|(a, b)| {
+            let pa = if *a >= m { 1 } else if *a <= -m { -1 } else { 0 };
+            let pb = if *b >= m { 1 } else if *b <= -m { -1 } else { 0 };
+            pa == pb
+        })
+    }
+}
+
+/// A linear system `x' = A x` given as CSR (e.g. the centralized loop
+/// `A + B K`), as an ODE.
+pub struct LinearOde {
+    blocks: Option<Vec<Vec<usize>>>,
+    a: Csr,
+    col_ptr: Vec<usize>,
+    row: Vec<usize>,
+    vals: Vec<f64>,
+}
+
+impl LinearOde {
+    /// From a CSR matrix (square).
+    pub fn new(a: Csr) -> Self {
+        let n = a.nrows();
+        let mut e: Vec<(u32, u32, f64)> = Vec::with_capacity(a.nnz() + n);
+        for r in 0..n {
+            for k in a.row_ptr[r]..a.row_ptr[r + 1] {
+                e.push((a.col[k], r as u32, a.val[k]));
+            }
+            e.push((r as u32, r as u32, 0.0));
+        }
+        e.sort_unstable_by_key(|x| (x.0, x.1));
+        let mut col_ptr = vec![0usize; n + 1];
+        let mut row = Vec::new();
+        let mut vals: Vec<f64> = Vec::new();
+        let mut last = None;
+        for (c, r, v) in e {
+            if last == Some((c, r)) {
+                *vals.last_mut().expect("previous") += v;
+            } else {
+                col_ptr[c as usize + 1] += 1;
+                row.push(r as usize);
+                vals.push(v);
+                last = Some((c, r));
+            }
+        }
+        for c in 0..n {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        LinearOde { blocks: None, a, col_ptr, row, vals }
+    }
+
+    /// Offers a partition of the state for the block-Jacobi Newton solver
+    /// (e.g. one block per node).
+    pub fn with_blocks(mut self, blocks: Vec<Vec<usize>>) -> Self {
+        self.blocks = Some(blocks);
+        self
+    }
+}
+
+impl crate::integrate::OdeSystem for LinearOde {
+    fn dim(&self) -> usize {
+        self.a.nrows()
+    }
+    fn rhs(&self, _t: f64, y: &[f64], dy: &mut [f64]) {
+        self.a.apply(y, dy, false);
+    }
+    fn jacobian_pattern(&self) -> (&[usize], &[usize]) {
+        (&self.col_ptr, &self.row)
+    }
+    fn jacobian(&self, _t: f64, _y: &[f64], values: &mut [f64]) {
+        values.copy_from_slice(&self.vals);
+    }
+    fn same_linear_piece(&self, _y: &[f64], _y_ref: &[f64]) -> bool {
+        true
+    }
+    fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {
+        self.blocks.clone()
+    }
+}
+
+/// `A + B K` of the plant as CSR (the centralized reference loop).
+pub fn centralized_matrix(sys: &BlockSystem, k: &[Block]) -> Csr {
+    let n = sys.n();
+    let dim = n * sys.nodes();
+    let mut t = Vec::new();
+    for blk in sys.a_blocks() {
+        for r in 0..n {
+            for c in 0..n {
+                t.push(((blk.i * n + r) as u32, (blk.j * n + c) as u32, blk.value[(r, c)]));
+            }
+        }
+    }
+    for b in k {
+        let bk = sys.b(b.i) * &b.value;
+        for r in 0..n {
+            for c in 0..n {
+                t.push(((b.i * n + r) as u32, (b.j * n + c) as u32, bk[(r, c)]));
+            }
+        }
+    }
+    Csr::from_triplets(dim, dim, t)
+}

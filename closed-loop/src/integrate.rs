@@ -1,0 +1,884 @@
+//! Time integration: the [`Integrator`] seam, a variable-order BDF with
+//! error control and a sparse LU ([`Bdf`]), and fixed-step RK4 ([`Rk4`])
+//! for validation.
+//!
+//! [`Bdf`] is the numerical differentiation formulas of orders 1–5
+//! (Shampine & Reichelt's NDF, as in MATLAB's `ode15s` and scipy's `BDF`):
+//! L-stable at order 1 and 2 and A(α)-stable above, quasi-constant step
+//! size with the modified divided differences, local error estimate from
+//! the Newton correction, order and step selection after `order + 1` equal
+//! steps. The Newton matrix `I - c J` uses the system's exact sparse
+//! Jacobian, factorised by faer's sparse LU with the symbolic analysis done
+//! once (the pattern is fixed). Step-size increases below 20 % are not
+//! taken, so that one factorisation serves many steps; a linear (or
+//! piecewise-linear) system then costs one right-hand side and one
+//! triangular solve per step.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, Par};
+
+/// A first-order system `y' = f(t, y)` with a sparse Jacobian of fixed
+/// pattern (compressed sparse columns, diagonal included).
+pub trait OdeSystem {
+    /// State dimension.
+    fn dim(&self) -> usize;
+    /// `dy = f(t, y)`.
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]);
+    /// The Jacobian pattern: column pointers and row indices (sorted in
+    /// each column; every diagonal entry present).
+    fn jacobian_pattern(&self) -> (&[usize], &[usize]);
+    /// The Jacobian values at `(t, y)` in pattern order.
+    fn jacobian(&self, t: f64, y: &[f64], values: &mut [f64]);
+    /// Whether the Jacobian at `y` equals the one at `y_ref` (a piecewise
+    /// linear system returns true when both lie in the same linear piece;
+    /// `false` is always safe).
+    fn same_linear_piece(&self, _y: &[f64], _y_ref: &[f64]) -> bool {
+        false
+    }
+    /// A partition of the state into blocks that carry the stiff couplings
+    /// (the couplings between blocks being mild), for the block-Jacobi
+    /// Newton solver; `None` if there is none.
+    fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {
+        None
+    }
+}
+
+/// How [`Bdf`] solves its Newton systems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NewtonSolver {
+    /// Block-Jacobi when the system offers blocks, falling back to the
+    /// sparse LU for the rest of the run after two consecutive Newton
+    /// failures with a fresh Jacobian.
+    #[default]
+    Auto,
+    /// Always the exact sparse LU of `I - c J`.
+    SparseLu,
+    /// Always block-Jacobi (modified Newton with the diagonal blocks of
+    /// `I - c J`); needs [`OdeSystem::coupling_blocks`].
+    BlockJacobi,
+}
+
+/// Evaluation of the solution inside the last step.
+pub trait DenseOutput {
+    /// `y(t)` restricted to the components `range`, into `out`.
+    fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]);
+}
+
+/// What an observer wants after a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Go on.
+    Continue,
+    /// Stop the integration here (e.g. divergence detected).
+    Stop,
+}
+
+/// Called after every accepted step with the step's interval, the new state
+/// and the dense output over the step.
+pub trait StepObserver {
+    /// One accepted step from `t_old` to `t_new`.
+    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow;
+}
+
+/// Statistics of an integration.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct IntegrationStats {
+    /// Accepted steps.
+    pub steps: usize,
+    /// Rejected steps (error test or Newton failure).
+    pub rejected: usize,
+    /// Right-hand side evaluations.
+    pub rhs_evaluations: usize,
+    /// Jacobian evaluations.
+    pub jacobian_evaluations: usize,
+    /// Sparse LU factorisations.
+    pub factorizations: usize,
+    /// Linear solves.
+    pub solves: usize,
+    /// Time reached.
+    pub t_final: f64,
+    /// Whether an observer stopped the run.
+    pub stopped: bool,
+    /// Whether the block-Jacobi Newton solver had to give way to the sparse LU.
+    pub solver_fallback: bool,
+}
+
+/// Why an integration failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum IntegrationError {
+    /// The step size fell below the resolution of `t`.
+    #[error("step size too small at t = {t:.6e} (h = {h:.3e}); the largest state component is #{index} = {value:.3e}")]
+    StepTooSmall {
+        /// Time.
+        t: f64,
+        /// Step size.
+        h: f64,
+        /// Index of the largest component.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The sparse factorisation failed (singular Newton matrix).
+    #[error("sparse LU failed at t = {t:.6e}: {message}")]
+    Factorization {
+        /// Time.
+        t: f64,
+        /// faer's message.
+        message: String,
+    },
+    /// Bad settings or initial state.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// The integrator seam.
+pub trait Integrator {
+    /// Integrates from `(t0, y0)` to `t_end`, calling `observer` after every
+    /// accepted step.
+    ///
+    /// # Errors
+    /// [`IntegrationError`] when the method cannot continue.
+    fn integrate(
+        &self,
+        sys: &dyn OdeSystem,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+        observer: &mut dyn StepObserver,
+    ) -> Result<IntegrationStats, IntegrationError>;
+}
+
+fn rms(v: impl Iterator<Item = f64>, n: usize) -> f64 {
+    (v.map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()
+}
+
+fn largest(y: &[f64]) -> (usize, f64) {
+    y.iter()
+        .enumerate()
+        .map(|(i, &v)| (i, v))
+        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+        .unwrap_or((0, 0.0))
+}
+
+/// Settings of [`Bdf`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bdf {
+    /// Relative tolerance (default `1e-8`).
+    pub rtol: f64,
+    /// Absolute tolerance (default `1e-10`).
+    pub atol: f64,
+    /// Largest step (default: unbounded).
+    pub max_step: f64,
+    /// Largest order, 1..=5 (default 5).
+    pub max_order: usize,
+    /// Keep the factorised Newton matrix while `|c / c_lu - 1|` is at most
+    /// this (default 0.3, as CVODE's `dgmax`): a modified Newton iteration
+    /// with a slightly stale matrix converges at rate about that ratio and
+    /// costs solves instead of factorisations.
+    pub refactor_ratio: f64,
+    /// The Newton linear solver (default [`NewtonSolver::Auto`]).
+    pub solver: NewtonSolver,
+}
+
+impl Default for Bdf {
+    fn default() -> Self {
+        Bdf { rtol: 1e-8, atol: 1e-10, max_step: f64::INFINITY, max_order: 5, refactor_ratio: 0.3, solver: NewtonSolver::Auto }
+    }
+}
+
+const MAX_ORDER: usize = 5;
+const NEWTON_MAXITER: usize = 4;
+const MIN_FACTOR: f64 = 0.2;
+const MAX_FACTOR: f64 = 10.0;
+const KAPPA: [f64; 6] = [0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0];
+
+/// `R` of Shampine's step-change formula (order+1 square, row-major).
+fn compute_r(order: usize, factor: f64) -> Vec<f64> {
+    let k = order + 1;
+    let mut m = vec![0.0; k * k];
+    for j in 0..k {
+        m[j] = 1.0;
+    }
+    for i in 1..k {
+        for j in 1..k {
+            m[i * k + j] = (i as f64 - 1.0 - factor * j as f64) / i as f64;
+        }
+    }
+    // cumulative product down the columns
+    for i in 1..k {
+        for j in 0..k {
+            m[i * k + j] *= m[(i - 1) * k + j];
+        }
+    }
+    m
+}
+
+/// `D[0..=order] <- (R U)^T D[0..=order]`.
+fn change_d(d: &mut [Vec<f64>], order: usize, factor: f64) {
+    let k = order + 1;
+    let r = compute_r(order, factor);
+    let u = compute_r(order, 1.0);
+    let mut ru = vec![0.0; k * k];
+    for i in 0..k {
+        for j in 0..k {
+            let mut s = 0.0;
+            for l in 0..k {
+                s += r[i * k + l] * u[l * k + j];
+            }
+            ru[i * k + j] = s;
+        }
+    }
+    let dim = d[0].len();
+    let mut new = vec![vec![0.0; dim]; k];
+    for (j, nj) in new.iter_mut().enumerate() {
+        for i in 0..k {
+            let c = ru[i * k + j];
+            if c != 0.0 {
+                for (x, &di) in nj.iter_mut().zip(&d[i]) {
+                    *x += c * di;
+                }
+            }
+        }
+    }
+    for (j, nj) in new.into_iter().enumerate() {
+        d[j] = nj;
+    }
+}
+
+struct BdfDense<'a> {
+    t: f64,
+    h: f64,
+    order: usize,
+    d: &'a [Vec<f64>],
+}
+
+impl DenseOutput for BdfDense<'_> {
+    fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
+        let mut p = [0.0; MAX_ORDER + 1];
+        let mut acc = 1.0;
+        for k in 0..self.order {
+            let shift = self.t - self.h * k as f64;
+            acc *= (t - shift) / (self.h * (k + 1) as f64);
+            p[k] = acc;
+        }
+        for (o, idx) in out.iter_mut().zip(range) {
+            let mut v = self.d[0][idx];
+            for k in 0..self.order {
+                v += self.d[k + 1][idx] * p[k];
+            }
+            *o = v;
+        }
+    }
+}
+
+/// faer's sparse LU of `I - c J`: symbolic analysis and work spaces made
+/// once; sequential (parallelism belongs a level up, across runs).
+struct SparseLu {
+    symbolic: SymbolicSparseColMat<usize>,
+    lu_symbolic: SymbolicLu<usize>,
+    numeric: NumericLu<usize, f64>,
+    fbuf: MemBuffer,
+    sbuf: MemBuffer,
+    mat: Vec<f64>,
+}
+
+impl SparseLu {
+    fn new(n: usize, cp: &[usize], ri: &[usize]) -> Result<Self, IntegrationError> {
+        let symbolic = SymbolicSparseColMat::new_checked(n, n, cp.to_vec(), None, ri.to_vec());
+        let lu_symbolic = factorize_symbolic_lu(symbolic.as_ref(), Default::default())
+            .map_err(|e| IntegrationError::Factorization { t: 0.0, message: format!("{e:?}") })?;
+        let fbuf = MemBuffer::new(lu_symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()));
+        let sbuf = MemBuffer::new(lu_symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
+        Ok(SparseLu { symbolic, lu_symbolic, numeric: NumericLu::new(), fbuf, sbuf, mat: vec![0.0; ri.len()] })
+    }
+
+    fn factor(&mut self, c: f64, jac: &[f64], diag_pos: &[usize], t: f64) -> Result<(), IntegrationError> {
+        for (m, &j) in self.mat.iter_mut().zip(jac) {
+            *m = -c * j;
+        }
+        for &p in diag_pos {
+            self.mat[p] += 1.0;
+        }
+        let mref = SparseColMatRef::new(self.symbolic.as_ref(), &self.mat);
+        self.lu_symbolic
+            .factorize_numeric_lu(&mut self.numeric, mref, Par::Seq, MemStack::new(&mut self.fbuf), Default::default())
+            .map_err(|e| IntegrationError::Factorization { t, message: format!("{e:?}") })?;
+        Ok(())
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) {
+        let n = rhs.len();
+        let mat = faer::MatMut::from_column_major_slice_mut(rhs, n, 1);
+        LuRef::new_unchecked(&self.lu_symbolic, &self.numeric).solve_in_place_with_conj(
+            Conj::No,
+            mat,
+            Par::Seq,
+            MemStack::new(&mut self.sbuf),
+        );
+    }
+}
+
+/// Block-Jacobi: dense LU (partial pivoting) of each diagonal block of
+/// `I - c J`, stored row-major in one buffer. The blocks are small (tens of
+/// unknowns), where plain loops beat a general dense library's dispatch.
+struct BlockJacobi {
+    blocks: Vec<Vec<usize>>,
+    /// start of each block's k x k storage in `lu`
+    start: Vec<usize>,
+    block_of: Vec<u32>,
+    local: Vec<u32>,
+    lu: Vec<f64>,
+    piv: Vec<u32>,
+    buf: Vec<f64>,
+}
+
+impl BlockJacobi {
+    fn new(n: usize, blocks: Vec<Vec<usize>>) -> Result<Self, IntegrationError> {
+        let mut block_of = vec![u32::MAX; n];
+        let mut local = vec![0u32; n];
+        for (b, idx) in blocks.iter().enumerate() {
+            for (k, &g) in idx.iter().enumerate() {
+                if g >= n || block_of[g] != u32::MAX {
+                    return Err(IntegrationError::Invalid("the coupling blocks are not a partition of the state".into()));
+                }
+                block_of[g] = b as u32;
+                local[g] = k as u32;
+            }
+        }
+        if block_of.iter().any(|&b| b == u32::MAX) {
+            return Err(IntegrationError::Invalid("the coupling blocks do not cover the state".into()));
+        }
+        let mut start = Vec::with_capacity(blocks.len() + 1);
+        let mut total = 0;
+        for b in &blocks {
+            start.push(total);
+            total += b.len() * b.len();
+        }
+        start.push(total);
+        let maxk = blocks.iter().map(Vec::len).max().unwrap_or(0);
+        Ok(BlockJacobi { blocks, start, block_of, local, lu: vec![0.0; total], piv: vec![0; n], buf: vec![0.0; maxk] })
+    }
+
+    fn factor(&mut self, c: f64, cp: &[usize], ri: &[usize], jac: &[f64], t: f64) -> Result<(), IntegrationError> {
+        self.lu.iter_mut().for_each(|v| *v = 0.0);
+        for col in 0..cp.len() - 1 {
+            let b = self.block_of[col] as usize;
+            let k = self.blocks[b].len();
+            let base = self.start[b];
+            let lc = self.local[col] as usize;
+            for e in cp[col]..cp[col + 1] {
+                let r = ri[e];
+                if self.block_of[r] as usize == b {
+                    self.lu[base + self.local[r] as usize * k + lc] -= c * jac[e];
+                }
+            }
+        }
+        let mut pos = 0;
+        for (b, idx) in self.blocks.iter().enumerate() {
+            let k = idx.len();
+            let a = &mut self.lu[self.start[b]..self.start[b + 1]];
+            for i in 0..k {
+                a[i * k + i] += 1.0;
+            }
+            for col in 0..k {
+                let (mut p, mut best) = (col, a[col * k + col].abs());
+                for r in col + 1..k {
+                    let v = a[r * k + col].abs();
+                    if v > best {
+                        best = v;
+                        p = r;
+                    }
+                }
+                if best == 0.0 {
+                    return Err(IntegrationError::Factorization { t, message: "singular diagonal block".into() });
+                }
+                self.piv[pos + col] = p as u32;
+                if p != col {
+                    for j in 0..k {
+                        a.swap(col * k + j, p * k + j);
+                    }
+                }
+                let d = a[col * k + col];
+                for r in col + 1..k {
+                    let f = a[r * k + col] / d;
+                    if f != 0.0 {
+                        a[r * k + col] = f;
+                        for j in col + 1..k {
+                            a[r * k + j] -= f * a[col * k + j];
+                        }
+                    } else {
+                        a[r * k + col] = 0.0;
+                    }
+                }
+            }
+            pos += k;
+        }
+        Ok(())
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) {
+        let mut pos = 0;
+        for (b, idx) in self.blocks.iter().enumerate() {
+            let k = idx.len();
+            let a = &self.lu[self.start[b]..self.start[b + 1]];
+            let x = &mut self.buf[..k];
+            for (xi, &g) in x.iter_mut().zip(idx) {
+                *xi = rhs[g];
+            }
+            for col in 0..k {
+                let p = self.piv[pos + col] as usize;
+                x.swap(col, p);
+            }
+            for r in 1..k {
+                let mut s = x[r];
+                for j in 0..r {
+                    s -= a[r * k + j] * x[j];
+                }
+                x[r] = s;
+            }
+            for r in (0..k).rev() {
+                let mut s = x[r];
+                for j in r + 1..k {
+                    s -= a[r * k + j] * x[j];
+                }
+                x[r] = s / a[r * k + r];
+            }
+            for (&g, &v) in idx.iter().zip(x.iter()) {
+                rhs[g] = v;
+            }
+            pos += k;
+        }
+    }
+}
+
+/// The Newton matrix `I - c J` and its factorisation (sparse LU or
+/// block-Jacobi).
+struct Newton {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row: Vec<usize>,
+    diag_pos: Vec<usize>,
+    jac: Vec<f64>,
+    /// the state the Jacobian was evaluated at
+    y_jac: Vec<f64>,
+    sparse: Option<SparseLu>,
+    blocks: Option<BlockJacobi>,
+    use_blocks: bool,
+    factored: bool,
+}
+
+impl Newton {
+    fn new(sys: &dyn OdeSystem, solver: NewtonSolver) -> Result<Self, IntegrationError> {
+        let n = sys.dim();
+        let (cp, ri) = sys.jacobian_pattern();
+        let mut diag_pos = Vec::with_capacity(n);
+        for j in 0..n {
+            let col = &ri[cp[j]..cp[j + 1]];
+            let k = col
+                .binary_search(&j)
+                .map_err(|_| IntegrationError::Invalid(format!("the Jacobian pattern lacks diagonal entry {j}")))?;
+            diag_pos.push(cp[j] + k);
+        }
+        let blocks = match solver {
+            NewtonSolver::SparseLu => None,
+            NewtonSolver::Auto => sys.coupling_blocks().map(|b| BlockJacobi::new(n, b)).transpose()?,
+            NewtonSolver::BlockJacobi => Some(BlockJacobi::new(
+                n,
+                sys.coupling_blocks()
+                    .ok_or_else(|| IntegrationError::Invalid("the system offers no coupling blocks".into()))?,
+            )?),
+        };
+        Ok(Newton {
+            n,
+            col_ptr: cp.to_vec(),
+            row: ri.to_vec(),
+            diag_pos,
+            jac: vec![0.0; ri.len()],
+            y_jac: vec![0.0; n],
+            sparse: None,
+            use_blocks: blocks.is_some(),
+            blocks,
+            factored: false,
+        })
+    }
+
+    /// Whether the factorised matrix is the exact `I - c J`.
+    fn exact(&self) -> bool {
+        !self.use_blocks
+    }
+
+    /// Switches to the sparse LU for good.
+    fn fall_back(&mut self) {
+        self.use_blocks = false;
+        self.factored = false;
+    }
+
+    fn factor(&mut self, c: f64, t: f64) -> Result<(), IntegrationError> {
+        self.factored = false;
+        if self.use_blocks {
+            let b = self.blocks.as_mut().expect("blocks exist when used");
+            b.factor(c, &self.col_ptr, &self.row, &self.jac, t)?;
+        } else {
+            if self.sparse.is_none() {
+                self.sparse = Some(SparseLu::new(self.n, &self.col_ptr, &self.row)?);
+            }
+            let s = self.sparse.as_mut().expect("just made");
+            s.factor(c, &self.jac, &self.diag_pos, t)?;
+        }
+        self.factored = true;
+        Ok(())
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) {
+        if self.use_blocks {
+            self.blocks.as_mut().expect("blocks exist when used").solve(rhs);
+        } else {
+            self.sparse.as_mut().expect("factorised before solving").solve(rhs);
+        }
+    }
+}
+
+impl Integrator for Bdf {
+    fn integrate(
+        &self,
+        sys: &dyn OdeSystem,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+        observer: &mut dyn StepObserver,
+    ) -> Result<IntegrationStats, IntegrationError> {
+        let n = sys.dim();
+        if y0.len() != n {
+            return Err(IntegrationError::Invalid(format!("y0 has {} entries, the system {n}", y0.len())));
+        }
+        if !(self.rtol > 0.0 && self.atol > 0.0) || !(1..=MAX_ORDER).contains(&self.max_order) {
+            return Err(IntegrationError::Invalid("rtol, atol must be positive and max_order in 1..=5".into()));
+        }
+        if y0.iter().any(|v| !v.is_finite()) {
+            return Err(IntegrationError::Invalid("the initial state has a non-finite entry".into()));
+        }
+        let mut st = IntegrationStats { t_final: t0, ..Default::default() };
+        if t_end <= t0 || n == 0 {
+            return Ok(st);
+        }
+        let (rtol, atol) = (self.rtol, self.atol);
+        let mut gamma = [0.0; MAX_ORDER + 2];
+        for k in 1..=MAX_ORDER + 1 {
+            gamma[k] = gamma[k - 1] + 1.0 / k as f64;
+        }
+        let mut alpha = [0.0; MAX_ORDER + 1];
+        let mut error_const = [0.0; MAX_ORDER + 2];
+        for k in 0..=MAX_ORDER {
+            alpha[k] = (1.0 - KAPPA[k]) * gamma[k];
+            error_const[k] = KAPPA[k] * gamma[k] + 1.0 / (k + 1) as f64;
+        }
+        error_const[MAX_ORDER + 1] = 1.0 / (MAX_ORDER + 2) as f64;
+        let newton_tol = (10.0 * f64::EPSILON / rtol).max(0.03f64.min(rtol.sqrt()));
+
+        let mut f0 = vec![0.0; n];
+        sys.rhs(t0, y0, &mut f0);
+        st.rhs_evaluations += 1;
+        // initial step (Hairer, Nørsett & Wanner, as scipy's select_initial_step)
+        let scale0: Vec<f64> = y0.iter().map(|y| atol + rtol * y.abs()).collect();
+        let d0 = rms(y0.iter().zip(&scale0).map(|(y, s)| y / s), n);
+        let d1 = rms(f0.iter().zip(&scale0).map(|(f, s)| f / s), n);
+        let mut h0 = if d0 < 1e-5 || d1 < 1e-5 { 1e-6 } else { 0.01 * d0 / d1 };
+        h0 = h0.min(t_end - t0);
+        let y1: Vec<f64> = y0.iter().zip(&f0).map(|(y, f)| y + h0 * f).collect();
+        let mut f1 = vec![0.0; n];
+        sys.rhs(t0 + h0, &y1, &mut f1);
+        st.rhs_evaluations += 1;
+        let d2 = rms(f1.iter().zip(&f0).zip(&scale0).map(|((a, b), s)| (a - b) / s), n) / h0;
+        let h1 = if d1 <= 1e-15 && d2 <= 1e-15 { (1e-6f64).max(h0 * 1e-3) } else { (0.01 / d1.max(d2)).sqrt() };
+        let mut h_abs = (100.0 * h0).min(h1).min(t_end - t0).min(self.max_step);
+
+        let mut d: Vec<Vec<f64>> = vec![vec![0.0; n]; MAX_ORDER + 3];
+        d[0].copy_from_slice(y0);
+        for (x, f) in d[1].iter_mut().zip(&f0) {
+            *x = f * h_abs;
+        }
+        let mut order = 1usize;
+        let mut n_equal = 0usize;
+        let mut t = t0;
+        let mut newton = Newton::new(sys, self.solver)?;
+        let mut fresh_failures = 0usize;
+        sys.jacobian(t0, y0, &mut newton.jac);
+        newton.y_jac.copy_from_slice(y0);
+        st.jacobian_evaluations += 1;
+        let mut lu_c = f64::NAN; // the c the current LU was made with
+        let mut y_pred = vec![0.0; n];
+        let mut psi = vec![0.0; n];
+        let mut y_new = vec![0.0; n];
+        let mut dcorr = vec![0.0; n];
+        let mut f = vec![0.0; n];
+        let mut dy = vec![0.0; n];
+        let mut scale = vec![0.0; n];
+
+        loop {
+            let min_step = 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
+            if h_abs > self.max_step {
+                change_d(&mut d, order, self.max_step / h_abs);
+                h_abs = self.max_step;
+                n_equal = 0;
+            } else if h_abs < min_step {
+                change_d(&mut d, order, min_step / h_abs);
+                h_abs = min_step;
+                n_equal = 0;
+            }
+            let mut current_jac = false;
+            let (t_new, n_iter) = loop {
+                if h_abs < min_step {
+                    let (index, value) = largest(&d[0]);
+                    return Err(IntegrationError::StepTooSmall { t, h: h_abs, index, value });
+                }
+                let mut t_new = t + h_abs;
+                if t_new > t_end || (t_end - t_new) < min_step {
+                    t_new = t_end;
+                    change_d(&mut d, order, (t_new - t) / h_abs);
+                    n_equal = 0;
+                }
+                let h = t_new - t;
+                h_abs = h;
+                y_pred.copy_from_slice(&d[0]);
+                psi.iter_mut().for_each(|v| *v = 0.0);
+                for k in 1..=order {
+                    let gk = gamma[k] / alpha[order];
+                    for ((yp, ps), &dk) in y_pred.iter_mut().zip(psi.iter_mut()).zip(&d[k]) {
+                        *yp += dk;
+                        *ps += gk * dk;
+                    }
+                }
+                for (sc, yp) in scale.iter_mut().zip(&y_pred) {
+                    *sc = atol + rtol * yp.abs();
+                }
+                let c = h / alpha[order];
+                // Newton iterations
+                let (converged, iters) = loop {
+                    if !newton.factored || (c / lu_c - 1.0).abs() > self.refactor_ratio {
+                        newton.factor(c, t)?;
+                        st.factorizations += 1;
+                        lu_c = c;
+                    }
+                    y_new.copy_from_slice(&y_pred);
+                    dcorr.iter_mut().for_each(|x| *x = 0.0);
+                    let mut converged = false;
+                    let mut old_norm: Option<f64> = None;
+                    let mut k_done = 0;
+                    let piecewise_exact =
+                        newton.exact() && lu_c.to_bits() == c.to_bits() && sys.same_linear_piece(&y_pred, &newton.y_jac);
+                    for k in 0..NEWTON_MAXITER {
+                        k_done = k + 1;
+                        sys.rhs(t_new, &y_new, &mut f);
+                        st.rhs_evaluations += 1;
+                        if f.iter().any(|v| !v.is_finite()) {
+                            break;
+                        }
+                        for i in 0..n {
+                            dy[i] = c * f[i] - psi[i] - dcorr[i];
+                        }
+                        newton.solve(&mut dy);
+                        st.solves += 1;
+                        let dy_norm = rms(dy.iter().zip(&scale).map(|(a, s)| a / s), n);
+                        let rate = old_norm.map(|o| dy_norm / o);
+                        if let Some(r) = rate {
+                            if r >= 1.0 || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * dy_norm > newton_tol {
+                                break;
+                            }
+                        }
+                        for i in 0..n {
+                            y_new[i] += dy[i];
+                            dcorr[i] += dy[i];
+                        }
+                        // an exact Jacobian of an affine piece solves the
+                        // (affine) Newton equation in one step
+                        if dy_norm == 0.0
+                            || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol)
+                            || (k == 0 && piecewise_exact && sys.same_linear_piece(&y_new, &newton.y_jac))
+                        {
+                            converged = true;
+                            break;
+                        }
+                        old_norm = Some(dy_norm);
+                    }
+                    if converged {
+                        fresh_failures = 0;
+                        break (converged, k_done);
+                    }
+                    if current_jac {
+                        fresh_failures += 1;
+                        if fresh_failures >= 2 && !newton.exact() && self.solver == NewtonSolver::Auto {
+                            // the couplings between blocks are not mild here
+                            newton.fall_back();
+                            st.solver_fallback = true;
+                            fresh_failures = 0;
+                        }
+                        break (converged, k_done);
+                    }
+                    sys.jacobian(t_new, &y_pred, &mut newton.jac);
+                    newton.y_jac.copy_from_slice(&y_pred);
+                    st.jacobian_evaluations += 1;
+                    newton.factored = false;
+                    current_jac = true;
+                };
+                if !converged {
+                    st.rejected += 1;
+                    h_abs *= 0.5;
+                    change_d(&mut d, order, 0.5);
+                    n_equal = 0;
+                    continue;
+                }
+                let safety = 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
+                for i in 0..n {
+                    scale[i] = atol + rtol * y_new[i].abs();
+                }
+                let err = rms(dcorr.iter().zip(&scale).map(|(a, s)| error_const[order] * a / s), n);
+                if err > 1.0 {
+                    st.rejected += 1;
+                    let factor = MIN_FACTOR.max(safety * err.powf(-1.0 / (order as f64 + 1.0)));
+                    h_abs *= factor;
+                    change_d(&mut d, order, factor);
+                    n_equal = 0;
+                    continue;
+                }
+                break (t_new, iters);
+            };
+            let h_step = t_new - t;
+            st.steps += 1;
+            n_equal += 1;
+            // update differences
+            for i in 0..n {
+                let dd = dcorr[i];
+                d[order + 2][i] = dd - d[order + 1][i];
+                d[order + 1][i] = dd;
+            }
+            for k in (0..=order).rev() {
+                let (lo, hi) = d.split_at_mut(k + 1);
+                for (a, b) in lo[k].iter_mut().zip(&hi[0]) {
+                    *a += b;
+                }
+            }
+            let t_old = t;
+            t = t_new;
+            st.t_final = t;
+            let flow = observer.step(t_old, t, &d[0], &BdfDense { t, h: h_step, order, d: &d[..=order] });
+            if flow == Flow::Stop {
+                st.stopped = true;
+                return Ok(st);
+            }
+            if t >= t_end {
+                return Ok(st);
+            }
+            if n_equal < order + 1 {
+                continue;
+            }
+            let safety = 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + n_iter) as f64;
+            let err_at = |k: usize, src: &[f64]| rms(src.iter().zip(&scale).map(|(a, s)| error_const[k] * a / s), n);
+            let e_m = if order > 1 { err_at(order - 1, &d[order]) } else { f64::INFINITY };
+            let e_0 = err_at(order, &dcorr);
+            let e_p = if order < self.max_order { err_at(order + 1, &d[order + 2]) } else { f64::INFINITY };
+            let factors = [
+                e_m.powf(-1.0 / order as f64),
+                e_0.powf(-1.0 / (order as f64 + 1.0)),
+                e_p.powf(-1.0 / (order as f64 + 2.0)),
+            ];
+            let best = (0..3).max_by(|&a, &b| factors[a].total_cmp(&factors[b])).unwrap_or(1);
+            let new_order = (order as isize + best as isize - 1) as usize;
+            let factor = MAX_FACTOR.min(safety * factors[best]);
+            if new_order == order && (1.0..1.2).contains(&factor) {
+                // keep h (and the factorisation) for small gains
+                continue;
+            }
+            order = new_order;
+            h_abs *= factor;
+            change_d(&mut d, order, factor);
+            n_equal = 0;
+        }
+    }
+}
+
+/// Classical fixed-step fourth-order Runge–Kutta (for validation on
+/// non-stiff settings; it needs steps below the fastest time constant).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rk4 {
+    /// The step.
+    pub step: f64,
+}
+
+struct Rk4Dense<'a> {
+    t0: f64,
+    h: f64,
+    y0: &'a [f64],
+    y1: &'a [f64],
+    f0: &'a [f64],
+    f1: &'a [f64],
+}
+
+impl DenseOutput for Rk4Dense<'_> {
+    /// Cubic Hermite interpolation.
+    fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
+        let s = (t - self.t0) / self.h;
+        let (h00, h10, h01, h11) =
+            (2.0 * s.powi(3) - 3.0 * s * s + 1.0, s.powi(3) - 2.0 * s * s + s, -2.0 * s.powi(3) + 3.0 * s * s, s.powi(3) - s * s);
+        for (o, i) in out.iter_mut().zip(range) {
+            *o = h00 * self.y0[i] + h10 * self.h * self.f0[i] + h01 * self.y1[i] + h11 * self.h * self.f1[i];
+        }
+    }
+}
+
+impl Integrator for Rk4 {
+    fn integrate(
+        &self,
+        sys: &dyn OdeSystem,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+        observer: &mut dyn StepObserver,
+    ) -> Result<IntegrationStats, IntegrationError> {
+        let n = sys.dim();
+        if !(self.step > 0.0) {
+            return Err(IntegrationError::Invalid("the RK4 step must be positive".into()));
+        }
+        let mut st = IntegrationStats { t_final: t0, ..Default::default() };
+        let mut y = y0.to_vec();
+        let (mut k1, mut k2, mut k3, mut k4) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let mut tmp = vec![0.0; n];
+        let mut y_old = vec![0.0; n];
+        let mut f_new = vec![0.0; n];
+        let steps = ((t_end - t0) / self.step).ceil().max(0.0) as usize;
+        sys.rhs(t0, &y, &mut k1);
+        for s in 0..steps {
+            let t = t0 + s as f64 * self.step;
+            let h = (t_end - t).min(self.step);
+            for i in 0..n {
+                tmp[i] = y[i] + 0.5 * h * k1[i];
+            }
+            sys.rhs(t + 0.5 * h, &tmp, &mut k2);
+            for i in 0..n {
+                tmp[i] = y[i] + 0.5 * h * k2[i];
+            }
+            sys.rhs(t + 0.5 * h, &tmp, &mut k3);
+            for i in 0..n {
+                tmp[i] = y[i] + h * k3[i];
+            }
+            sys.rhs(t + h, &tmp, &mut k4);
+            y_old.copy_from_slice(&y);
+            for i in 0..n {
+                y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            sys.rhs(t + h, &y, &mut f_new);
+            st.rhs_evaluations += 5;
+            st.steps += 1;
+            st.t_final = t + h;
+            let dense = Rk4Dense { t0: t, h, y0: &y_old, y1: &y, f0: &k1, f1: &f_new };
+            if observer.step(t, t + h, &y, &dense) == Flow::Stop {
+                st.stopped = true;
+                return Ok(st);
+            }
+            std::mem::swap(&mut k1, &mut f_new);
+        }
+        Ok(st)
+    }
+}

@@ -1,0 +1,173 @@
+//! The paper's example (MODEL.md §7) and, generally, a complete closed-loop
+//! scenario: system, networks, cover, gains, initial state.
+
+use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
+use cover_solver::{Cover, CoverProblem, CoverStrategy, PaperGreedy};
+use observer_design::{
+    decoupling_gains, design_nodes, microgrid_system, Block, BlockSystem, DesignError, HighGainSettings, MicrogridParameters,
+    NodeDesign,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::assembly::{centralized_matrix, AssemblyError, ClosedLoop, LoopOptions};
+use crate::integrate::{Bdf, IntegrationError, Integrator};
+use crate::simulate::{simulate_linear, simulate_loop, SimulationResult, SimulationSettings};
+
+/// Which cover the observers use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CoverKind {
+    /// The paper's cover (MODEL.md §3).
+    Paper,
+    /// The traditional observer: one set of all nodes.
+    Full,
+}
+
+/// A complete scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The system.
+    pub sys: BlockSystem,
+    /// The physical network.
+    pub phys: PhysicalNetwork,
+    /// The communication network.
+    pub comm: CommNetwork,
+    /// The cover.
+    pub cover: Cover,
+    /// The controller gains `K_ij` (`u = K x` convention).
+    pub k: Vec<Block>,
+    /// Plant initial state (node-major).
+    pub x0: Vec<f64>,
+    /// Every estimate of node `i` starts at `xhat0[i n ..]`.
+    pub xhat0: Vec<f64>,
+    /// Saturation level `M`.
+    pub saturation: f64,
+    /// Horizon.
+    pub t_end: f64,
+}
+
+/// Errors of a scenario.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// Design failure.
+    #[error(transparent)]
+    Design(#[from] DesignError),
+    /// Assembly failure.
+    #[error(transparent)]
+    Assembly(#[from] AssemblyError),
+    /// Integration failure.
+    #[error(transparent)]
+    Integration(#[from] IntegrationError),
+    /// Cover failure.
+    #[error(transparent)]
+    Cover(#[from] cover_solver::CoverError),
+    /// Graph failure.
+    #[error(transparent)]
+    Graph(#[from] cover_graph::GraphError),
+}
+
+/// `x(0) ~ U[0, 1]` per entry, seeded (ChaCha8).
+pub fn random_x0(dim: usize, seed: u64) -> Vec<f64> {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    (0..dim).map(|_| r.random_range(0.0..1.0)).collect()
+}
+
+/// The paper's example on given networks: the microgrid system (parameters
+/// from `seed`), the decoupling controller, `x(0) ~ U[0, 1]` (from
+/// `seed + 1`), every estimate at 2, `M = 5`, 10 s.
+///
+/// # Errors
+/// [`ScenarioError`] from the cover or the design.
+pub fn example_on(phys: PhysicalNetwork, comm: CommNetwork, cover: CoverKind, seed: u64) -> Result<Scenario, ScenarioError> {
+    let nodes = phys.nodes();
+    let par = MicrogridParameters::random(nodes, seed);
+    let sys = microgrid_system(&phys, &par)?;
+    let k = decoupling_gains(&sys, &par, None)?;
+    let cover = match cover {
+        CoverKind::Paper => PaperGreedy::default().solve(&CoverProblem::new(&phys, &comm)?)?.cover,
+        CoverKind::Full => Cover::full(nodes),
+    };
+    Ok(Scenario {
+        x0: random_x0(2 * nodes, seed.wrapping_add(1)),
+        xhat0: vec![2.0; 2 * nodes],
+        sys,
+        phys,
+        comm,
+        cover,
+        k,
+        saturation: 5.0,
+        t_end: 10.0,
+    })
+}
+
+/// The paper's example on a generated microgrid-like network of `nodes`
+/// nodes (mean degree 3) with a communication network at `similarity`.
+///
+/// # Errors
+/// As [`example_on`].
+pub fn example(nodes: usize, similarity: f64, cover: CoverKind, seed: u64) -> Result<Scenario, ScenarioError> {
+    let pe = random_grid(nodes, 3.0, seed);
+    let ce = rewire_communication(nodes, &pe, similarity, seed.wrapping_add(7));
+    let phys = PhysicalNetwork::from_edges(nodes, &pe, false)?;
+    let comm = CommNetwork::from_edges(nodes, &ce)?;
+    example_on(phys, comm, cover, seed)
+}
+
+/// One run of a scenario at one `theta`: the distributed loop and the
+/// centralized reference.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// `theta`.
+    pub theta: f64,
+    /// `gamma`.
+    pub gamma: f64,
+    /// The distributed loop.
+    pub distributed: SimulationResult,
+    /// The centralized reference `u = K x`.
+    pub centralized: SimulationResult,
+    /// State dimension of the closed loop.
+    pub dim: usize,
+}
+
+impl Run {
+    /// `I_xr - I_xc`.
+    pub fn gap(&self) -> f64 {
+        self.distributed.i_x - self.centralized.i_x
+    }
+}
+
+impl Scenario {
+    /// The per-node design at `theta` (gamma = 100 theta^2 unless given).
+    ///
+    /// # Errors
+    /// [`DesignError`].
+    pub fn design(&self, theta: f64, gamma: Option<f64>) -> Result<(Vec<NodeDesign>, f64), DesignError> {
+        let s = HighGainSettings { theta, gamma, ..Default::default() };
+        let d = design_nodes(&self.sys, &s)?;
+        Ok((d, s.coupling(self.sys.n())))
+    }
+
+    /// Assembles the loop at `theta`.
+    ///
+    /// # Errors
+    /// Design or assembly errors.
+    pub fn assemble(&self, theta: f64, gamma: Option<f64>) -> Result<ClosedLoop, ScenarioError> {
+        let (d, g) = self.design(theta, gamma)?;
+        let opt = LoopOptions { saturation: self.saturation, coupling: g, leader_uses_applied_input: false };
+        Ok(ClosedLoop::new(&self.sys, &self.comm, &self.cover, &self.k, &d, &opt)?)
+    }
+
+    /// Runs the distributed loop and the centralized reference at `theta`.
+    ///
+    /// # Errors
+    /// Design, assembly or integration errors.
+    pub fn run(&self, theta: f64, integrator: &dyn Integrator, samples: usize) -> Result<Run, ScenarioError> {
+        let cl = self.assemble(theta, None)?;
+        let z0 = cl.initial_state(&self.x0, &self.xhat0);
+        let s = SimulationSettings { t_end: self.t_end, samples, blowup: 1e6 };
+        let distributed = simulate_loop(&cl, &z0, &s, integrator)?;
+        let centralized = simulate_linear(centralized_matrix(&self.sys, &self.k), self.sys.n(), &self.x0, &s, integrator)?;
+        Ok(Run { theta, gamma: 100.0 * theta * theta, distributed, centralized, dim: cl.dim() })
+    }
+}

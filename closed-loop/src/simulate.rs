@@ -1,0 +1,203 @@
+//! Simulation of the closed loop and of the centralized reference, with
+//! the performance index and sampled outputs.
+
+use crate::assembly::{ClosedLoop, Csr, LinearOde, LoopOde};
+use crate::integrate::{DenseOutput, Flow, IntegrationError, IntegrationStats, Integrator, OdeSystem, StepObserver};
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    /// Reached `t_end`.
+    Completed,
+    /// A state exceeded the blow-up level (or became non-finite).
+    Diverged {
+        /// When it was detected.
+        t: f64,
+        /// The largest component's index.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+}
+
+/// Settings of a simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationSettings {
+    /// Horizon (default 10 s).
+    pub t_end: f64,
+    /// Samples, equally spaced from 0 to `t_end` inclusive (default 201).
+    pub samples: usize,
+    /// A run diverges when any state's magnitude exceeds this (default 1e6).
+    pub blowup: f64,
+}
+
+impl Default for SimulationSettings {
+    fn default() -> Self {
+        SimulationSettings { t_end: 10.0, samples: 201, blowup: 1e6 }
+    }
+}
+
+/// What a simulation gives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationResult {
+    /// How it ended.
+    pub status: Status,
+    /// Last time reached.
+    pub t_stop: f64,
+    /// Sample times (up to `t_stop`; the last row at `t_stop` if diverged).
+    pub times: Vec<f64>,
+    /// The plant state at each sample (`nN` values, node-major).
+    pub plant: Vec<Vec<f64>>,
+    /// `||all estimate errors||_2` at each sample (empty for the plant alone).
+    pub observer_error: Vec<f64>,
+    /// Whether any clamp is active at each sample.
+    pub saturation_active: Vec<bool>,
+    /// `I_x = sum_i sum_k ∫_0^{t_stop} x_ik^2 dt`.
+    pub i_x: f64,
+    /// Integrator statistics.
+    pub stats: IntegrationStats,
+}
+
+const GL_X: [f64; 5] = [0.0, -0.538_469_310_105_683_1, 0.538_469_310_105_683_1, -0.906_179_845_938_664, 0.906_179_845_938_664];
+const GL_W: [f64; 5] = [
+    0.568_888_888_888_888_9,
+    0.478_628_670_499_366_5,
+    0.478_628_670_499_366_5,
+    0.236_926_885_056_189_1,
+    0.236_926_885_056_189_1,
+];
+
+struct Recorder<'a> {
+    cl: Option<&'a ClosedLoop>,
+    plant_dim: usize,
+    sample_t: Vec<f64>,
+    next: usize,
+    out: SimulationResult,
+    buf: Vec<f64>,
+    w: Vec<f64>,
+    blowup: f64,
+}
+
+impl Recorder<'_> {
+    fn record(&mut self, t: f64, y: &[f64]) {
+        self.out.times.push(t);
+        self.out.plant.push(y[..self.plant_dim].to_vec());
+        if let Some(cl) = self.cl {
+            self.out.observer_error.push(cl.observer_error_sq(y).sqrt());
+            cl.saturated_inputs(y, &mut self.w);
+            let m = cl.saturation;
+            self.out.saturation_active.push(self.w.iter().any(|v| v.abs() >= m));
+        }
+    }
+}
+
+impl StepObserver for Recorder<'_> {
+    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
+        // performance index on the plant, 5-point Gauss–Legendre per step
+        let (mid, half) = (0.5 * (t_old + t_new), 0.5 * (t_new - t_old));
+        let mut acc = 0.0;
+        let pd = self.plant_dim;
+        for (x, w) in GL_X.iter().zip(GL_W) {
+            dense.eval(mid + half * x, 0..pd, &mut self.buf[..pd]);
+            acc += w * self.buf[..pd].iter().map(|v| v * v).sum::<f64>();
+        }
+        self.out.i_x += half * acc;
+        let n = y.len();
+        while self.next < self.sample_t.len() && self.sample_t[self.next] <= t_new * (1.0 + 1e-14) {
+            let ts = self.sample_t[self.next];
+            dense.eval(ts, 0..n, &mut self.buf[..n]);
+            let b = std::mem::take(&mut self.buf);
+            self.record(ts, &b);
+            self.buf = b;
+            self.next += 1;
+        }
+        self.out.t_stop = t_new;
+        let (index, value) = y
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (i, v))
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+            .unwrap_or((0, 0.0));
+        if !value.is_finite() || value.abs() > self.blowup || y.iter().any(|v| !v.is_finite()) {
+            self.out.status = Status::Diverged { t: t_new, index, value };
+            if self.out.times.last().is_none_or(|&t| t < t_new) {
+                self.record(t_new, y);
+            }
+            return Flow::Stop;
+        }
+        Flow::Continue
+    }
+}
+
+fn run(
+    sys: &dyn OdeSystem,
+    cl: Option<&ClosedLoop>,
+    plant_dim: usize,
+    z0: &[f64],
+    s: &SimulationSettings,
+    integrator: &dyn Integrator,
+) -> Result<SimulationResult, IntegrationError> {
+    let samples = s.samples.max(2);
+    let sample_t: Vec<f64> = (0..samples).map(|k| s.t_end * k as f64 / (samples - 1) as f64).collect();
+    let mut rec = Recorder {
+        cl,
+        plant_dim,
+        sample_t,
+        next: 1,
+        out: SimulationResult {
+            status: Status::Completed,
+            t_stop: 0.0,
+            times: Vec::new(),
+            plant: Vec::new(),
+            observer_error: Vec::new(),
+            saturation_active: Vec::new(),
+            i_x: 0.0,
+            stats: IntegrationStats::default(),
+        },
+        buf: vec![0.0; z0.len()],
+        w: vec![0.0; cl.map_or(0, |c| c.saturated_count())],
+        blowup: s.blowup,
+    };
+    rec.record(0.0, z0);
+    let stats = integrator.integrate(sys, 0.0, z0, s.t_end, &mut rec)?;
+    let mut out = rec.out;
+    out.stats = stats;
+    Ok(out)
+}
+
+/// Simulates the cover-based closed loop from `z0` (see
+/// [`ClosedLoop::initial_state`]).
+///
+/// # Errors
+/// [`IntegrationError`] when the integrator fails (a divergence is not an
+/// error: it is reported in [`SimulationResult::status`]).
+pub fn simulate_loop(
+    cl: &ClosedLoop,
+    z0: &[f64],
+    s: &SimulationSettings,
+    integrator: &dyn Integrator,
+) -> Result<SimulationResult, IntegrationError> {
+    let ode = LoopOde::new(cl);
+    run(&ode, Some(cl), cl.plant_dim(), z0, s, integrator)
+}
+
+/// Simulates the linear system `x' = A x` (the centralized reference
+/// `A + B K`) from `x0`; `block` > 0 offers consecutive blocks of that
+/// size (one per node) to the block-Jacobi Newton solver.
+///
+/// # Errors
+/// As [`simulate_loop`].
+pub fn simulate_linear(
+    a: Csr,
+    block: usize,
+    x0: &[f64],
+    s: &SimulationSettings,
+    integrator: &dyn Integrator,
+) -> Result<SimulationResult, IntegrationError> {
+    let n = a.nrows();
+    let mut ode = LinearOde::new(a);
+    if block > 0 {
+        ode = ode.with_blocks((0..n).step_by(block).map(|s0| (s0..(s0 + block).min(n)).collect()).collect());
+    }
+    run(&ode, None, n, x0, s, integrator)
+}
