@@ -18,7 +18,17 @@
 //! stored sparse; memory is proportional to the operator's non-zeros.
 
 use cover_solver::Cover;
-use observer_design::{Block, BlockSystem, NodeDesign};
+use observer_design::{Block, BlockSystem};
+
+/// The leader's gains of one node: output injection `L_i` (n x p) and the
+/// consensus weight `Pt_i^{-1}` (n x n).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaderGains {
+    /// `L_i`.
+    pub l: faer::Mat<f64>,
+    /// `Pt_i^{-1}`.
+    pub pt_inv: faer::Mat<f64>,
+}
 
 /// Compressed sparse rows.
 #[derive(Debug, Clone, Default)]
@@ -54,7 +64,12 @@ impl Csr {
         for i in 0..nrows {
             row_ptr[i + 1] += row_ptr[i];
         }
-        Csr { row_ptr, col, val, ncols }
+        Csr {
+            row_ptr,
+            col,
+            val,
+            ncols,
+        }
     }
 
     /// Number of rows.
@@ -176,7 +191,7 @@ impl ClosedLoop {
         comm: &cover_graph::CommNetwork,
         cover: &Cover,
         k: &[Block],
-        design: &[NodeDesign],
+        design: &[LeaderGains],
         opt: &LoopOptions,
     ) -> Result<Self, AssemblyError> {
         let (n, m_in, nodes) = (sys.n(), sys.m(), sys.nodes());
@@ -193,7 +208,10 @@ impl ClosedLoop {
         let mut k_rows: Vec<Vec<&Block>> = vec![Vec::new(); nodes];
         for b in k {
             if b.i >= nodes || b.j >= nodes || b.value.nrows() != m_in || b.value.ncols() != n {
-                return Err(AssemblyError::Mismatch(format!("gain block K_({},{}) has the wrong size or index", b.i, b.j)));
+                return Err(AssemblyError::Mismatch(format!(
+                    "gain block K_({},{}) has the wrong size or index",
+                    b.i, b.j
+                )));
             }
             if b.i != b.j && phys.neighbors(b.i).binary_search(&(b.j as u32)).is_err() {
                 return Err(AssemblyError::NotTruncated { i: b.i, j: b.j });
@@ -231,16 +249,17 @@ impl ClosedLoop {
             &v[lo..hi]
         };
         let mut tm: Vec<(u32, u32, f64)> = Vec::new();
-        let push_block = |t: &mut Vec<(u32, u32, f64)>, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64| {
-            for r in 0..blk.nrows() {
-                for c in 0..blk.ncols() {
-                    let v = blk[(r, c)] * w;
-                    if v != 0.0 {
-                        t.push(((r0 + r) as u32, (c0 + c) as u32, v));
+        let push_block =
+            |t: &mut Vec<(u32, u32, f64)>, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64| {
+                for r in 0..blk.nrows() {
+                    for c in 0..blk.ncols() {
+                        let v = blk[(r, c)] * w;
+                        if v != 0.0 {
+                            t.push(((r0 + r) as u32, (c0 + c) as u32, v));
+                        }
                     }
                 }
-            }
-        };
+            };
         // plant
         for blk in sys.a_blocks() {
             push_block(&mut tm, blk.i * n, blk.j * n, &blk.value, 1.0);
@@ -260,7 +279,9 @@ impl ClosedLoop {
             for (j, bkij) in &bk[i] {
                 let terms = fused_of(i, *j as u32);
                 if terms.is_empty() {
-                    return Err(AssemblyError::InvalidCover(format!("agent {i} holds no estimate of node {j}, which its control needs")));
+                    return Err(AssemblyError::InvalidCover(format!(
+                        "agent {i} holds no estimate of node {j}, which its control needs"
+                    )));
                 }
                 let w = 1.0 / terms.len() as f64;
                 for c in 0..n {
@@ -273,7 +294,21 @@ impl ClosedLoop {
                 nsat += n;
             }
         }
-        let lc: Vec<faer::Mat<f64>> = (0..nodes).map(|i| mat_mul(&design[i].l, sys.c(i))).collect();
+        for (i, d) in design.iter().enumerate() {
+            if d.l.nrows() != n
+                || d.l.ncols() != sys.p()
+                || d.pt_inv.nrows() != n
+                || d.pt_inv.ncols() != n
+            {
+                return Err(AssemblyError::Mismatch(format!(
+                    "node {i}: L_i must be {n}x{} and Pt_i^-1 {n}x{n}",
+                    sys.p()
+                )));
+            }
+        }
+        let lc: Vec<faer::Mat<f64>> = (0..nodes)
+            .map(|i| mat_mul(&design[i].l, sys.c(i)))
+            .collect();
         let g = opt.coupling;
         let eye = faer::Mat::<f64>::identity(n, n);
         for (p, s) in sets.iter().enumerate() {
@@ -369,7 +404,9 @@ impl ClosedLoop {
         }
         let pos = |c: u32, r: u32| -> usize {
             let (s, e) = (jac_col_ptr[c as usize], jac_col_ptr[c as usize + 1]);
-            s + jac_row[s..e].binary_search(&(r as usize)).expect("entry in pattern")
+            s + jac_row[s..e]
+                .binary_search(&(r as usize))
+                .expect("entry in pattern")
         };
         let mut jac_base = vec![0.0; jac_row.len()];
         for r in 0..dim {
@@ -377,7 +414,10 @@ impl ClosedLoop {
                 jac_base[pos(m.col[k], r as u32)] += m.val[k];
             }
         }
-        let jac_terms = prod.into_iter().map(|(c, r, k, v)| (pos(c, r), k, v)).collect();
+        let jac_terms = prod
+            .into_iter()
+            .map(|(c, r, k, v)| (pos(c, r), k, v))
+            .collect();
         Ok(ClosedLoop {
             n,
             nodes,
@@ -425,7 +465,9 @@ impl ClosedLoop {
     /// of node `i`.
     pub fn target_blocks(&self) -> Vec<Vec<usize>> {
         let n = self.n;
-        let mut b: Vec<Vec<usize>> = (0..self.nodes).map(|i| (i * n..(i + 1) * n).collect()).collect();
+        let mut b: Vec<Vec<usize>> = (0..self.nodes)
+            .map(|i| (i * n..(i + 1) * n).collect())
+            .collect();
         for (p, s) in self.sets.iter().enumerate() {
             for a in 0..s.len() {
                 for (bb, &i) in s.iter().enumerate() {
@@ -466,7 +508,10 @@ impl<'a> LoopOde<'a> {
     /// Wraps an assembled loop.
     pub fn new(cl: &'a ClosedLoop) -> Self {
         let k = cl.saturated_count();
-        LoopOde { cl, scratch: std::cell::RefCell::new((vec![0.0; k], vec![0.0; k])) }
+        LoopOde {
+            cl,
+            scratch: std::cell::RefCell::new((vec![0.0; k], vec![0.0; k])),
+        }
     }
 }
 
@@ -521,8 +566,20 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         self.cl.f.apply(y_ref, w2, false);
         let m = self.cl.saturation;
         w.iter().zip(w2.iter()).all(|(a, b)| {
-            let pa = if *a >= m { 1 } else if *a <= -m { -1 } else { 0 };
-            let pb = if *b >= m { 1 } else if *b <= -m { -1 } else { 0 };
+            let pa = if *a >= m {
+                1
+            } else if *a <= -m {
+                -1
+            } else {
+                0
+            };
+            let pb = if *b >= m {
+                1
+            } else if *b <= -m {
+                -1
+            } else {
+                0
+            };
             pa == pb
         })
     }
@@ -567,7 +624,13 @@ impl LinearOde {
         for c in 0..n {
             col_ptr[c + 1] += col_ptr[c];
         }
-        LinearOde { blocks: None, a, col_ptr, row, vals }
+        LinearOde {
+            blocks: None,
+            a,
+            col_ptr,
+            row,
+            vals,
+        }
     }
 
     /// Offers a partition of the state for the block-Jacobi Newton solver
@@ -607,7 +670,11 @@ pub fn centralized_matrix(sys: &BlockSystem, k: &[Block]) -> Csr {
     for blk in sys.a_blocks() {
         for r in 0..n {
             for c in 0..n {
-                t.push(((blk.i * n + r) as u32, (blk.j * n + c) as u32, blk.value[(r, c)]));
+                t.push((
+                    (blk.i * n + r) as u32,
+                    (blk.j * n + c) as u32,
+                    blk.value[(r, c)],
+                ));
             }
         }
     }

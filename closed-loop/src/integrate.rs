@@ -185,7 +185,14 @@ pub struct Bdf {
 
 impl Default for Bdf {
     fn default() -> Self {
-        Bdf { rtol: 1e-8, atol: 1e-10, max_step: f64::INFINITY, max_order: 5, refactor_ratio: 0.3, solver: NewtonSolver::Auto }
+        Bdf {
+            rtol: 1e-8,
+            atol: 1e-10,
+            max_step: f64::INFINITY,
+            max_order: 5,
+            refactor_ratio: 0.3,
+            solver: NewtonSolver::Auto,
+        }
     }
 }
 
@@ -288,14 +295,34 @@ struct SparseLu {
 impl SparseLu {
     fn new(n: usize, cp: &[usize], ri: &[usize]) -> Result<Self, IntegrationError> {
         let symbolic = SymbolicSparseColMat::new_checked(n, n, cp.to_vec(), None, ri.to_vec());
-        let lu_symbolic = factorize_symbolic_lu(symbolic.as_ref(), Default::default())
-            .map_err(|e| IntegrationError::Factorization { t: 0.0, message: format!("{e:?}") })?;
-        let fbuf = MemBuffer::new(lu_symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()));
+        let lu_symbolic =
+            factorize_symbolic_lu(symbolic.as_ref(), Default::default()).map_err(|e| {
+                IntegrationError::Factorization {
+                    t: 0.0,
+                    message: format!("{e:?}"),
+                }
+            })?;
+        let fbuf = MemBuffer::new(
+            lu_symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
+        );
         let sbuf = MemBuffer::new(lu_symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
-        Ok(SparseLu { symbolic, lu_symbolic, numeric: NumericLu::new(), fbuf, sbuf, mat: vec![0.0; ri.len()] })
+        Ok(SparseLu {
+            symbolic,
+            lu_symbolic,
+            numeric: NumericLu::new(),
+            fbuf,
+            sbuf,
+            mat: vec![0.0; ri.len()],
+        })
     }
 
-    fn factor(&mut self, c: f64, jac: &[f64], diag_pos: &[usize], t: f64) -> Result<(), IntegrationError> {
+    fn factor(
+        &mut self,
+        c: f64,
+        jac: &[f64],
+        diag_pos: &[usize],
+        t: f64,
+    ) -> Result<(), IntegrationError> {
         for (m, &j) in self.mat.iter_mut().zip(jac) {
             *m = -c * j;
         }
@@ -304,8 +331,17 @@ impl SparseLu {
         }
         let mref = SparseColMatRef::new(self.symbolic.as_ref(), &self.mat);
         self.lu_symbolic
-            .factorize_numeric_lu(&mut self.numeric, mref, Par::Seq, MemStack::new(&mut self.fbuf), Default::default())
-            .map_err(|e| IntegrationError::Factorization { t, message: format!("{e:?}") })?;
+            .factorize_numeric_lu(
+                &mut self.numeric,
+                mref,
+                Par::Seq,
+                MemStack::new(&mut self.fbuf),
+                Default::default(),
+            )
+            .map_err(|e| IntegrationError::Factorization {
+                t,
+                message: format!("{e:?}"),
+            })?;
         Ok(())
     }
 
@@ -342,14 +378,18 @@ impl BlockJacobi {
         for (b, idx) in blocks.iter().enumerate() {
             for (k, &g) in idx.iter().enumerate() {
                 if g >= n || block_of[g] != u32::MAX {
-                    return Err(IntegrationError::Invalid("the coupling blocks are not a partition of the state".into()));
+                    return Err(IntegrationError::Invalid(
+                        "the coupling blocks are not a partition of the state".into(),
+                    ));
                 }
                 block_of[g] = b as u32;
                 local[g] = k as u32;
             }
         }
         if block_of.iter().any(|&b| b == u32::MAX) {
-            return Err(IntegrationError::Invalid("the coupling blocks do not cover the state".into()));
+            return Err(IntegrationError::Invalid(
+                "the coupling blocks do not cover the state".into(),
+            ));
         }
         let mut start = Vec::with_capacity(blocks.len() + 1);
         let mut total = 0;
@@ -359,10 +399,25 @@ impl BlockJacobi {
         }
         start.push(total);
         let maxk = blocks.iter().map(Vec::len).max().unwrap_or(0);
-        Ok(BlockJacobi { blocks, start, block_of, local, lu: vec![0.0; total], piv: vec![0; n], buf: vec![0.0; maxk] })
+        Ok(BlockJacobi {
+            blocks,
+            start,
+            block_of,
+            local,
+            lu: vec![0.0; total],
+            piv: vec![0; n],
+            buf: vec![0.0; maxk],
+        })
     }
 
-    fn factor(&mut self, c: f64, cp: &[usize], ri: &[usize], jac: &[f64], t: f64) -> Result<(), IntegrationError> {
+    fn factor(
+        &mut self,
+        c: f64,
+        cp: &[usize],
+        ri: &[usize],
+        jac: &[f64],
+        t: f64,
+    ) -> Result<(), IntegrationError> {
         self.lu.iter_mut().for_each(|v| *v = 0.0);
         for col in 0..cp.len() - 1 {
             let b = self.block_of[col] as usize;
@@ -393,7 +448,10 @@ impl BlockJacobi {
                     }
                 }
                 if best == 0.0 {
-                    return Err(IntegrationError::Factorization { t, message: "singular diagonal block".into() });
+                    return Err(IntegrationError::Factorization {
+                        t,
+                        message: "singular diagonal block".into(),
+                    });
                 }
                 self.piv[pos + col] = p as u32;
                 if p != col {
@@ -477,18 +535,22 @@ impl Newton {
         let mut diag_pos = Vec::with_capacity(n);
         for j in 0..n {
             let col = &ri[cp[j]..cp[j + 1]];
-            let k = col
-                .binary_search(&j)
-                .map_err(|_| IntegrationError::Invalid(format!("the Jacobian pattern lacks diagonal entry {j}")))?;
+            let k = col.binary_search(&j).map_err(|_| {
+                IntegrationError::Invalid(format!("the Jacobian pattern lacks diagonal entry {j}"))
+            })?;
             diag_pos.push(cp[j] + k);
         }
         let blocks = match solver {
             NewtonSolver::SparseLu => None,
-            NewtonSolver::Auto => sys.coupling_blocks().map(|b| BlockJacobi::new(n, b)).transpose()?,
+            NewtonSolver::Auto => sys
+                .coupling_blocks()
+                .map(|b| BlockJacobi::new(n, b))
+                .transpose()?,
             NewtonSolver::BlockJacobi => Some(BlockJacobi::new(
                 n,
-                sys.coupling_blocks()
-                    .ok_or_else(|| IntegrationError::Invalid("the system offers no coupling blocks".into()))?,
+                sys.coupling_blocks().ok_or_else(|| {
+                    IntegrationError::Invalid("the system offers no coupling blocks".into())
+                })?,
             )?),
         };
         Ok(Newton {
@@ -534,9 +596,15 @@ impl Newton {
 
     fn solve(&mut self, rhs: &mut [f64]) {
         if self.use_blocks {
-            self.blocks.as_mut().expect("blocks exist when used").solve(rhs);
+            self.blocks
+                .as_mut()
+                .expect("blocks exist when used")
+                .solve(rhs);
         } else {
-            self.sparse.as_mut().expect("factorised before solving").solve(rhs);
+            self.sparse
+                .as_mut()
+                .expect("factorised before solving")
+                .solve(rhs);
         }
     }
 }
@@ -552,15 +620,25 @@ impl Integrator for Bdf {
     ) -> Result<IntegrationStats, IntegrationError> {
         let n = sys.dim();
         if y0.len() != n {
-            return Err(IntegrationError::Invalid(format!("y0 has {} entries, the system {n}", y0.len())));
+            return Err(IntegrationError::Invalid(format!(
+                "y0 has {} entries, the system {n}",
+                y0.len()
+            )));
         }
         if !(self.rtol > 0.0 && self.atol > 0.0) || !(1..=MAX_ORDER).contains(&self.max_order) {
-            return Err(IntegrationError::Invalid("rtol, atol must be positive and max_order in 1..=5".into()));
+            return Err(IntegrationError::Invalid(
+                "rtol, atol must be positive and max_order in 1..=5".into(),
+            ));
         }
         if y0.iter().any(|v| !v.is_finite()) {
-            return Err(IntegrationError::Invalid("the initial state has a non-finite entry".into()));
+            return Err(IntegrationError::Invalid(
+                "the initial state has a non-finite entry".into(),
+            ));
         }
-        let mut st = IntegrationStats { t_final: t0, ..Default::default() };
+        let mut st = IntegrationStats {
+            t_final: t0,
+            ..Default::default()
+        };
         if t_end <= t0 || n == 0 {
             return Ok(st);
         }
@@ -585,14 +663,28 @@ impl Integrator for Bdf {
         let scale0: Vec<f64> = y0.iter().map(|y| atol + rtol * y.abs()).collect();
         let d0 = rms(y0.iter().zip(&scale0).map(|(y, s)| y / s), n);
         let d1 = rms(f0.iter().zip(&scale0).map(|(f, s)| f / s), n);
-        let mut h0 = if d0 < 1e-5 || d1 < 1e-5 { 1e-6 } else { 0.01 * d0 / d1 };
+        let mut h0 = if d0 < 1e-5 || d1 < 1e-5 {
+            1e-6
+        } else {
+            0.01 * d0 / d1
+        };
         h0 = h0.min(t_end - t0);
         let y1: Vec<f64> = y0.iter().zip(&f0).map(|(y, f)| y + h0 * f).collect();
         let mut f1 = vec![0.0; n];
         sys.rhs(t0 + h0, &y1, &mut f1);
         st.rhs_evaluations += 1;
-        let d2 = rms(f1.iter().zip(&f0).zip(&scale0).map(|((a, b), s)| (a - b) / s), n) / h0;
-        let h1 = if d1 <= 1e-15 && d2 <= 1e-15 { (1e-6f64).max(h0 * 1e-3) } else { (0.01 / d1.max(d2)).sqrt() };
+        let d2 = rms(
+            f1.iter()
+                .zip(&f0)
+                .zip(&scale0)
+                .map(|((a, b), s)| (a - b) / s),
+            n,
+        ) / h0;
+        let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
+            (1e-6f64).max(h0 * 1e-3)
+        } else {
+            (0.01 / d1.max(d2)).sqrt()
+        };
         let mut h_abs = (100.0 * h0).min(h1).min(t_end - t0).min(self.max_step);
 
         let mut d: Vec<Vec<f64>> = vec![vec![0.0; n]; MAX_ORDER + 3];
@@ -632,7 +724,12 @@ impl Integrator for Bdf {
             let (t_new, n_iter) = loop {
                 if h_abs < min_step {
                     let (index, value) = largest(&d[0]);
-                    return Err(IntegrationError::StepTooSmall { t, h: h_abs, index, value });
+                    return Err(IntegrationError::StepTooSmall {
+                        t,
+                        h: h_abs,
+                        index,
+                        value,
+                    });
                 }
                 let mut t_new = t + h_abs;
                 if t_new > t_end || (t_end - t_new) < min_step {
@@ -667,8 +764,9 @@ impl Integrator for Bdf {
                     let mut converged = false;
                     let mut old_norm: Option<f64> = None;
                     let mut k_done = 0;
-                    let piecewise_exact =
-                        newton.exact() && lu_c.to_bits() == c.to_bits() && sys.same_linear_piece(&y_pred, &newton.y_jac);
+                    let piecewise_exact = newton.exact()
+                        && lu_c.to_bits() == c.to_bits()
+                        && sys.same_linear_piece(&y_pred, &newton.y_jac);
                     for k in 0..NEWTON_MAXITER {
                         k_done = k + 1;
                         sys.rhs(t_new, &y_new, &mut f);
@@ -684,7 +782,10 @@ impl Integrator for Bdf {
                         let dy_norm = rms(dy.iter().zip(&scale).map(|(a, s)| a / s), n);
                         let rate = old_norm.map(|o| dy_norm / o);
                         if let Some(r) = rate {
-                            if r >= 1.0 || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * dy_norm > newton_tol {
+                            if r >= 1.0
+                                || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * dy_norm
+                                    > newton_tol
+                            {
                                 break;
                             }
                         }
@@ -696,7 +797,9 @@ impl Integrator for Bdf {
                         // (affine) Newton equation in one step
                         if dy_norm == 0.0
                             || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol)
-                            || (k == 0 && piecewise_exact && sys.same_linear_piece(&y_new, &newton.y_jac))
+                            || (k == 0
+                                && piecewise_exact
+                                && sys.same_linear_piece(&y_new, &newton.y_jac))
                         {
                             converged = true;
                             break;
@@ -709,7 +812,10 @@ impl Integrator for Bdf {
                     }
                     if current_jac {
                         fresh_failures += 1;
-                        if fresh_failures >= 2 && !newton.exact() && self.solver == NewtonSolver::Auto {
+                        if fresh_failures >= 2
+                            && !newton.exact()
+                            && self.solver == NewtonSolver::Auto
+                        {
                             // the couplings between blocks are not mild here
                             newton.fall_back();
                             st.solver_fallback = true;
@@ -730,11 +836,18 @@ impl Integrator for Bdf {
                     n_equal = 0;
                     continue;
                 }
-                let safety = 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
+                let safety =
+                    0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
                 for i in 0..n {
                     scale[i] = atol + rtol * y_new[i].abs();
                 }
-                let err = rms(dcorr.iter().zip(&scale).map(|(a, s)| error_const[order] * a / s), n);
+                let err = rms(
+                    dcorr
+                        .iter()
+                        .zip(&scale)
+                        .map(|(a, s)| error_const[order] * a / s),
+                    n,
+                );
                 if err > 1.0 {
                     st.rejected += 1;
                     let factor = MIN_FACTOR.max(safety * err.powf(-1.0 / (order as f64 + 1.0)));
@@ -763,7 +876,17 @@ impl Integrator for Bdf {
             let t_old = t;
             t = t_new;
             st.t_final = t;
-            let flow = observer.step(t_old, t, &d[0], &BdfDense { t, h: h_step, order, d: &d[..=order] });
+            let flow = observer.step(
+                t_old,
+                t,
+                &d[0],
+                &BdfDense {
+                    t,
+                    h: h_step,
+                    order,
+                    d: &d[..=order],
+                },
+            );
             if flow == Flow::Stop {
                 st.stopped = true;
                 return Ok(st);
@@ -774,17 +897,33 @@ impl Integrator for Bdf {
             if n_equal < order + 1 {
                 continue;
             }
-            let safety = 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + n_iter) as f64;
-            let err_at = |k: usize, src: &[f64]| rms(src.iter().zip(&scale).map(|(a, s)| error_const[k] * a / s), n);
-            let e_m = if order > 1 { err_at(order - 1, &d[order]) } else { f64::INFINITY };
+            let safety =
+                0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + n_iter) as f64;
+            let err_at = |k: usize, src: &[f64]| {
+                rms(
+                    src.iter().zip(&scale).map(|(a, s)| error_const[k] * a / s),
+                    n,
+                )
+            };
+            let e_m = if order > 1 {
+                err_at(order - 1, &d[order])
+            } else {
+                f64::INFINITY
+            };
             let e_0 = err_at(order, &dcorr);
-            let e_p = if order < self.max_order { err_at(order + 1, &d[order + 2]) } else { f64::INFINITY };
+            let e_p = if order < self.max_order {
+                err_at(order + 1, &d[order + 2])
+            } else {
+                f64::INFINITY
+            };
             let factors = [
                 e_m.powf(-1.0 / order as f64),
                 e_0.powf(-1.0 / (order as f64 + 1.0)),
                 e_p.powf(-1.0 / (order as f64 + 2.0)),
             ];
-            let best = (0..3).max_by(|&a, &b| factors[a].total_cmp(&factors[b])).unwrap_or(1);
+            let best = (0..3)
+                .max_by(|&a, &b| factors[a].total_cmp(&factors[b]))
+                .unwrap_or(1);
             let new_order = (order as isize + best as isize - 1) as usize;
             let factor = MAX_FACTOR.min(safety * factors[best]);
             if new_order == order && (1.0..1.2).contains(&factor) {
@@ -820,10 +959,17 @@ impl DenseOutput for Rk4Dense<'_> {
     /// Cubic Hermite interpolation.
     fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
         let s = (t - self.t0) / self.h;
-        let (h00, h10, h01, h11) =
-            (2.0 * s.powi(3) - 3.0 * s * s + 1.0, s.powi(3) - 2.0 * s * s + s, -2.0 * s.powi(3) + 3.0 * s * s, s.powi(3) - s * s);
+        let (h00, h10, h01, h11) = (
+            2.0 * s.powi(3) - 3.0 * s * s + 1.0,
+            s.powi(3) - 2.0 * s * s + s,
+            -2.0 * s.powi(3) + 3.0 * s * s,
+            s.powi(3) - s * s,
+        );
         for (o, i) in out.iter_mut().zip(range) {
-            *o = h00 * self.y0[i] + h10 * self.h * self.f0[i] + h01 * self.y1[i] + h11 * self.h * self.f1[i];
+            *o = h00 * self.y0[i]
+                + h10 * self.h * self.f0[i]
+                + h01 * self.y1[i]
+                + h11 * self.h * self.f1[i];
         }
     }
 }
@@ -839,11 +985,17 @@ impl Integrator for Rk4 {
     ) -> Result<IntegrationStats, IntegrationError> {
         let n = sys.dim();
         if !(self.step > 0.0) {
-            return Err(IntegrationError::Invalid("the RK4 step must be positive".into()));
+            return Err(IntegrationError::Invalid(
+                "the RK4 step must be positive".into(),
+            ));
         }
-        let mut st = IntegrationStats { t_final: t0, ..Default::default() };
+        let mut st = IntegrationStats {
+            t_final: t0,
+            ..Default::default()
+        };
         let mut y = y0.to_vec();
-        let (mut k1, mut k2, mut k3, mut k4) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut k1, mut k2, mut k3, mut k4) =
+            (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let mut tmp = vec![0.0; n];
         let mut y_old = vec![0.0; n];
         let mut f_new = vec![0.0; n];
@@ -872,7 +1024,14 @@ impl Integrator for Rk4 {
             st.rhs_evaluations += 5;
             st.steps += 1;
             st.t_final = t + h;
-            let dense = Rk4Dense { t0: t, h, y0: &y_old, y1: &y, f0: &k1, f1: &f_new };
+            let dense = Rk4Dense {
+                t0: t,
+                h,
+                y0: &y_old,
+                y1: &y,
+                f0: &k1,
+                f1: &f_new,
+            };
             if observer.step(t, t + h, &y, &dense) == Flow::Stop {
                 st.stopped = true;
                 return Ok(st);

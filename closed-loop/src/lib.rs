@@ -11,7 +11,10 @@
 //!   divergence detection.
 
 pub mod assembly;
+pub mod design_file;
 pub mod integrate;
+pub mod output;
+pub mod plot;
 pub mod scenario;
 pub mod simulate;
 

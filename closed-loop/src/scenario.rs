@@ -4,14 +4,15 @@
 use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 use cover_solver::{Cover, CoverProblem, CoverStrategy, PaperGreedy};
 use observer_design::{
-    decoupling_gains, design_nodes, microgrid_system, Block, BlockSystem, DesignError, HighGainSettings, MicrogridParameters,
-    NodeDesign,
+    decoupling_gains, design_nodes, lambda_op, microgrid_system, Block, BlockSystem, DesignError,
+    HighGainSettings, MicrogridParameters, NodeDesign,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::assembly::{centralized_matrix, AssemblyError, ClosedLoop, LoopOptions};
-use crate::integrate::{Bdf, IntegrationError, Integrator};
+use crate::assembly::{centralized_matrix, AssemblyError, ClosedLoop, LeaderGains, LoopOptions};
+use crate::design_file::Design;
+use crate::integrate::{IntegrationError, Integrator};
 use crate::simulate::{simulate_linear, simulate_loop, SimulationResult, SimulationSettings};
 
 /// Which cover the observers use.
@@ -79,13 +80,22 @@ pub fn random_x0(dim: usize, seed: u64) -> Vec<f64> {
 ///
 /// # Errors
 /// [`ScenarioError`] from the cover or the design.
-pub fn example_on(phys: PhysicalNetwork, comm: CommNetwork, cover: CoverKind, seed: u64) -> Result<Scenario, ScenarioError> {
+pub fn example_on(
+    phys: PhysicalNetwork,
+    comm: CommNetwork,
+    cover: CoverKind,
+    seed: u64,
+) -> Result<Scenario, ScenarioError> {
     let nodes = phys.nodes();
     let par = MicrogridParameters::random(nodes, seed);
     let sys = microgrid_system(&phys, &par)?;
     let k = decoupling_gains(&sys, &par, None)?;
     let cover = match cover {
-        CoverKind::Paper => PaperGreedy::default().solve(&CoverProblem::new(&phys, &comm)?)?.cover,
+        CoverKind::Paper => {
+            PaperGreedy::default()
+                .solve(&CoverProblem::new(&phys, &comm)?)?
+                .cover
+        }
         CoverKind::Full => Cover::full(nodes),
     };
     Ok(Scenario {
@@ -106,7 +116,12 @@ pub fn example_on(phys: PhysicalNetwork, comm: CommNetwork, cover: CoverKind, se
 ///
 /// # Errors
 /// As [`example_on`].
-pub fn example(nodes: usize, similarity: f64, cover: CoverKind, seed: u64) -> Result<Scenario, ScenarioError> {
+pub fn example(
+    nodes: usize,
+    similarity: f64,
+    cover: CoverKind,
+    seed: u64,
+) -> Result<Scenario, ScenarioError> {
     let pe = random_grid(nodes, 3.0, seed);
     let ce = rewire_communication(nodes, &pe, similarity, seed.wrapping_add(7));
     let phys = PhysicalNetwork::from_edges(nodes, &pe, false)?;
@@ -142,32 +157,130 @@ impl Scenario {
     ///
     /// # Errors
     /// [`DesignError`].
-    pub fn design(&self, theta: f64, gamma: Option<f64>) -> Result<(Vec<NodeDesign>, f64), DesignError> {
-        let s = HighGainSettings { theta, gamma, ..Default::default() };
+    pub fn design(
+        &self,
+        theta: f64,
+        gamma: Option<f64>,
+    ) -> Result<(Vec<NodeDesign>, f64), DesignError> {
+        let s = HighGainSettings {
+            theta,
+            gamma,
+            ..Default::default()
+        };
         let d = design_nodes(&self.sys, &s)?;
         Ok((d, s.coupling(self.sys.n())))
     }
 
-    /// Assembles the loop at `theta`.
+    /// The complete design at `theta` (MODEL.md §8), with `lambda_Op` and
+    /// the design parameters as extra keys.
     ///
     /// # Errors
-    /// Design or assembly errors.
-    pub fn assemble(&self, theta: f64, gamma: Option<f64>) -> Result<ClosedLoop, ScenarioError> {
+    /// Design errors.
+    pub fn design_file(
+        &self,
+        theta: f64,
+        gamma: Option<f64>,
+    ) -> Result<(Design, Vec<(&'static str, serde_json::Value)>), ScenarioError> {
         let (d, g) = self.design(theta, gamma)?;
-        let opt = LoopOptions { saturation: self.saturation, coupling: g, leader_uses_applied_input: false };
-        Ok(ClosedLoop::new(&self.sys, &self.comm, &self.cover, &self.k, &d, &opt)?)
+        let gains: Vec<LeaderGains> = d
+            .into_iter()
+            .map(|d| LeaderGains {
+                l: d.l,
+                pt_inv: d.pt_inv,
+            })
+            .collect();
+        let gamma = gamma.unwrap_or(100.0 * theta * theta);
+        let extra = vec![
+            ("theta", serde_json::json!(theta)),
+            ("gamma", serde_json::json!(gamma)),
+            (
+                "lambda_op",
+                serde_json::json!(lambda_op(&self.comm, self.cover.sets())),
+            ),
+        ];
+        Ok((
+            Design {
+                sys: self.sys.clone(),
+                k: self.k.clone(),
+                comm: self.comm.clone(),
+                cover: self.cover.clone(),
+                gains,
+                coupling: g,
+                saturation: self.saturation,
+                x0: self.x0.clone(),
+                xhat0: self.xhat0.clone(),
+                t_end: self.t_end,
+            },
+            extra,
+        ))
     }
 
     /// Runs the distributed loop and the centralized reference at `theta`.
     ///
     /// # Errors
     /// Design, assembly or integration errors.
-    pub fn run(&self, theta: f64, integrator: &dyn Integrator, samples: usize) -> Result<Run, ScenarioError> {
-        let cl = self.assemble(theta, None)?;
-        let z0 = cl.initial_state(&self.x0, &self.xhat0);
-        let s = SimulationSettings { t_end: self.t_end, samples, blowup: 1e6 };
-        let distributed = simulate_loop(&cl, &z0, &s, integrator)?;
-        let centralized = simulate_linear(centralized_matrix(&self.sys, &self.k), self.sys.n(), &self.x0, &s, integrator)?;
-        Ok(Run { theta, gamma: 100.0 * theta * theta, distributed, centralized, dim: cl.dim() })
+    pub fn run(
+        &self,
+        theta: f64,
+        integrator: &dyn Integrator,
+        samples: usize,
+    ) -> Result<Run, ScenarioError> {
+        let (design, _) = self.design_file(theta, None)?;
+        let mut r = run_design(&design, integrator, samples)?;
+        r.theta = theta;
+        r.gamma = 100.0 * theta * theta;
+        Ok(r)
     }
+}
+
+/// Simulates a design: the distributed loop and the centralized reference
+/// `u = K x` from the same `x(0)`. (`theta`, `gamma` of the result are NaN:
+/// a design file fixes `g`, not them.)
+///
+/// # Errors
+/// Assembly or integration errors.
+pub fn run_design(
+    design: &Design,
+    integrator: &dyn Integrator,
+    samples: usize,
+) -> Result<Run, ScenarioError> {
+    let opt = LoopOptions {
+        saturation: design.saturation,
+        coupling: design.coupling,
+        leader_uses_applied_input: false,
+    };
+    let cl = ClosedLoop::new(
+        &design.sys,
+        &design.comm,
+        &design.cover,
+        &design.k,
+        &design.gains,
+        &opt,
+    )?;
+    let z0 = cl.initial_state(&design.x0, &design.xhat0);
+    let s = SimulationSettings {
+        t_end: design.t_end,
+        samples,
+        blowup: 1e6,
+    };
+    let distributed = simulate_loop(&cl, &z0, &s, integrator)?;
+    // the reference over the same interval as the distributed run
+    let sc = SimulationSettings {
+        t_end: distributed.t_stop.max(f64::MIN_POSITIVE),
+        ..s
+    };
+    let centralized = simulate_linear(
+        centralized_matrix(&design.sys, &design.k),
+        design.sys.n(),
+        &design.x0,
+        &sc,
+        integrator,
+    )?;
+    Ok(Run {
+        theta: f64::NAN,
+        gamma: f64::NAN,
+        distributed,
+        centralized,
+        dim: cl.dim(),
+    })
 }

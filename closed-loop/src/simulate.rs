@@ -2,7 +2,9 @@
 //! the performance index and sampled outputs.
 
 use crate::assembly::{ClosedLoop, Csr, LinearOde, LoopOde};
-use crate::integrate::{DenseOutput, Flow, IntegrationError, IntegrationStats, Integrator, OdeSystem, StepObserver};
+use crate::integrate::{
+    DenseOutput, Flow, IntegrationError, IntegrationStats, Integrator, OdeSystem, StepObserver,
+};
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,7 +35,11 @@ pub struct SimulationSettings {
 
 impl Default for SimulationSettings {
     fn default() -> Self {
-        SimulationSettings { t_end: 10.0, samples: 201, blowup: 1e6 }
+        SimulationSettings {
+            t_end: 10.0,
+            samples: 201,
+            blowup: 1e6,
+        }
     }
 }
 
@@ -58,7 +64,13 @@ pub struct SimulationResult {
     pub stats: IntegrationStats,
 }
 
-const GL_X: [f64; 5] = [0.0, -0.538_469_310_105_683_1, 0.538_469_310_105_683_1, -0.906_179_845_938_664, 0.906_179_845_938_664];
+const GL_X: [f64; 5] = [
+    0.0,
+    -0.538_469_310_105_683_1,
+    0.538_469_310_105_683_1,
+    -0.906_179_845_938_664,
+    0.906_179_845_938_664,
+];
 const GL_W: [f64; 5] = [
     0.568_888_888_888_888_9,
     0.478_628_670_499_366_5,
@@ -86,7 +98,9 @@ impl Recorder<'_> {
             self.out.observer_error.push(cl.observer_error_sq(y).sqrt());
             cl.saturated_inputs(y, &mut self.w);
             let m = cl.saturation;
-            self.out.saturation_active.push(self.w.iter().any(|v| v.abs() >= m));
+            self.out
+                .saturation_active
+                .push(self.w.iter().any(|v| v.abs() >= m));
         }
     }
 }
@@ -119,7 +133,11 @@ impl StepObserver for Recorder<'_> {
             .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
             .unwrap_or((0, 0.0));
         if !value.is_finite() || value.abs() > self.blowup || y.iter().any(|v| !v.is_finite()) {
-            self.out.status = Status::Diverged { t: t_new, index, value };
+            self.out.status = Status::Diverged {
+                t: t_new,
+                index,
+                value,
+            };
             if self.out.times.last().is_none_or(|&t| t < t_new) {
                 self.record(t_new, y);
             }
@@ -138,7 +156,9 @@ fn run(
     integrator: &dyn Integrator,
 ) -> Result<SimulationResult, IntegrationError> {
     let samples = s.samples.max(2);
-    let sample_t: Vec<f64> = (0..samples).map(|k| s.t_end * k as f64 / (samples - 1) as f64).collect();
+    let sample_t: Vec<f64> = (0..samples)
+        .map(|k| s.t_end * k as f64 / (samples - 1) as f64)
+        .collect();
     let mut rec = Recorder {
         cl,
         plant_dim,
@@ -197,7 +217,12 @@ pub fn simulate_linear(
     let n = a.nrows();
     let mut ode = LinearOde::new(a);
     if block > 0 {
-        ode = ode.with_blocks((0..n).step_by(block).map(|s0| (s0..(s0 + block).min(n)).collect()).collect());
+        ode = ode.with_blocks(
+            (0..n)
+                .step_by(block)
+                .map(|s0| (s0..(s0 + block).min(n)).collect())
+                .collect(),
+        );
     }
     run(&ode, None, n, x0, s, integrator)
 }

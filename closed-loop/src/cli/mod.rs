@@ -1,7 +1,9 @@
 //! Command-line interface.
 
 mod cover;
+mod design;
 mod generate;
+mod simulate;
 
 use std::process::ExitCode;
 
@@ -27,6 +29,8 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     Cover(cover::CoverArgs),
+    Design(design::DesignArgs),
+    Simulate(simulate::SimulateArgs),
     Generate(generate::GenerateArgs),
 }
 
@@ -71,5 +75,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
     match cli.command {
         Command::Cover(a) => cover::run(a),
         Command::Generate(a) => generate::run(a),
+        Command::Design(a) => design::run(a),
+        Command::Simulate(a) => simulate::run(a),
     }
 }

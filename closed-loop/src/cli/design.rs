@@ -1,0 +1,112 @@
+//! `cbdo design`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use closed_loop::scenario::{example_on, CoverKind};
+use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
+
+use super::CliError;
+
+/// Build the paper's example system on given networks and write a design
+/// file.
+///
+/// The system is the frequency loop of droop-controlled microgrids
+/// (MODEL.md §7: n = 2, parameters drawn from --seed), with the decoupling
+/// controller, the per-node high-gain observers at --theta (gamma = 100
+/// theta^2 unless --gamma), the cover (the paper's, or --cover full for the
+/// traditional observer), x(0) ~ U[0, 1], every estimate starting at 2,
+/// M = 5 and a 10 s horizon. The file (JSON, format cbdo-design/1, MODEL.md
+/// §8) holds every number a simulation needs; `cbdo simulate` runs it.
+///
+/// Example:
+///
+///   cbdo design --physical data/grids/case57.csv --comm data/grids/case57.comm.csv --theta 15 --out design.json
+#[derive(Debug, Args)]
+pub struct DesignArgs {
+    /// Physical network edge list.
+    #[arg(long, value_name = "FILE")]
+    physical: PathBuf,
+    /// Communication network edge list.
+    #[arg(long, value_name = "FILE")]
+    comm: PathBuf,
+    /// Node count (default: largest id + 1).
+    #[arg(long, value_name = "N")]
+    nodes: Option<usize>,
+    /// Observer gain theta (>= 1).
+    #[arg(long, default_value_t = 15.0)]
+    theta: f64,
+    /// Consensus weight gamma (default 100 theta^2).
+    #[arg(long)]
+    gamma: Option<f64>,
+    /// Seed of the system parameters (tau, k_P) and of x(0).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Cover: the paper's algorithm, or one set of all nodes (traditional).
+    #[arg(long, default_value = "paper", value_parser = ["paper", "full"])]
+    cover: String,
+    /// Saturation level M.
+    #[arg(long, default_value_t = 5.0)]
+    saturation: f64,
+    /// Horizon [s].
+    #[arg(long, default_value_t = 10.0)]
+    t_end: f64,
+    /// Output design file.
+    #[arg(long, value_name = "DESIGN.json")]
+    out: PathBuf,
+}
+
+pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
+    let pl = EdgeList::read(&a.physical).map_err(CliError::input)?;
+    let cl = EdgeList::read(&a.comm).map_err(CliError::input)?;
+    let n = node_count(&[&pl, &cl], a.nodes).map_err(CliError::input)?;
+    let phys = PhysicalNetwork::from_edges(n, &pl, false).map_err(CliError::input)?;
+    let comm = CommNetwork::from_edges(n, &cl)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.comm.display())))?;
+    if !(a.theta >= 1.0) {
+        return Err(CliError::input(format!(
+            "--theta must be at least 1, got {}",
+            a.theta
+        )));
+    }
+    if !(a.saturation > 0.0 && a.t_end > 0.0) {
+        return Err(CliError::input("--saturation and --t-end must be positive"));
+    }
+    let kind = if a.cover == "full" {
+        CoverKind::Full
+    } else {
+        CoverKind::Paper
+    };
+    let mut sc = example_on(phys, comm, kind, a.seed).map_err(CliError::other)?;
+    sc.saturation = a.saturation;
+    sc.t_end = a.t_end;
+    let (design, mut extra) = sc.design_file(a.theta, a.gamma).map_err(CliError::other)?;
+    extra.push((
+        "provenance",
+        serde_json::json!({
+            "tool": format!("cbdo {}", env!("CARGO_PKG_VERSION")),
+            "system": "microgrid frequency loop (MODEL.md section 7)",
+            "physical": a.physical.display().to_string(),
+            "comm": a.comm.display().to_string(),
+            "seed": a.seed,
+            "cover": a.cover,
+        }),
+    ));
+    let json = design.to_json(&extra);
+    let text = serde_json::to_string(&json).map_err(CliError::other)?;
+    std::fs::write(&a.out, text)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    let states: usize = design.sys.n() * (design.sys.nodes() + design.cover.total());
+    println!(
+        "wrote {}: {} nodes, {} cover sets, {} closed-loop states, theta = {}, gamma = {:.4e}, g = {:.4e}",
+        a.out.display(),
+        n,
+        design.cover.sets().len(),
+        states,
+        a.theta,
+        a.gamma.unwrap_or(100.0 * a.theta * a.theta),
+        design.coupling
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,111 @@
+//! `cbdo simulate`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::Args;
+use closed_loop::design_file::Design;
+use closed_loop::integrate::{Bdf, Integrator, Rk4};
+use closed_loop::output::{summary_json, write_trajectory_csv};
+use closed_loop::scenario::run_design;
+use closed_loop::simulate::Status;
+
+use super::CliError;
+
+/// Simulate a design file (MODEL.md §8) and write its outputs.
+///
+/// Runs the cover-based closed loop (plant plus every estimate, saturated
+/// truncated control) and the centralized reference u = K x from the same
+/// x(0), with a variable-order BDF (error control, sparse Newton solves).
+/// Writes DIR/trajectory.csv (the plant under the distributed law at
+/// --samples equally spaced times) and DIR/summary.json (status, t_stop,
+/// I_xr, I_xc, observer_error_final, integrator statistics). A run whose
+/// state exceeds 1e6 in magnitude is stopped there: outputs are written up
+/// to t_stop and the program exits with code 3.
+///
+/// Example:
+///
+///   cbdo simulate design.json --out run1
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// The design file.
+    design: PathBuf,
+    /// Output folder.
+    #[arg(long, value_name = "DIR", default_value = "out")]
+    out: PathBuf,
+    /// Samples of the trajectory, from 0 to t_end inclusive.
+    #[arg(long, default_value_t = 201)]
+    samples: usize,
+    /// Relative tolerance of the BDF.
+    #[arg(long, default_value_t = 1e-8)]
+    rtol: f64,
+    /// Absolute tolerance of the BDF.
+    #[arg(long, default_value_t = 1e-10)]
+    atol: f64,
+    /// Integrator: bdf (stiff, error-controlled) or rk4 (fixed step, for validation).
+    #[arg(long, default_value = "bdf", value_parser = ["bdf", "rk4"])]
+    method: String,
+    /// Step of rk4.
+    #[arg(long, default_value_t = 1e-5)]
+    rk4_step: f64,
+}
+
+pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
+    let text = std::fs::read_to_string(&a.design)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.design.display())))?;
+    let design = Design::parse(&text)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.design.display())))?;
+    if a.samples < 2 {
+        return Err(CliError::input("--samples must be at least 2"));
+    }
+    if !(a.rtol > 0.0 && a.atol > 0.0 && a.rk4_step > 0.0) {
+        return Err(CliError::input(
+            "--rtol, --atol and --rk4-step must be positive",
+        ));
+    }
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    let bdf = Bdf {
+        rtol: a.rtol,
+        atol: a.atol,
+        ..Default::default()
+    };
+    let rk4 = Rk4 { step: a.rk4_step };
+    let integ: &dyn Integrator = if a.method == "rk4" { &rk4 } else { &bdf };
+    let t0 = Instant::now();
+    let run = run_design(&design, integ, a.samples).map_err(CliError::other)?;
+    let el = t0.elapsed().as_secs_f64();
+    let d = &run.distributed;
+    let csv = a.out.join("trajectory.csv");
+    write_trajectory_csv(&csv, design.sys.n(), &d.times, &d.plant)
+        .map_err(|e| CliError::other(format!("{}: {e}", csv.display())))?;
+    let summary = summary_json(&run, el);
+    let sp = a.out.join("summary.json");
+    std::fs::write(
+        &sp,
+        serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
+    )
+    .map_err(|e| CliError::other(format!("{}: {e}", sp.display())))?;
+    println!(
+        "{} closed-loop states; {} steps ({} rejected), {} factorizations; {:.1} ms",
+        run.dim,
+        d.stats.steps,
+        d.stats.rejected,
+        d.stats.factorizations,
+        el * 1e3
+    );
+    println!(
+        "I_xr = {:.9}, I_xc = {:.9}, I_xr - I_xc = {:.4e}; observer error at t_stop = {:.3e}",
+        d.i_x,
+        run.centralized.i_x,
+        run.gap(),
+        d.observer_error.last().copied().unwrap_or(f64::NAN)
+    );
+    println!("wrote {} and {}", csv.display(), sp.display());
+    if let Status::Diverged { t, index, value } = d.status {
+        eprintln!("error: the closed loop diverged at t = {t:.6} s: state #{index} reached {value:.3e} (blow-up level 1e6)");
+        return Ok(ExitCode::from(3));
+    }
+    Ok(ExitCode::SUCCESS)
+}

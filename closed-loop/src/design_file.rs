@@ -1,0 +1,385 @@
+//! The design file (MODEL.md §8): one JSON object that fixes a closed-loop
+//! simulation completely, so another tool can re-simulate it.
+//!
+//! Required keys (matrices are row-major nested arrays, node ids 0-based):
+//!
+//! | key | content |
+//! |---|---|
+//! | `format` | `"cbdo-design/1"` |
+//! | `nodes`, `n`, `m`, `p` | sizes |
+//! | `A` | `[{"i", "j", "value": n x n}]`, the non-zero blocks `A_ij` |
+//! | `B`, `C` | per node, `n x m` and `p x n` |
+//! | `K` | `[{"i", "j", "value": m x n}]`, the non-zero gain blocks (`u = K x` convention), `j ∈ N_i ∪ {i}` |
+//! | `comm_edges` | `[[u, v]]`, the communication network |
+//! | `cover` | `[[sorted node ids]]` |
+//! | `L`, `Pt_inv` | per node, the leader's `L_i` (n x p) and `Pt_i^{-1}` (n x n) |
+//! | `coupling` | `g = gamma theta^(n-1)` |
+//! | `saturation` | `M` |
+//! | `x0` | `N n` values, node-major |
+//! | `xhat0` | a number (every estimate starts there) or `N n` values (every estimate of node `i` starts at node `i`'s entries) |
+//! | `t_end` | horizon |
+//!
+//! Extra keys written by `cbdo design` (ignored by readers that do not know
+//! them): `theta`, `gamma`, `lambda_op`, `provenance`.
+//!
+//! Reading checks everything and names the key of the first problem:
+//! missing keys, wrong shapes, non-finite numbers, indices out of range, a
+//! communication network that is disconnected or self-looped, a cover that
+//! is not valid for the networks.
+
+use cover_graph::{CommNetwork, EdgeList};
+use cover_solver::{validate, Cover, CoverProblem};
+use faer::Mat;
+use observer_design::{Block, BlockSystem};
+use serde_json::{json, Value};
+
+use crate::assembly::LeaderGains;
+
+/// The format tag.
+pub const FORMAT: &str = "cbdo-design/1";
+
+/// A design file's content, checked.
+#[derive(Debug, Clone)]
+pub struct Design {
+    /// The system.
+    pub sys: BlockSystem,
+    /// Controller gains.
+    pub k: Vec<Block>,
+    /// The communication network.
+    pub comm: CommNetwork,
+    /// The cover.
+    pub cover: Cover,
+    /// Per-node leader gains.
+    pub gains: Vec<LeaderGains>,
+    /// `g`.
+    pub coupling: f64,
+    /// `M`.
+    pub saturation: f64,
+    /// Plant initial state.
+    pub x0: Vec<f64>,
+    /// Estimates' initial value per node entry.
+    pub xhat0: Vec<f64>,
+    /// Horizon.
+    pub t_end: f64,
+}
+
+/// A problem in a design file, with the key path where it is.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("key {key}: {message}")]
+pub struct DesignFileError {
+    /// JSON path of the problem, e.g. `"A"[3].value`.
+    pub key: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+fn err(key: impl Into<String>, message: impl Into<String>) -> DesignFileError {
+    DesignFileError {
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+fn get<'a>(o: &'a Value, key: &str) -> Result<&'a Value, DesignFileError> {
+    o.get(key)
+        .ok_or_else(|| err(format!("\"{key}\""), "missing"))
+}
+
+fn num(v: &Value, path: &str) -> Result<f64, DesignFileError> {
+    let x = v
+        .as_f64()
+        .ok_or_else(|| err(path, format!("expected a number, got {}", short(v))))?;
+    if !x.is_finite() {
+        return Err(err(path, "not a finite number"));
+    }
+    Ok(x)
+}
+
+fn uint(v: &Value, path: &str) -> Result<usize, DesignFileError> {
+    v.as_u64().map(|x| x as usize).ok_or_else(|| {
+        err(
+            path,
+            format!("expected a non-negative integer, got {}", short(v)),
+        )
+    })
+}
+
+fn short(v: &Value) -> String {
+    let s = v.to_string();
+    if s.len() > 40 {
+        format!("{}...", &s[..40])
+    } else {
+        s
+    }
+}
+
+fn arr<'a>(v: &'a Value, path: &str) -> Result<&'a Vec<Value>, DesignFileError> {
+    v.as_array()
+        .ok_or_else(|| err(path, format!("expected an array, got {}", short(v))))
+}
+
+fn matrix(v: &Value, rows: usize, cols: usize, path: &str) -> Result<Mat<f64>, DesignFileError> {
+    let r = arr(v, path)?;
+    if r.len() != rows {
+        return Err(err(
+            path,
+            format!("expected a {rows}x{cols} matrix, got {} rows", r.len()),
+        ));
+    }
+    let mut m = Mat::zeros(rows, cols);
+    for (i, row) in r.iter().enumerate() {
+        let c = arr(row, &format!("{path}[{i}]"))?;
+        if c.len() != cols {
+            return Err(err(
+                format!("{path}[{i}]"),
+                format!("expected {cols} columns, got {}", c.len()),
+            ));
+        }
+        for (j, x) in c.iter().enumerate() {
+            m[(i, j)] = num(x, &format!("{path}[{i}][{j}]"))?;
+        }
+    }
+    Ok(m)
+}
+
+fn blocks(
+    o: &Value,
+    key: &str,
+    rows: usize,
+    cols: usize,
+    nodes: usize,
+) -> Result<Vec<Block>, DesignFileError> {
+    let a = arr(get(o, key)?, &format!("\"{key}\""))?;
+    a.iter()
+        .enumerate()
+        .map(|(k, b)| {
+            let path = format!("\"{key}\"[{k}]");
+            let i = uint(
+                b.get("i")
+                    .ok_or_else(|| err(format!("{path}.i"), "missing"))?,
+                &format!("{path}.i"),
+            )?;
+            let j = uint(
+                b.get("j")
+                    .ok_or_else(|| err(format!("{path}.j"), "missing"))?,
+                &format!("{path}.j"),
+            )?;
+            if i >= nodes || j >= nodes {
+                return Err(err(
+                    path,
+                    format!("block index ({i}, {j}) out of range for {nodes} nodes"),
+                ));
+            }
+            let value = matrix(
+                b.get("value")
+                    .ok_or_else(|| err(format!("{path}.value"), "missing"))?,
+                rows,
+                cols,
+                &format!("{path}.value"),
+            )?;
+            Ok(Block { i, j, value })
+        })
+        .collect()
+}
+
+fn per_node(
+    o: &Value,
+    key: &str,
+    nodes: usize,
+    rows: usize,
+    cols: usize,
+) -> Result<Vec<Mat<f64>>, DesignFileError> {
+    let a = arr(get(o, key)?, &format!("\"{key}\""))?;
+    if a.len() != nodes {
+        return Err(err(
+            format!("\"{key}\""),
+            format!("expected {nodes} matrices (one per node), got {}", a.len()),
+        ));
+    }
+    a.iter()
+        .enumerate()
+        .map(|(i, v)| matrix(v, rows, cols, &format!("\"{key}\"[{i}]")))
+        .collect()
+}
+
+fn vector(v: &Value, len: usize, path: &str) -> Result<Vec<f64>, DesignFileError> {
+    let a = arr(v, path)?;
+    if a.len() != len {
+        return Err(err(path, format!("expected {len} values, got {}", a.len())));
+    }
+    a.iter()
+        .enumerate()
+        .map(|(k, x)| num(x, &format!("{path}[{k}]")))
+        .collect()
+}
+
+impl Design {
+    /// Parses and checks a design file's JSON text.
+    ///
+    /// # Errors
+    /// [`DesignFileError`] naming the key of the first problem.
+    pub fn parse(text: &str) -> Result<Self, DesignFileError> {
+        let o: Value = serde_json::from_str(text)
+            .map_err(|e| err("(file)", format!("not valid JSON: {e}")))?;
+        if !o.is_object() {
+            return Err(err("(file)", "expected a JSON object"));
+        }
+        let f = get(&o, "format")?;
+        if f.as_str() != Some(FORMAT) {
+            return Err(err(
+                "\"format\"",
+                format!("expected \"{FORMAT}\", got {}", short(f)),
+            ));
+        }
+        let nodes = uint(get(&o, "nodes")?, "\"nodes\"")?;
+        let n = uint(get(&o, "n")?, "\"n\"")?;
+        let m = uint(get(&o, "m")?, "\"m\"")?;
+        let p = uint(get(&o, "p")?, "\"p\"")?;
+        if nodes == 0 || n == 0 || m == 0 || p == 0 {
+            return Err(err("\"nodes\"", "nodes, n, m and p must be positive"));
+        }
+        let a = blocks(&o, "A", n, n, nodes)?;
+        let b = per_node(&o, "B", nodes, n, m)?;
+        let c = per_node(&o, "C", nodes, p, n)?;
+        let sys = BlockSystem::new(n, m, p, a, b, c).map_err(|e| err("\"A\"", e.to_string()))?;
+        let k = blocks(&o, "K", m, n, nodes)?;
+        let phys = sys.physical_network();
+        for (idx, blk) in k.iter().enumerate() {
+            if blk.i != blk.j
+                && phys
+                    .neighbors(blk.i)
+                    .binary_search(&(blk.j as u32))
+                    .is_err()
+            {
+                return Err(err(
+                    format!("\"K\"[{idx}]"),
+                    format!("K_({},{}) couples nodes that are not physical neighbours (A_({},{}) is zero)", blk.i, blk.j, blk.i, blk.j),
+                ));
+            }
+        }
+        let ce = arr(get(&o, "comm_edges")?, "\"comm_edges\"")?;
+        let mut edges = Vec::with_capacity(ce.len());
+        for (k, e) in ce.iter().enumerate() {
+            let path = format!("\"comm_edges\"[{k}]");
+            let pair = arr(e, &path)?;
+            if pair.len() != 2 {
+                return Err(err(path, "expected a pair [u, v]"));
+            }
+            let (u, v) = (uint(&pair[0], &path)?, uint(&pair[1], &path)?);
+            if u >= nodes || v >= nodes {
+                return Err(err(path, format!("node id out of range for {nodes} nodes")));
+            }
+            edges.push((u as u32, v as u32));
+        }
+        let comm = CommNetwork::from_edges(nodes, &EdgeList { edges })
+            .map_err(|e| err("\"comm_edges\"", e.to_string()))?;
+        let cv = arr(get(&o, "cover")?, "\"cover\"")?;
+        let mut sets = Vec::with_capacity(cv.len());
+        for (q, s) in cv.iter().enumerate() {
+            let path = format!("\"cover\"[{q}]");
+            let ids = arr(s, &path)?;
+            let mut set = Vec::with_capacity(ids.len());
+            for x in ids {
+                let id = uint(x, &path)?;
+                if id >= nodes {
+                    return Err(err(path, format!("node id {id} out of range")));
+                }
+                set.push(id as u32);
+            }
+            if set.is_empty() {
+                return Err(err(path, "empty cover set"));
+            }
+            sets.push(set);
+        }
+        let cover = Cover::from_sets(nodes, sets).map_err(|e| err("\"cover\"", e.to_string()))?;
+        let problem =
+            CoverProblem::new(&phys, &comm).map_err(|e| err("\"cover\"", e.to_string()))?;
+        let violations = validate(&problem, &cover);
+        if let Some(v) = violations.first() {
+            return Err(err(
+                "\"cover\"",
+                format!(
+                    "not valid for the networks ({} violation(s)); first: {v}",
+                    violations.len()
+                ),
+            ));
+        }
+        let ls = per_node(&o, "L", nodes, n, p)?;
+        let pts = per_node(&o, "Pt_inv", nodes, n, n)?;
+        let gains = ls
+            .into_iter()
+            .zip(pts)
+            .map(|(l, pt_inv)| LeaderGains { l, pt_inv })
+            .collect();
+        let coupling = num(get(&o, "coupling")?, "\"coupling\"")?;
+        let saturation = num(get(&o, "saturation")?, "\"saturation\"")?;
+        if saturation <= 0.0 {
+            return Err(err("\"saturation\"", "must be positive"));
+        }
+        let x0 = vector(get(&o, "x0")?, nodes * n, "\"x0\"")?;
+        let xh = get(&o, "xhat0")?;
+        let xhat0 = if xh.is_number() {
+            vec![num(xh, "\"xhat0\"")?; nodes * n]
+        } else {
+            vector(xh, nodes * n, "\"xhat0\"")?
+        };
+        let t_end = num(get(&o, "t_end")?, "\"t_end\"")?;
+        if t_end <= 0.0 {
+            return Err(err("\"t_end\"", "must be positive"));
+        }
+        Ok(Design {
+            sys,
+            k,
+            comm,
+            cover,
+            gains,
+            coupling,
+            saturation,
+            x0,
+            xhat0,
+            t_end,
+        })
+    }
+
+    /// The design as JSON (the required keys), plus `extra` keys.
+    pub fn to_json(&self, extra: &[(&str, Value)]) -> Value {
+        let mat = |m: &Mat<f64>| -> Value {
+            Value::Array(
+                (0..m.nrows())
+                    .map(|i| Value::Array((0..m.ncols()).map(|j| json!(m[(i, j)])).collect()))
+                    .collect(),
+            )
+        };
+        let blocks = |b: &[Block]| -> Value {
+            Value::Array(
+                b.iter()
+                    .map(|b| json!({"i": b.i, "j": b.j, "value": mat(&b.value)}))
+                    .collect(),
+            )
+        };
+        let s = &self.sys;
+        let mut o = json!({
+            "format": FORMAT,
+            "nodes": s.nodes(), "n": s.n(), "m": s.m(), "p": s.p(),
+            "A": blocks(s.a_blocks()),
+            "B": Value::Array(s.b_all().iter().map(mat).collect()),
+            "C": Value::Array(s.c_all().iter().map(mat).collect()),
+            "K": blocks(&self.k),
+            "comm_edges": self.comm.edges().iter().map(|&(u, v)| json!([u, v])).collect::<Vec<_>>(),
+            "cover": self.cover.sets(),
+            "L": Value::Array(self.gains.iter().map(|g| mat(&g.l)).collect()),
+            "Pt_inv": Value::Array(self.gains.iter().map(|g| mat(&g.pt_inv)).collect()),
+            "coupling": self.coupling,
+            "saturation": self.saturation,
+            "x0": self.x0,
+            "xhat0": if self.xhat0.iter().all(|&v| v.to_bits() == self.xhat0[0].to_bits()) { json!(self.xhat0[0]) } else { json!(self.xhat0) },
+            "t_end": self.t_end,
+        });
+        if let Some(map) = o.as_object_mut() {
+            for (k, v) in extra {
+                map.insert((*k).to_string(), v.clone());
+            }
+        }
+        o
+    }
+}

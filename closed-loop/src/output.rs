@@ -1,0 +1,65 @@
+//! Writing simulation outputs: trajectory CSV and summary JSON
+//! (MODEL.md §8).
+
+use std::io::Write;
+use std::path::Path;
+
+use serde_json::{json, Value};
+
+use crate::scenario::Run;
+use crate::simulate::Status;
+
+/// Writes `t,x0_0,x0_1,...` (node-major; `x{node}_{component}`) with one
+/// row per sample of the distributed run.
+///
+/// # Errors
+/// I/O errors.
+pub fn write_trajectory_csv(
+    path: &Path,
+    n: usize,
+    times: &[f64],
+    plant: &[Vec<f64>],
+) -> std::io::Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let dim = plant.first().map_or(0, Vec::len);
+    write!(w, "t")?;
+    for k in 0..dim {
+        write!(w, ",x{}_{}", k / n, k % n)?;
+    }
+    writeln!(w)?;
+    for (t, x) in times.iter().zip(plant) {
+        write!(w, "{t}")?;
+        for v in x {
+            write!(w, ",{v:e}")?;
+        }
+        writeln!(w)?;
+    }
+    w.flush()
+}
+
+/// The summary of a run as JSON: `status`, `t_stop`, `I_xr`, `I_xc`,
+/// `observer_error_final` (MODEL.md §8), plus `gap`, `states`, the
+/// divergence details and the integrator statistics.
+pub fn summary_json(run: &Run, elapsed_s: f64) -> Value {
+    let d = &run.distributed;
+    let st = &d.stats;
+    let mut o = json!({
+        "status": match d.status { Status::Completed => "completed", Status::Diverged { .. } => "diverged" },
+        "t_stop": d.t_stop,
+        "I_xr": d.i_x,
+        "I_xc": run.centralized.i_x,
+        "gap": run.gap(),
+        "observer_error_final": d.observer_error.last().copied().unwrap_or(f64::NAN),
+        "states": run.dim,
+        "elapsed_s": elapsed_s,
+        "integrator": {
+            "steps": st.steps, "rejected": st.rejected, "rhs_evaluations": st.rhs_evaluations,
+            "jacobian_evaluations": st.jacobian_evaluations, "factorizations": st.factorizations,
+            "solves": st.solves, "solver_fallback": st.solver_fallback,
+        },
+    });
+    if let Status::Diverged { t, index, value } = d.status {
+        o["divergence"] = json!({"t": t, "state_index": index, "value": value});
+    }
+    o
+}

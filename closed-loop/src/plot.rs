@@ -1,0 +1,348 @@
+//! Plots (SVG, and PNG for previews) with plotters. Text is laid out with
+//! the DejaVu Sans font shipped in `assets/` (registered from bytes, so no
+//! system font is needed).
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");
+        // the font is shipped with the crate: failing to parse it is a build defect
+        if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_err() {
+            unreachable!("the font shipped in assets/ parses");
+        }
+    });
+}
+
+/// A plotting error (file or drawing).
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: could not draw the plot: {message}")]
+pub struct PlotError {
+    /// The output file.
+    pub path: String,
+    /// What failed.
+    pub message: String,
+}
+
+fn perr(path: &Path, e: impl std::fmt::Display) -> PlotError {
+    PlotError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// Something that draws on any backend.
+trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+/// Draws `fig` into `path` (SVG if it ends in `.svg`, else PNG).
+fn render(path: &Path, size: (u32, u32), fig: &impl Figure) -> Result<(), PlotError> {
+    register_font();
+    if path.extension().is_some_and(|e| e == "svg") {
+        let root = SVGBackend::new(path, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| perr(path, e))?;
+        fig.draw(&root).map_err(|e| perr(path, e))?;
+        root.present().map_err(|e| perr(path, e))
+    } else {
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| perr(path, e))?;
+        fig.draw(&root).map_err(|e| perr(path, e))?;
+        root.present().map_err(|e| perr(path, e))
+    }
+}
+
+struct Traj<'a, 'b>(&'a [TrajectoryPanel<'b>], &'a [(usize, String)], f64);
+impl Figure for Traj<'_, '_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        trajectories_draw(root, self.0, self.1, self.2)
+    }
+}
+struct Perf<'a>(&'a [f64], &'a [f64], &'a [f64], &'a [f64], &'a str);
+impl Figure for Perf<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        performance_draw(root, self.0, self.1, self.2, self.3, self.4)
+    }
+}
+struct Dims<'a>(&'a [(String, Vec<usize>)], &'a str);
+impl Figure for Dims<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        dimensions_draw(root, self.0, self.1)
+    }
+}
+
+/// Trajectories of one run for the closed-loop figure.
+pub struct TrajectoryPanel<'a> {
+    /// Panel title.
+    pub title: String,
+    /// Sample times of the distributed run.
+    pub t_r: &'a [f64],
+    /// Plant samples of the distributed run (`nN` each).
+    pub x_r: &'a [Vec<f64>],
+    /// Sample times of the centralized run.
+    pub t_c: &'a [f64],
+    /// Plant samples of the centralized run.
+    pub x_c: &'a [Vec<f64>],
+}
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+fn trajectories_draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    panels: &[TrajectoryPanel<'_>],
+    components: &[(usize, String)],
+    t_end: f64,
+) -> Result<(), String> {
+    let areas = root.split_evenly((panels.len(), 1));
+    for (area, p) in areas.iter().zip(panels) {
+        let vals = p
+            .x_r
+            .iter()
+            .chain(p.x_c)
+            .flat_map(|x| components.iter().map(move |(c, _)| x[*c]));
+        let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo, hi)
+        } else {
+            (-1.0, 1.0)
+        };
+        let pad = 0.05 * (hi - lo);
+        let mut chart = ChartBuilder::on(area)
+            .caption(&p.title, ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("time t [s]")
+            .y_desc("state")
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (k, (c, name)) in components.iter().enumerate() {
+            let col = PALETTE[k % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    p.t_c.iter().zip(p.x_c).map(|(&t, x)| (t, x[*c])),
+                    col.mix(0.5).stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?
+                .label(format!("{name}, centralized x_c"))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], col.mix(0.5).stroke_width(2))
+                });
+            chart
+                .draw_series(DashedLineSeries::new(
+                    p.t_r.iter().zip(p.x_r).map(|(&t, x)| (t, x[*c])),
+                    6,
+                    4,
+                    col.stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?
+                .label(format!("{name}, distributed x_r"))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 12))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The paper's closed-loop figure: one panel per run, the chosen state
+/// components of `x_c` (solid, light) and `x_r` (dashed).
+///
+/// # Errors
+/// [`PlotError`] if the file cannot be written.
+pub fn trajectories(
+    path: &Path,
+    panels: &[TrajectoryPanel<'_>],
+    components: &[(usize, String)],
+    t_end: f64,
+) -> Result<(), PlotError> {
+    let h = 300 * panels.len() as u32;
+    render(path, (1000, h.max(300)), &Traj(panels, components, t_end))
+}
+
+fn performance_draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    thetas: &[f64],
+    mean: &[f64],
+    min: &[f64],
+    max: &[f64],
+    title: &str,
+) -> Result<(), String> {
+    let lo = min
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, f64::min);
+    let hi = max
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, f64::max);
+    let pad = 0.08 * (hi - lo).max(1e-12);
+    let x_hi = thetas.iter().copied().fold(1.0, f64::max) + 1.0;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..x_hi, (lo - pad)..(hi + pad))
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("observer gain theta")
+        .y_desc("I_xr - I_xc  [state^2 s]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let band: Vec<(f64, f64)> = thetas
+        .iter()
+        .zip(max)
+        .map(|(&t, &v)| (t, v))
+        .chain(thetas.iter().zip(min).rev().map(|(&t, &v)| (t, v)))
+        .collect();
+    chart
+        .draw_series(std::iter::once(Polygon::new(
+            band,
+            PALETTE[0].mix(0.2).filled(),
+        )))
+        .map_err(|e| e.to_string())?
+        .label("min-max over initial states")
+        .legend(|(x, y)| {
+            Rectangle::new([(x, y - 5), (x + 18, y + 5)], PALETTE[0].mix(0.2).filled())
+        });
+    chart
+        .draw_series(LineSeries::new(
+            thetas.iter().zip(mean).map(|(&t, &v)| (t, v)),
+            PALETTE[0].stroke_width(3),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("mean")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], PALETTE[0].stroke_width(3)));
+    chart
+        .draw_series(
+            thetas
+                .iter()
+                .zip(mean)
+                .map(|(&t, &v)| Circle::new((t, v), 4, PALETTE[0].filled())),
+        )
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(LineSeries::new([(0.0, 0.0), (x_hi, 0.0)], BLACK.mix(0.4)))
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// The paper's performance figure: `I_xr - I_xc` against `theta`, mean
+/// with the min–max band.
+///
+/// # Errors
+/// [`PlotError`] if the file cannot be written.
+pub fn performance(
+    path: &Path,
+    thetas: &[f64],
+    mean: &[f64],
+    min: &[f64],
+    max: &[f64],
+    title: &str,
+) -> Result<(), PlotError> {
+    render(path, (900, 560), &Perf(thetas, mean, min, max, title))
+}
+
+fn dimensions_draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    series: &[(String, Vec<usize>)],
+    title: &str,
+) -> Result<(), String> {
+    let nodes = series.iter().map(|s| s.1.len()).max().unwrap_or(0);
+    let top = series
+        .iter()
+        .flat_map(|s| s.1.iter().copied())
+        .max()
+        .unwrap_or(1) as f64
+        * 1.1;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5..(nodes as f64 - 0.5), 0.0..top)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("agent i")
+        .y_desc("observer dimension n D(P_i)  [states]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let k = series.len().max(1) as f64;
+    let w = 0.8 / k;
+    for (s_idx, (name, vals)) in series.iter().enumerate() {
+        let col = PALETTE[s_idx % PALETTE.len()];
+        let off = -0.4 + w * s_idx as f64;
+        chart
+            .draw_series(vals.iter().enumerate().map(|(i, &v)| {
+                let x0 = i as f64 + off;
+                Rectangle::new([(x0, 0.0), (x0 + w, v as f64)], col.filled())
+            }))
+            .map_err(|e| e.to_string())?
+            .label(name.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], col.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// The paper's bar chart: per-agent observer dimension for each series
+/// (e.g. traditional, after phase 1, after merging).
+///
+/// # Errors
+/// [`PlotError`] if the file cannot be written.
+pub fn dimensions(
+    path: &Path,
+    series: &[(String, Vec<usize>)],
+    title: &str,
+) -> Result<(), PlotError> {
+    render(path, (1100, 520), &Dims(series, title))
+}
