@@ -460,15 +460,15 @@ impl BlockJacobi {
                     }
                 }
                 let d = a[col * k + col];
-                for r in col + 1..k {
-                    let f = a[r * k + col] / d;
+                let (upper, lower) = a.split_at_mut((col + 1) * k);
+                let prow = &upper[col * k + col + 1..(col + 1) * k];
+                for row in lower.chunks_exact_mut(k) {
+                    let f = row[col] / d;
+                    row[col] = f;
                     if f != 0.0 {
-                        a[r * k + col] = f;
-                        for j in col + 1..k {
-                            a[r * k + j] -= f * a[col * k + j];
+                        for (x, &p) in row[col + 1..].iter_mut().zip(prow) {
+                            *x -= f * p;
                         }
-                    } else {
-                        a[r * k + col] = 0.0;
                     }
                 }
             }
@@ -487,21 +487,14 @@ impl BlockJacobi {
                 *xi = rhs[g];
             }
             for col in 0..k {
-                let p = self.piv[pos + col] as usize;
-                x.swap(col, p);
+                x.swap(col, self.piv[pos + col] as usize);
             }
+            // rows are contiguous: both substitutions are dot products
             for r in 1..k {
-                let mut s = x[r];
-                for j in 0..r {
-                    s -= a[r * k + j] * x[j];
-                }
-                x[r] = s;
+                x[r] -= dot(&a[r * k..r * k + r], &x[..r]);
             }
             for r in (0..k).rev() {
-                let mut s = x[r];
-                for j in r + 1..k {
-                    s -= a[r * k + j] * x[j];
-                }
+                let s = x[r] - dot(&a[r * k + r + 1..(r + 1) * k], &x[r + 1..]);
                 x[r] = s / a[r * k + r];
             }
             for (&g, &v) in idx.iter().zip(x.iter()) {
@@ -510,6 +503,24 @@ impl BlockJacobi {
             pos += k;
         }
     }
+}
+
+/// Dot product with four accumulators (vectorises).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 /// The Newton matrix `I - c J` and its factorisation (sparse LU or
