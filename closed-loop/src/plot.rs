@@ -306,6 +306,8 @@ fn dimensions_draw<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc("agent i")
         .y_desc("observer dimension n D(P_i)  [states]")
+        .x_label_formatter(&|x| format!("{:.0}", x))
+        .y_label_formatter(&|y| format!("{:.0}", y))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;

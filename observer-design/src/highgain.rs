@@ -273,8 +273,13 @@ pub fn design_nodes(
     sys: &BlockSystem,
     s: &HighGainSettings,
 ) -> Result<Vec<NodeDesign>, DesignError> {
+    // small systems: not worth waking a thread pool
+    if sys.nodes() < 2048 {
+        return (0..sys.nodes()).map(|i| design_node(i, sys.a_ii(i), sys.c(i), s)).collect();
+    }
     (0..sys.nodes())
         .into_par_iter()
+        .with_min_len(256)
         .map(|i| design_node(i, sys.a_ii(i), sys.c(i), s))
         .collect()
 }
@@ -285,8 +290,7 @@ pub fn design_nodes(
 /// a 1 at `i`'s position (MODEL.md §4, Theorem 1). Positive for every
 /// valid cover (each set is connected).
 pub fn lambda_op(comm: &cover_graph::CommNetwork, sets: &[Vec<u32>]) -> f64 {
-    sets.par_iter()
-        .map(|set| {
+    let one = |set: &Vec<u32>| {
             let k = set.len();
             let mut lap = Mat::<f64>::zeros(k, k);
             for (a, &u) in set.iter().enumerate() {
@@ -306,6 +310,9 @@ pub fn lambda_op(comm: &cover_graph::CommNetwork, sets: &[Vec<u32>]) -> f64 {
                         .unwrap_or(f64::NAN)
                 })
                 .fold(f64::INFINITY, f64::min)
-        })
-        .reduce(|| f64::INFINITY, f64::min)
+    };
+    if sets.len() < 2048 {
+        return sets.iter().map(one).fold(f64::INFINITY, f64::min);
+    }
+    sets.par_iter().map(one).reduce(|| f64::INFINITY, f64::min)
 }

@@ -1,6 +1,7 @@
 //! Command-line interface.
 
 mod cover;
+mod demo;
 mod design;
 mod generate;
 mod simulate;
@@ -28,6 +29,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    Demo(demo::DemoArgs),
     Cover(cover::CoverArgs),
     Design(design::DesignArgs),
     Simulate(simulate::SimulateArgs),
@@ -73,6 +75,7 @@ impl std::fmt::Display for CliError {
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
     match cli.command {
+        Command::Demo(a) => demo::run(a),
         Command::Cover(a) => cover::run(a),
         Command::Generate(a) => generate::run(a),
         Command::Design(a) => design::run(a),
