@@ -215,6 +215,22 @@ impl Scenario {
         ))
     }
 
+    /// The assembled closed loop at `theta` (gamma = 100 theta^2).
+    ///
+    /// # Panics
+    /// If the design or assembly fails (for tests and examples on known
+    /// good scenarios; use [`Scenario::design_file`] and
+    /// [`ClosedLoop::new`] to handle errors).
+    pub fn assemble_for_tests(&self, theta: f64) -> ClosedLoop {
+        let (d, _) = self.design_file(theta, None).expect("design");
+        let opt = LoopOptions {
+            saturation: d.saturation,
+            coupling: d.coupling,
+            leader_uses_applied_input: false,
+        };
+        ClosedLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt).expect("assembly")
+    }
+
     /// Runs the distributed loop and the centralized reference at `theta`.
     ///
     /// # Errors

@@ -58,6 +58,8 @@ pub struct SimulationResult {
     pub observer_error: Vec<f64>,
     /// Whether any clamp is active at each sample.
     pub saturation_active: Vec<bool>,
+    /// First and last step end (time) at which a clamp was active.
+    pub saturation_span: Option<(f64, f64)>,
     /// `I_x = sum_i sum_k ∫_0^{t_stop} x_ik^2 dt`.
     pub i_x: f64,
     /// Integrator statistics.
@@ -126,6 +128,13 @@ impl StepObserver for Recorder<'_> {
             self.next += 1;
         }
         self.out.t_stop = t_new;
+        if let Some(cl) = self.cl {
+            cl.saturated_inputs(y, &mut self.w);
+            if self.w.iter().any(|v| v.abs() >= cl.saturation) {
+                let first = self.out.saturation_span.map_or(t_new, |s| s.0);
+                self.out.saturation_span = Some((first, t_new));
+            }
+        }
         let (index, value) = y
             .iter()
             .enumerate()
@@ -171,6 +180,7 @@ fn run(
             plant: Vec::new(),
             observer_error: Vec::new(),
             saturation_active: Vec::new(),
+            saturation_span: None,
             i_x: 0.0,
             stats: IntegrationStats::default(),
         },

@@ -275,7 +275,9 @@ pub fn design_nodes(
 ) -> Result<Vec<NodeDesign>, DesignError> {
     // small systems: not worth waking a thread pool
     if sys.nodes() < 2048 {
-        return (0..sys.nodes()).map(|i| design_node(i, sys.a_ii(i), sys.c(i), s)).collect();
+        return (0..sys.nodes())
+            .map(|i| design_node(i, sys.a_ii(i), sys.c(i), s))
+            .collect();
     }
     (0..sys.nodes())
         .into_par_iter()
@@ -291,25 +293,25 @@ pub fn design_nodes(
 /// valid cover (each set is connected).
 pub fn lambda_op(comm: &cover_graph::CommNetwork, sets: &[Vec<u32>]) -> f64 {
     let one = |set: &Vec<u32>| {
-            let k = set.len();
-            let mut lap = Mat::<f64>::zeros(k, k);
-            for (a, &u) in set.iter().enumerate() {
-                for &v in comm.neighbors(u as usize) {
-                    if let Ok(b) = set.binary_search(&v) {
-                        lap[(a, b)] -= 1.0;
-                        lap[(a, a)] += 1.0;
-                    }
+        let k = set.len();
+        let mut lap = Mat::<f64>::zeros(k, k);
+        for (a, &u) in set.iter().enumerate() {
+            for &v in comm.neighbors(u as usize) {
+                if let Ok(b) = set.binary_search(&v) {
+                    lap[(a, b)] -= 1.0;
+                    lap[(a, a)] += 1.0;
                 }
             }
-            (0..k)
-                .map(|i| {
-                    let mut m = lap.clone();
-                    m[(i, i)] += 1.0;
-                    m.self_adjoint_eigenvalues(faer::Side::Lower)
-                        .map(|e| e.into_iter().fold(f64::INFINITY, f64::min))
-                        .unwrap_or(f64::NAN)
-                })
-                .fold(f64::INFINITY, f64::min)
+        }
+        (0..k)
+            .map(|i| {
+                let mut m = lap.clone();
+                m[(i, i)] += 1.0;
+                m.self_adjoint_eigenvalues(faer::Side::Lower)
+                    .map(|e| e.into_iter().fold(f64::INFINITY, f64::min))
+                    .unwrap_or(f64::NAN)
+            })
+            .fold(f64::INFINITY, f64::min)
     };
     if sets.len() < 2048 {
         return sets.iter().map(one).fold(f64::INFINITY, f64::min);

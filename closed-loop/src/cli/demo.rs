@@ -80,17 +80,29 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         return Err(CliError::input("--initial-states must be at least 1"));
     }
     let t_all = Instant::now();
-    std::fs::create_dir_all(&a.out).map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
     let pe = random_grid(a.nodes, 3.0, a.seed);
     let ce = rewire_communication(a.nodes, &pe, a.similarity, a.seed.wrapping_add(7));
     let phys = PhysicalNetwork::from_edges(a.nodes, &pe, false).map_err(CliError::other)?;
     let comm = CommNetwork::from_edges(a.nodes, &ce).map_err(CliError::other)?;
-    pe.write(a.out.join("physical.csv"), &["cbdo demo: physical network"]).map_err(CliError::other)?;
-    ce.write(a.out.join("comm.csv"), &["cbdo demo: communication network"]).map_err(CliError::other)?;
+    pe.write(a.out.join("physical.csv"), &["cbdo demo: physical network"])
+        .map_err(CliError::other)?;
+    ce.write(
+        a.out.join("comm.csv"),
+        &["cbdo demo: communication network"],
+    )
+    .map_err(CliError::other)?;
     let spc = similarity(&phys, &comm);
     let problem = CoverProblem::new(&phys, &comm).map_err(CliError::other)?;
-    let p1 = PaperGreedy::new(PaperGreedySettings { phase1_only: true, ..Default::default() }).solve(&problem).map_err(CliError::other)?;
-    let sc: Scenario = example_on(phys.clone(), comm.clone(), CoverKind::Paper, a.seed).map_err(CliError::other)?;
+    let p1 = PaperGreedy::new(PaperGreedySettings {
+        phase1_only: true,
+        ..Default::default()
+    })
+    .solve(&problem)
+    .map_err(CliError::other)?;
+    let sc: Scenario = example_on(phys.clone(), comm.clone(), CoverKind::Paper, a.seed)
+        .map_err(CliError::other)?;
     let n = sc.sys.n();
     let s1 = CoverStats::new(&problem, &p1.cover, n);
     let s2 = CoverStats::new(&problem, &sc.cover, n);
@@ -101,16 +113,27 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         comm.edge_count(),
         spc
     );
-    println!("observer dimension per agent   max    mean    min   (traditional {})", n * a.nodes);
-    println!("  after phase 1              {:>5} {:>7.2} {:>6}", s1.max_dim, s1.mean_dim, s1.min_dim);
-    println!("  after merging              {:>5} {:>7.2} {:>6}", s2.max_dim, s2.mean_dim, s2.min_dim);
+    println!(
+        "observer dimension per agent   max    mean    min   (traditional {})",
+        n * a.nodes
+    );
+    println!(
+        "  after phase 1              {:>5} {:>7.2} {:>6}",
+        s1.max_dim, s1.mean_dim, s1.min_dim
+    );
+    println!(
+        "  after merging              {:>5} {:>7.2} {:>6}",
+        s2.max_dim, s2.mean_dim, s2.min_dim
+    );
     println!(
         "  paper (its 47-node network) {:>4} {:>7.2} {:>6}   (our network differs: the paper's graph is only in a figure)",
         PAPER.0, PAPER.1, PAPER.2
     );
 
     // theta sweep over initial states, in parallel
-    let jobs: Vec<(usize, usize)> = (0..THETAS.len()).flat_map(|t| (0..a.initial_states).map(move |s| (t, s))).collect();
+    let jobs: Vec<(usize, usize)> = (0..THETAS.len())
+        .flat_map(|t| (0..a.initial_states).map(move |s| (t, s)))
+        .collect();
     let pb = ProgressBar::new(jobs.len() as u64);
     pb.set_style(
         ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} runs {elapsed}")
@@ -126,7 +149,9 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             let mut s = sc.clone();
             s.x0 = random_x0(n * a.nodes, 1000 + si as u64);
             let t0 = Instant::now();
-            let r = s.run(THETAS[ti], &bdf, 201).map_err(|e| format!("theta = {}: {e}", THETAS[ti]))?;
+            let r = s
+                .run(THETAS[ti], &bdf, 201)
+                .map_err(|e| format!("theta = {}: {e}", THETAS[ti]))?;
             pb.inc(1);
             Ok((ti, si, r, t0.elapsed().as_secs_f64()))
         })
@@ -138,18 +163,28 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         runs.push(r.map_err(CliError::other)?);
     }
     // sweep table and CSV
-    let mut csv = String::from("theta,initial_state,status,t_stop,I_xr,I_xc,gap,observer_error_final,steps,time_ms\n");
+    let mut csv = String::from(
+        "theta,initial_state,status,t_stop,I_xr,I_xc,gap,observer_error_final,steps,time_ms\n",
+    );
     for (ti, si, r, el) in &runs {
         csv.push_str(&format!(
             "{},{},{},{},{:e},{:e},{:e},{:e},{},{:.3}\n",
             THETAS[*ti],
             si,
-            if r.distributed.status == Status::Completed { "completed" } else { "diverged" },
+            if r.distributed.status == Status::Completed {
+                "completed"
+            } else {
+                "diverged"
+            },
             r.distributed.t_stop,
             r.distributed.i_x,
             r.centralized.i_x,
             r.gap(),
-            r.distributed.observer_error.last().copied().unwrap_or(f64::NAN),
+            r.distributed
+                .observer_error
+                .last()
+                .copied()
+                .unwrap_or(f64::NAN),
             r.distributed.stats.steps,
             el * 1e3
         ));
@@ -159,18 +194,39 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     let mut table = Vec::new();
     for (ti, &th) in THETAS.iter().enumerate() {
         let rs: Vec<&Run> = runs.iter().filter(|r| r.0 == ti).map(|r| &r.2).collect();
-        let done: Vec<f64> = rs.iter().filter(|r| r.distributed.status == Status::Completed).map(|r| r.gap()).collect();
+        let done: Vec<f64> = rs
+            .iter()
+            .filter(|r| r.distributed.status == Status::Completed)
+            .map(|r| r.gap())
+            .collect();
         let diverged = rs.len() - done.len();
-        let m = if done.is_empty() { f64::NAN } else { done.iter().sum::<f64>() / done.len() as f64 };
+        let m = if done.is_empty() {
+            f64::NAN
+        } else {
+            done.iter().sum::<f64>() / done.len() as f64
+        };
         let mn = done.iter().copied().fold(f64::INFINITY, f64::min);
         let mx = done.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let err: f64 = rs.iter().map(|r| r.distributed.observer_error.last().copied().unwrap_or(f64::NAN)).fold(0.0, f64::max);
+        let err: f64 = rs
+            .iter()
+            .map(|r| {
+                r.distributed
+                    .observer_error
+                    .last()
+                    .copied()
+                    .unwrap_or(f64::NAN)
+            })
+            .fold(0.0, f64::max);
         // steady-state error |x_r - x_c| at t_end for the first initial state
         let r0 = rs[0];
         let ss = if r0.distributed.status == Status::Completed {
             let (xr, xc) = (r0.distributed.plant.last(), r0.centralized.plant.last());
             match (xr, xc) {
-                (Some(xr), Some(xc)) => xr.iter().zip(xc).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max),
+                (Some(xr), Some(xc)) => xr
+                    .iter()
+                    .zip(xc)
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0, f64::max),
                 _ => f64::NAN,
             }
         } else {
@@ -183,19 +239,28 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             "observer_error_final_max": err, "steady_state_error": ss}));
     }
     // trajectories for theta = 2, 7, 15 (first initial state)
-    let pick = |th: f64| runs.iter().find(|r| THETAS[r.0].to_bits() == th.to_bits() && r.1 == 0).map(|r| &r.2);
+    let pick = |th: f64| {
+        runs.iter()
+            .find(|r| THETAS[r.0].to_bits() == th.to_bits() && r.1 == 0)
+            .map(|r| &r.2)
+    };
     let mut panels = Vec::new();
     for th in [2.0, 7.0, 15.0] {
         if let Some(r) = pick(th) {
             let path = a.out.join(format!("trajectory_theta{th}.csv"));
-            write_trajectory_csv(&path, n, &r.distributed.times, &r.distributed.plant).map_err(CliError::other)?;
+            write_trajectory_csv(&path, n, &r.distributed.times, &r.distributed.plant)
+                .map_err(CliError::other)?;
             if th.to_bits() == 15f64.to_bits() {
                 // the centralized run is the same for every theta (same x(0))
                 let pc = a.out.join("centralized.csv");
-                write_trajectory_csv(&pc, n, &r.centralized.times, &r.centralized.plant).map_err(CliError::other)?;
+                write_trajectory_csv(&pc, n, &r.centralized.times, &r.centralized.plant)
+                    .map_err(CliError::other)?;
             }
             panels.push(TrajectoryPanel {
-                title: format!("theta = {th}: {} (solid: centralized x_c, dashed: distributed x_r)", status_str(r)),
+                title: format!(
+                    "theta = {th}: {} (solid: centralized x_c, dashed: distributed x_r)",
+                    status_str(r)
+                ),
                 t_r: &r.distributed.times,
                 x_r: &r.distributed.plant,
                 t_c: &r.centralized.times,
@@ -205,29 +270,50 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     }
     let comps: Vec<(usize, String)> = [0usize, a.nodes / 2, a.nodes - 1]
         .iter()
-        .flat_map(|&i| [(i * n, format!("delta_{i}")), (i * n + 1, format!("omega_{i}"))])
+        .flat_map(|&i| {
+            [
+                (i * n, format!("delta_{i}")),
+                (i * n + 1, format!("omega_{i}")),
+            ]
+        })
         .collect();
     let thetas: Vec<f64> = THETAS.to_vec();
     let trad = vec![n * a.nodes; a.nodes];
     let dim1: Vec<usize> = p1.cover.d_all().iter().map(|d| n * d).collect();
     let dim2: Vec<usize> = sc.cover.d_all().iter().map(|d| n * d).collect();
-    let bars = [("traditional".into(), trad), ("cover, after phase 1".into(), dim1), ("cover, after merging".into(), dim2)];
+    let bars = [
+        ("traditional".into(), trad),
+        ("cover, after phase 1".into(), dim1),
+        ("cover, after merging".into(), dim2),
+    ];
     let exts: &[&str] = if a.png { &["svg", "png"] } else { &["svg"] };
     for ext in exts {
-        trajectories(&a.out.join(format!("closed_loop.{ext}")), &panels, &comps, sc.t_end).map_err(CliError::other)?;
+        trajectories(
+            &a.out.join(format!("closed_loop.{ext}")),
+            &panels,
+            &comps,
+            sc.t_end,
+        )
+        .map_err(CliError::other)?;
         performance(
             &a.out.join(format!("performance.{ext}")),
             &thetas,
             &mean,
             &lo,
             &hi,
-            &format!("I_xr - I_xc against theta ({} initial states, {} microgrids)", a.initial_states, a.nodes),
+            &format!(
+                "I_xr - I_xc against theta ({} initial states, {} microgrids)",
+                a.initial_states, a.nodes
+            ),
         )
         .map_err(CliError::other)?;
         dimensions(
             &a.out.join(format!("dimensions.{ext}")),
             &bars,
-            &format!("Observer dimension per agent ({} microgrids, S_pc = {spc:.2})", a.nodes),
+            &format!(
+                "Observer dimension per agent ({} microgrids, S_pc = {spc:.2})",
+                a.nodes
+            ),
         )
         .map_err(CliError::other)?;
     }
@@ -239,7 +325,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         let t0 = Instant::now();
         let rf = full.run(15.0, &bdf, 201).map_err(CliError::other)?;
         let tf = t0.elapsed().as_secs_f64();
-        let rc = runs.iter().find(|r| THETAS[r.0].to_bits() == 15f64.to_bits() && r.1 == 0).map(|r| (&r.2, r.3));
+        let rc = runs
+            .iter()
+            .find(|r| THETAS[r.0].to_bits() == 15f64.to_bits() && r.1 == 0)
+            .map(|r| (&r.2, r.3));
         Some((rf, tf, rc.map(|(r, t)| (r.dim, t, r.gap()))))
     };
     println!();
@@ -281,7 +370,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         "sweep": table, "sweep_time_s": sweep_s, "baseline_theta15": base_json,
         "total_time_s": t_all.elapsed().as_secs_f64(),
     });
-    std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&summary).map_err(CliError::other)?).map_err(CliError::other)?;
+    std::fs::write(
+        a.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
+    )
+    .map_err(CliError::other)?;
     println!(
         "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, sweep.csv, trajectory_theta*.csv, centralized.csv, closed_loop.svg, performance.svg, dimensions.svg}}",
         runs.len(),

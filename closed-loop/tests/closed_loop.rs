@@ -1,0 +1,217 @@
+//! The cover-based closed loop on small networks.
+
+use closed_loop::assembly::{ClosedLoop, LoopOptions};
+use closed_loop::design_file::Design;
+use closed_loop::integrate::Bdf;
+use closed_loop::scenario::{example, run_design, CoverKind};
+use closed_loop::simulate::{simulate_loop, SimulationSettings, Status};
+
+#[test]
+fn high_gain_estimates_converge_and_x_r_tracks_x_c() {
+    let sc = example(12, 0.85, CoverKind::Paper, 5).unwrap();
+    let r = sc.run(15.0, &Bdf::default(), 101).unwrap();
+    assert_eq!(r.distributed.status, Status::Completed);
+    let e = &r.distributed.observer_error;
+    assert!(e[0] > 1.0, "estimates start away from the state: {}", e[0]);
+    assert!(
+        *e.last().unwrap() < 1e-8,
+        "final observer error {}",
+        e.last().unwrap()
+    );
+    // x_r follows x_c: small steady-state error, and a smaller gap than at theta = 3
+    let (xr, xc) = (
+        r.distributed.plant.last().unwrap(),
+        r.centralized.plant.last().unwrap(),
+    );
+    let ss = xr
+        .iter()
+        .zip(xc)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(ss < 1e-4, "steady-state error {ss}");
+    let r3 = sc.run(3.0, &Bdf::default(), 101).unwrap();
+    assert!(
+        r.gap().abs() < r3.gap().abs(),
+        "gap at 15: {}, at 3: {}",
+        r.gap(),
+        r3.gap()
+    );
+}
+
+#[test]
+fn the_full_cover_is_the_traditional_observer() {
+    let sc = example(8, 0.85, CoverKind::Full, 2).unwrap();
+    assert_eq!(sc.cover.sets().len(), 1);
+    assert!(
+        sc.cover.d_all().iter().all(|&d| d == 8),
+        "every agent estimates all 8 nodes"
+    );
+    let cl = sc.assemble_for_tests(10.0);
+    assert_eq!(cl.dim(), 2 * 8 + 2 * 8 * 8);
+    // each agent's fused estimate of node j is its single estimate in the set
+    for row in 0..cl.f.nrows() {
+        let (s, e) = (cl.f.row_ptr[row], cl.f.row_ptr[row + 1]);
+        assert_eq!(e - s, 1);
+        assert!((cl.f.val[s] - 1.0).abs() < 1e-15);
+    }
+    let r = sc.run(10.0, &Bdf::default(), 51).unwrap();
+    assert_eq!(r.distributed.status, Status::Completed);
+    assert!(*r.distributed.observer_error.last().unwrap() < 1e-8);
+}
+
+#[test]
+fn fused_estimate_is_the_plain_average_over_the_sets() {
+    let sc = example(30, 0.7, CoverKind::Paper, 4).unwrap();
+    let cl = sc.assemble_for_tests(5.0);
+    // row of F for (agent i, node j): one entry per set of P_i containing j,
+    // each with weight 1 / count, pointing at x^_ij^(q)
+    let mut checked = 0;
+    let mut row = 0;
+    for b in &sc.k {
+        let (i, j) = (b.i, b.j);
+        let sets: Vec<usize> = sc
+            .cover
+            .memberships(i)
+            .iter()
+            .map(|&q| q as usize)
+            .filter(|&q| sc.cover.set(q).binary_search(&(j as u32)).is_ok())
+            .collect();
+        for c in 0..2 {
+            let (s, e) = (cl.f.row_ptr[row + c], cl.f.row_ptr[row + c + 1]);
+            let mut cols: Vec<usize> = cl.f.col[s..e].iter().map(|&x| x as usize).collect();
+            cols.sort_unstable();
+            let mut want: Vec<usize> = sets
+                .iter()
+                .map(|&q| cl.estimate_index(q, i as u32, j as u32).unwrap() + c)
+                .collect();
+            want.sort_unstable();
+            assert_eq!(cols, want, "agent {i}, node {j}");
+            for v in &cl.f.val[s..e] {
+                assert!((v - 1.0 / sets.len() as f64).abs() < 1e-15);
+            }
+            if sets.len() > 1 {
+                checked += 1;
+            }
+        }
+        row += 2;
+    }
+    assert!(
+        checked > 0,
+        "no node held in several sets: the test would be vacuous"
+    );
+}
+
+#[test]
+fn saturation_is_active_early_and_inactive_later() {
+    let sc = example(47, 0.85, CoverKind::Paper, 1).unwrap();
+    let r = sc.run(15.0, &Bdf::default(), 201).unwrap();
+    let d = &r.distributed;
+    let (first, last) = d
+        .saturation_span
+        .expect("the peaking estimates must hit the clamp");
+    assert!(
+        first < 0.1,
+        "the clamp is hit at the start (first at t = {first})"
+    );
+    assert!(
+        last < 1.0,
+        "no clamp is active once the estimates have converged (last at t = {last})"
+    );
+    let late = d
+        .times
+        .iter()
+        .zip(&d.saturation_active)
+        .any(|(&t, &a)| t >= 1.0 && a);
+    assert!(!late);
+}
+
+#[test]
+fn leader_applied_input_option_changes_little_and_converges() {
+    let sc = example(12, 0.85, CoverKind::Paper, 6).unwrap();
+    let (d, _) = sc.design_file(7.0, None).unwrap();
+    let s = SimulationSettings {
+        t_end: 10.0,
+        samples: 51,
+        blowup: 1e6,
+    };
+    let mut out = Vec::new();
+    for leader in [false, true] {
+        let opt = LoopOptions {
+            saturation: d.saturation,
+            coupling: d.coupling,
+            leader_uses_applied_input: leader,
+        };
+        let cl = ClosedLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt).unwrap();
+        let z0 = cl.initial_state(&d.x0, &d.xhat0);
+        let r = simulate_loop(&cl, &z0, &s, &Bdf::default()).unwrap();
+        assert_eq!(r.status, Status::Completed);
+        assert!(*r.observer_error.last().unwrap() < 1e-6);
+        out.push(r.i_x);
+    }
+    assert!(
+        (out[0] - out[1]).abs() > 0.0,
+        "the option must change the run (saturation is active early)"
+    );
+    assert!((out[0] - out[1]).abs() < 0.5 * out[0], "{out:?}");
+}
+
+#[test]
+fn design_file_round_trip_reproduces_the_run() {
+    let sc = example(10, 0.85, CoverKind::Paper, 8).unwrap();
+    let (d, extra) = sc.design_file(9.0, None).unwrap();
+    let text = serde_json::to_string(&d.to_json(&extra)).unwrap();
+    let back = Design::parse(&text).unwrap();
+    let a = run_design(&d, &Bdf::default(), 21).unwrap();
+    let b = run_design(&back, &Bdf::default(), 21).unwrap();
+    assert!((a.distributed.i_x - b.distributed.i_x).abs() <= 1e-12 * a.distributed.i_x);
+    assert_eq!(a.distributed.plant, b.distributed.plant);
+}
+
+fn broken(text: &str, f: impl Fn(&mut serde_json::Value)) -> String {
+    let mut v: serde_json::Value = serde_json::from_str(text).unwrap();
+    f(&mut v);
+    Design::parse(&v.to_string()).unwrap_err().to_string()
+}
+
+#[test]
+fn bad_design_files_name_the_key() {
+    let sc = example(6, 0.85, CoverKind::Paper, 9).unwrap();
+    let (d, extra) = sc.design_file(5.0, None).unwrap();
+    let text = serde_json::to_string(&d.to_json(&extra)).unwrap();
+    let e = broken(&text, |v| {
+        v.as_object_mut().unwrap().remove("coupling");
+    });
+    assert_eq!(e, "key \"coupling\": missing");
+    let e = broken(&text, |v| {
+        v["A"][0]["value"] = serde_json::json!([[1.0, 2.0, 3.0], [0.0, 1.0, 2.0]])
+    });
+    assert!(
+        e.starts_with("key \"A\"[0].value[0]: expected 2 columns"),
+        "{e}"
+    );
+    let e = broken(&text, |v| v["x0"] = serde_json::json!([1.0]));
+    assert!(e.starts_with("key \"x0\": expected 12 values"), "{e}");
+    let e = broken(&text, |v| v["L"][2][1][0] = serde_json::json!("big"));
+    assert!(
+        e.starts_with("key \"L\"[2][1][0]: expected a number"),
+        "{e}"
+    );
+    let e = broken(&text, |v| {
+        v["cover"] = serde_json::json!([[0], [1], [2], [3], [4], [5]])
+    });
+    assert!(
+        e.starts_with("key \"cover\": not valid for the networks"),
+        "{e}"
+    );
+    let e = broken(&text, |v| v["format"] = serde_json::json!("other/2"));
+    assert!(e.starts_with("key \"format\""), "{e}");
+    let e = broken(&text, |v| v["comm_edges"] = serde_json::json!([[0, 1]]));
+    assert!(
+        e.starts_with("key \"comm_edges\": the communication network is not connected"),
+        "{e}"
+    );
+    let err = Design::parse("{\"format\": \"cbdo-design/1\", \"nodes\": 1e999}")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("(file)") || err.contains("nodes"), "{err}");
+}

@@ -1,0 +1,159 @@
+//! The integrators on linear test problems with known solutions, and
+//! implicit against explicit on a small closed loop.
+
+use closed_loop::assembly::Csr;
+use closed_loop::integrate::{Bdf, NewtonSolver, Rk4};
+use closed_loop::scenario::{example, CoverKind};
+use closed_loop::simulate::{simulate_linear, simulate_loop, SimulationSettings, Status};
+
+/// x' = A x with A = [[-1, 1], [0, -1e6]] (stiff); exact solution:
+/// x2 = x2(0) e^{-1e6 t}, x1 = (x1(0) + c) e^{-t} - c e^{-1e6 t},
+/// c = x2(0) / (1e6 - 1).
+fn stiff_pair() -> (Csr, Vec<f64>) {
+    let a = Csr::from_triplets(2, 2, vec![(0, 0, -1.0), (0, 1, 1.0), (1, 1, -1e6)]);
+    (a, vec![1.0, 1.0])
+}
+
+fn exact_stiff(t: f64) -> [f64; 2] {
+    let c = 1.0 / (1e6 - 1.0);
+    [
+        (1.0 + c) * (-t).exp() - c * (-1e6 * t).exp(),
+        (-1e6 * t).exp(),
+    ]
+}
+
+#[test]
+fn bdf_matches_the_matrix_exponential_on_a_stiff_pair() {
+    let (a, x0) = stiff_pair();
+    for solver in [NewtonSolver::SparseLu, NewtonSolver::Auto] {
+        let bdf = Bdf {
+            rtol: 1e-10,
+            atol: 1e-12,
+            solver,
+            ..Default::default()
+        };
+        let s = SimulationSettings {
+            t_end: 10.0,
+            samples: 11,
+            blowup: 1e6,
+        };
+        let r = simulate_linear(a.clone(), 0, &x0, &s, &bdf).unwrap();
+        assert_eq!(r.status, Status::Completed);
+        for (t, x) in r.times.iter().zip(&r.plant) {
+            let e = exact_stiff(*t);
+            for k in 0..2 {
+                assert!(
+                    (x[k] - e[k]).abs() < 1e-8 * (1.0 + e[k].abs()),
+                    "t={t} k={k}: {} vs {}",
+                    x[k],
+                    e[k]
+                );
+            }
+        }
+        // I_x = ∫ x1^2 + x2^2 ≈ (1+c)^2/2 + 1/(2e6) (cross terms negligible at 1e-12)
+        let c = 1.0 / (1e6 - 1.0);
+        let want = (1.0 + c) * (1.0 + c) * (1.0 - (-20f64).exp()) / 2.0 + 1.0 / 2e6
+            - 2.0 * (1.0 + c) * c / (1e6 + 1.0)
+            + c * c / 2e6;
+        assert!((r.i_x - want).abs() < 1e-8, "{} vs {want}", r.i_x);
+        // the stiff mode must not cost microsecond steps for 10 s
+        assert!(r.stats.steps < 2000, "{:?}", r.stats);
+    }
+}
+
+#[test]
+fn bdf_on_an_oscillator_and_rk4_on_a_mild_problem() {
+    // x'' = -x: x = cos t
+    let a = Csr::from_triplets(2, 2, vec![(0, 1, 1.0), (1, 0, -1.0)]);
+    let s = SimulationSettings {
+        t_end: 6.0,
+        samples: 7,
+        blowup: 1e6,
+    };
+    let r = simulate_linear(
+        a.clone(),
+        0,
+        &[1.0, 0.0],
+        &s,
+        &Bdf {
+            rtol: 1e-10,
+            atol: 1e-12,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for (t, x) in r.times.iter().zip(&r.plant) {
+        assert!((x[0] - t.cos()).abs() < 1e-7, "t={t}: {}", x[0]);
+    }
+    let r = simulate_linear(a, 0, &[1.0, 0.0], &s, &Rk4 { step: 1e-3 }).unwrap();
+    for (t, x) in r.times.iter().zip(&r.plant) {
+        assert!((x[0] - t.cos()).abs() < 1e-10, "t={t}: {}", x[0]);
+    }
+    // ∫_0^6 cos^2 + sin^2 = 6
+    assert!((r.i_x - 6.0).abs() < 1e-10);
+}
+
+#[test]
+fn implicit_and_explicit_agree_on_a_small_closed_loop() {
+    let sc = example(8, 0.85, CoverKind::Paper, 3).unwrap();
+    let theta = 2.0; // g = 800: RK4 stable with 2e-5 steps
+    let cl = sc.assemble_for_tests(theta);
+    let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+    let s = SimulationSettings {
+        t_end: 2.0,
+        samples: 21,
+        blowup: 1e6,
+    };
+    let rb = simulate_loop(
+        &cl,
+        &z0,
+        &s,
+        &Bdf {
+            rtol: 1e-10,
+            atol: 1e-12,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let re = simulate_loop(&cl, &z0, &s, &Rk4 { step: 2e-5 }).unwrap();
+    assert_eq!(rb.status, Status::Completed);
+    assert_eq!(re.status, Status::Completed);
+    let scale = rb
+        .plant
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for (xb, xe) in rb.plant.iter().zip(&re.plant) {
+        for (p, q) in xb.iter().zip(xe) {
+            assert!((p - q).abs() <= 1e-6 * scale, "{p} vs {q}");
+        }
+    }
+    assert!((rb.i_x - re.i_x).abs() <= 1e-6 * re.i_x);
+    // the statistics say what happened
+    assert!(rb.stats.steps > 0 && rb.stats.factorizations > 0 && rb.stats.solves >= rb.stats.steps);
+}
+
+#[test]
+fn divergence_is_detected_with_time_and_component() {
+    // x' = x from 1: exceeds 1e6 at t = ln 1e6 ≈ 13.8
+    let a = Csr::from_triplets(1, 1, vec![(0, 0, 1.0)]);
+    let s = SimulationSettings {
+        t_end: 20.0,
+        samples: 21,
+        blowup: 1e6,
+    };
+    let r = simulate_linear(a, 0, &[1.0], &s, &Bdf::default()).unwrap();
+    match r.status {
+        Status::Diverged { t, index, value } => {
+            assert!(t > 13.0 && t < 15.0, "t = {t}");
+            assert_eq!(index, 0);
+            assert!(value > 1e6);
+        }
+        Status::Completed => panic!("not detected"),
+    }
+    assert!(
+        (r.t_stop - r.times.last().copied().unwrap()).abs() < 1e-12,
+        "last row at t_stop"
+    );
+    assert!(r.times.iter().all(|&t| t <= r.t_stop + 1e-12));
+}
