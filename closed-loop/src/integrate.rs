@@ -386,7 +386,7 @@ impl BlockJacobi {
                 local[g] = k as u32;
             }
         }
-        if block_of.iter().any(|&b| b == u32::MAX) {
+        if block_of.contains(&u32::MAX) {
             return Err(IntegrationError::Invalid(
                 "the coupling blocks do not cover the state".into(),
             ));
@@ -636,7 +636,7 @@ impl Integrator for Bdf {
                 y0.len()
             )));
         }
-        if !(self.rtol > 0.0 && self.atol > 0.0) || !(1..=MAX_ORDER).contains(&self.max_order) {
+        if !(self.rtol > 0.0 && self.atol > 0.0 && (1..=MAX_ORDER).contains(&self.max_order)) {
             return Err(IntegrationError::Invalid(
                 "rtol, atol must be positive and max_order in 1..=5".into(),
             ));
@@ -995,7 +995,7 @@ impl Integrator for Rk4 {
         observer: &mut dyn StepObserver,
     ) -> Result<IntegrationStats, IntegrationError> {
         let n = sys.dim();
-        if !(self.step > 0.0) {
+        if self.step.is_nan() || self.step <= 0.0 {
             return Err(IntegrationError::Invalid(
                 "the RK4 step must be positive".into(),
             ));

@@ -15,6 +15,9 @@ use crate::design_file::Design;
 use crate::integrate::{IntegrationError, Integrator};
 use crate::simulate::{simulate_linear, simulate_loop, SimulationResult, SimulationSettings};
 
+/// Extra keys of a design file (name, value).
+pub type ExtraKeys = Vec<(&'static str, serde_json::Value)>;
+
 /// Which cover the observers use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CoverKind {
@@ -180,7 +183,7 @@ impl Scenario {
         &self,
         theta: f64,
         gamma: Option<f64>,
-    ) -> Result<(Design, Vec<(&'static str, serde_json::Value)>), ScenarioError> {
+    ) -> Result<(Design, ExtraKeys), ScenarioError> {
         let (d, g) = self.design(theta, gamma)?;
         let gains: Vec<LeaderGains> = d
             .into_iter()

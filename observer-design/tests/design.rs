@@ -53,13 +53,12 @@ proptest! {
         let ev = d.p.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
         prop_assert!(ev.iter().all(|&l| l > 0.0));
         // high gain: Lam tends to the nominal chain A_c - Hbar C_c (abscissa -1)
-        // as theta grows, so A - L C decays about theta times faster
-        let d4 = design_node(3, &a, &c, &HighGainSettings { theta: 4.0 * theta, ..Default::default() });
-        if let Ok(d4) = d4 {
-            let (e1, e4) = ((d.lam_abscissa + 1.0).abs(), (d4.lam_abscissa + 1.0).abs());
-            prop_assert!(e4 <= e1 + 1e-6, "{} vs {}", e4, e1);
-            prop_assert!(d4.error_abscissa < 2.0 * d.error_abscissa || e1 > 0.25);
-        }
+        // as theta grows (the perturbation is O(1 / theta)), so A - L C decays
+        // about theta times faster
+        let big = (100.0 * theta).max(1000.0);
+        let db = design_node(3, &a, &c, &HighGainSettings { theta: big, ..Default::default() }).unwrap();
+        prop_assert!((db.lam_abscissa + 1.0).abs() < 0.05, "{}", db.lam_abscissa);
+        prop_assert!(db.error_abscissa < -0.9 * big);
     }
 }
 

@@ -64,7 +64,7 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
     let phys = PhysicalNetwork::from_edges(n, &pl, false).map_err(CliError::input)?;
     let comm = CommNetwork::from_edges(n, &cl)
         .map_err(|e| CliError::input(format!("{}: {e}", a.comm.display())))?;
-    if !(a.theta >= 1.0) {
+    if a.theta.is_nan() || a.theta < 1.0 {
         return Err(CliError::input(format!(
             "--theta must be at least 1, got {}",
             a.theta

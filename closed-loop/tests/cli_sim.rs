@@ -1,0 +1,181 @@
+//! `cbdo design`, `cbdo simulate` and `cbdo demo` as a user runs them.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn cbdo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cbdo"))
+}
+
+fn grids() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cbdo-sim-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn design(dir: &Path, theta: &str) -> PathBuf {
+    let out = dir.join("design.json");
+    let st = cbdo()
+        .args(["design", "--physical"])
+        .arg(grids().join("case14.csv"))
+        .arg("--comm")
+        .arg(grids().join("case14.comm.csv"))
+        .args(["--theta", theta, "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    out
+}
+
+#[test]
+fn design_then_simulate_writes_the_model_outputs() {
+    let d = tmp("ok");
+    let f = design(&d, "9");
+    let st = cbdo()
+        .arg("simulate")
+        .arg(&f)
+        .arg("--out")
+        .arg(d.join("run"))
+        .args(["--samples", "11"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let csv = std::fs::read_to_string(d.join("run/trajectory.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[0].starts_with("t,x0_0,x0_1,x1_0"), "{}", lines[0]);
+    assert_eq!(lines.len(), 12, "header + 11 samples");
+    assert!(lines[11].starts_with("10,"), "{}", lines[11]);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("run/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["status"], "completed");
+    assert!((s["t_stop"].as_f64().unwrap() - 10.0).abs() < 1e-12);
+    for k in ["I_xr", "I_xc", "observer_error_final"] {
+        assert!(s[k].as_f64().unwrap().is_finite(), "{k}");
+    }
+    assert!(s["observer_error_final"].as_f64().unwrap() < 1e-6);
+}
+
+#[test]
+fn a_diverging_design_stops_with_exit_code_3() {
+    let d = tmp("div");
+    let f = design(&d, "5");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+    // every node's own dynamics strongly unstable: the saturated control
+    // cannot hold it, the plant blows up
+    for b in v["A"].as_array_mut().unwrap() {
+        if b["i"] == b["j"] {
+            b["value"] = serde_json::json!([[3.0, 1.0], [0.0, 3.0]]);
+        }
+    }
+    std::fs::write(&f, v.to_string()).unwrap();
+    let st = cbdo()
+        .arg("simulate")
+        .arg(&f)
+        .arg("--out")
+        .arg(d.join("run"))
+        .output()
+        .unwrap();
+    assert_eq!(
+        st.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let e = String::from_utf8_lossy(&st.stderr);
+    assert!(
+        e.contains("diverged at t = ") && e.contains("state #"),
+        "{e}"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("run/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["status"], "diverged");
+    let t_stop = s["t_stop"].as_f64().unwrap();
+    assert!(t_stop < 10.0);
+    let csv = std::fs::read_to_string(d.join("run/trajectory.csv")).unwrap();
+    let last_t: f64 = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((last_t - t_stop).abs() < 1e-9, "last row at t_stop");
+}
+
+#[test]
+fn bad_design_file_is_exit_code_2_naming_the_key() {
+    let d = tmp("bad");
+    let f = design(&d, "5");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+    v["B"][3] = serde_json::json!([[0.0, 1.0]]);
+    std::fs::write(&f, v.to_string()).unwrap();
+    let st = cbdo().arg("simulate").arg(&f).output().unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&st.stderr);
+    assert!(
+        e.contains("key \"B\"[3]: expected a 2x1 matrix, got 1 rows"),
+        "{e}"
+    );
+    std::fs::write(&f, "{not json").unwrap();
+    let st = cbdo().arg("simulate").arg(&f).output().unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("not valid JSON"));
+}
+
+#[test]
+fn demo_runs_end_to_end_on_a_small_network() {
+    let d = tmp("demo");
+    let st = cbdo()
+        .args(["demo", "--nodes", "10", "--initial-states", "2", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let out = String::from_utf8_lossy(&st.stdout);
+    assert!(
+        out.contains("after merging") && out.contains("traditional observer (theta = 15)"),
+        "{out}"
+    );
+    for f in [
+        "summary.json",
+        "sweep.csv",
+        "closed_loop.svg",
+        "performance.svg",
+        "dimensions.svg",
+        "trajectory_theta15.csv",
+    ] {
+        let p = d.join(f);
+        assert!(
+            p.exists() && std::fs::metadata(&p).unwrap().len() > 100,
+            "{f}"
+        );
+    }
+    let svg = std::fs::read_to_string(d.join("performance.svg")).unwrap();
+    assert!(svg.contains("observer gain theta") && svg.contains("I_xr - I_xc"));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["sweep"].as_array().unwrap().len(), 7);
+}
