@@ -55,8 +55,9 @@ pub enum NewtonSolver {
     Auto,
     /// Always the exact sparse LU of `I - c J`.
     SparseLu,
-    /// Always block-Jacobi (modified Newton with the diagonal blocks of
-    /// `I - c J`); needs [`OdeSystem::coupling_blocks`].
+    /// Always block-Jacobi (modified Newton with the block-diagonal part
+    /// of `I - c J`, factorised as one sparse LU whose fill stays inside
+    /// the blocks); needs [`OdeSystem::coupling_blocks`].
     BlockJacobi,
 }
 
@@ -281,9 +282,29 @@ impl DenseOutput for BdfDense<'_> {
     }
 }
 
+/// Positions of the diagonal entries in a CSC pattern.
+fn diag_positions(n: usize, cp: &[usize], ri: &[usize]) -> Result<Vec<usize>, IntegrationError> {
+    (0..n)
+        .map(|j| {
+            ri[cp[j]..cp[j + 1]]
+                .binary_search(&j)
+                .map(|k| cp[j] + k)
+                .map_err(|_| {
+                    IntegrationError::Invalid(format!(
+                        "the Jacobian pattern lacks diagonal entry {j}"
+                    ))
+                })
+        })
+        .collect()
+}
+
 /// faer's sparse LU of `I - c J`: symbolic analysis and work spaces made
 /// once; sequential (parallelism belongs a level up, across runs).
 struct SparseLu {
+    /// positions of the diagonal entries in the pattern
+    diag: Vec<usize>,
+    /// for a sub-pattern: the position in the full Jacobian of each entry
+    map: Option<Vec<usize>>,
     symbolic: SymbolicSparseColMat<usize>,
     lu_symbolic: SymbolicLu<usize>,
     numeric: NumericLu<usize, f64>,
@@ -313,20 +334,50 @@ impl SparseLu {
             fbuf,
             sbuf,
             mat: vec![0.0; ri.len()],
+            diag: diag_positions(n, cp, ri)?,
+            map: None,
         })
     }
 
-    fn factor(
-        &mut self,
-        c: f64,
-        jac: &[f64],
-        diag_pos: &[usize],
-        t: f64,
-    ) -> Result<(), IntegrationError> {
-        for (m, &j) in self.mat.iter_mut().zip(jac) {
-            *m = -c * j;
+    /// The LU of the block-diagonal part of `I - c J`: the entries of the
+    /// pattern `(cp, ri)` whose row and column lie in the same block.
+    fn block_diagonal(
+        n: usize,
+        cp: &[usize],
+        ri: &[usize],
+        block_of: &[u32],
+    ) -> Result<Self, IntegrationError> {
+        let mut bcp = vec![0usize; n + 1];
+        let mut bri = Vec::new();
+        let mut map = Vec::new();
+        for col in 0..n {
+            for k in cp[col]..cp[col + 1] {
+                if block_of[ri[k]] == block_of[col] {
+                    bri.push(ri[k]);
+                    map.push(k);
+                }
+            }
+            bcp[col + 1] = bri.len();
         }
-        for &p in diag_pos {
+        let mut lu = SparseLu::new(n, &bcp, &bri)?;
+        lu.map = Some(map);
+        Ok(lu)
+    }
+
+    fn factor(&mut self, c: f64, jac: &[f64], t: f64) -> Result<(), IntegrationError> {
+        match &self.map {
+            None => {
+                for (m, &j) in self.mat.iter_mut().zip(jac) {
+                    *m = -c * j;
+                }
+            }
+            Some(map) => {
+                for (m, &k) in self.mat.iter_mut().zip(map) {
+                    *m = -c * jac[k];
+                }
+            }
+        }
+        for &p in &self.diag {
             self.mat[p] += 1.0;
         }
         let mref = SparseColMatRef::new(self.symbolic.as_ref(), &self.mat);
@@ -357,170 +408,25 @@ impl SparseLu {
     }
 }
 
-/// Block-Jacobi: dense LU (partial pivoting) of each diagonal block of
-/// `I - c J`, stored row-major in one buffer. The blocks are small (tens of
-/// unknowns), where plain loops beat a general dense library's dispatch.
-struct BlockJacobi {
-    blocks: Vec<Vec<usize>>,
-    /// start of each block's k x k storage in `lu`
-    start: Vec<usize>,
-    block_of: Vec<u32>,
-    local: Vec<u32>,
-    lu: Vec<f64>,
-    piv: Vec<u32>,
-    buf: Vec<f64>,
-}
-
-impl BlockJacobi {
-    fn new(n: usize, blocks: Vec<Vec<usize>>) -> Result<Self, IntegrationError> {
-        let mut block_of = vec![u32::MAX; n];
-        let mut local = vec![0u32; n];
-        for (b, idx) in blocks.iter().enumerate() {
-            for (k, &g) in idx.iter().enumerate() {
-                if g >= n || block_of[g] != u32::MAX {
-                    return Err(IntegrationError::Invalid(
-                        "the coupling blocks are not a partition of the state".into(),
-                    ));
-                }
-                block_of[g] = b as u32;
-                local[g] = k as u32;
+/// Checks that `blocks` partition `0..n`; returns each index's block.
+fn block_membership(n: usize, blocks: &[Vec<usize>]) -> Result<Vec<u32>, IntegrationError> {
+    let mut block_of = vec![u32::MAX; n];
+    for (b, idx) in blocks.iter().enumerate() {
+        for &g in idx {
+            if g >= n || block_of[g] != u32::MAX {
+                return Err(IntegrationError::Invalid(
+                    "the coupling blocks are not a partition of the state".into(),
+                ));
             }
-        }
-        if block_of.contains(&u32::MAX) {
-            return Err(IntegrationError::Invalid(
-                "the coupling blocks do not cover the state".into(),
-            ));
-        }
-        let mut start = Vec::with_capacity(blocks.len() + 1);
-        let mut total = 0;
-        for b in &blocks {
-            start.push(total);
-            total += b.len() * b.len();
-        }
-        start.push(total);
-        let maxk = blocks.iter().map(Vec::len).max().unwrap_or(0);
-        Ok(BlockJacobi {
-            blocks,
-            start,
-            block_of,
-            local,
-            lu: vec![0.0; total],
-            piv: vec![0; n],
-            buf: vec![0.0; maxk],
-        })
-    }
-
-    fn factor(
-        &mut self,
-        c: f64,
-        cp: &[usize],
-        ri: &[usize],
-        jac: &[f64],
-        t: f64,
-    ) -> Result<(), IntegrationError> {
-        self.lu.iter_mut().for_each(|v| *v = 0.0);
-        for col in 0..cp.len() - 1 {
-            let b = self.block_of[col] as usize;
-            let k = self.blocks[b].len();
-            let base = self.start[b];
-            let lc = self.local[col] as usize;
-            for e in cp[col]..cp[col + 1] {
-                let r = ri[e];
-                if self.block_of[r] as usize == b {
-                    self.lu[base + self.local[r] as usize * k + lc] -= c * jac[e];
-                }
-            }
-        }
-        let mut pos = 0;
-        for (b, idx) in self.blocks.iter().enumerate() {
-            let k = idx.len();
-            let a = &mut self.lu[self.start[b]..self.start[b + 1]];
-            for i in 0..k {
-                a[i * k + i] += 1.0;
-            }
-            for col in 0..k {
-                let (mut p, mut best) = (col, a[col * k + col].abs());
-                for r in col + 1..k {
-                    let v = a[r * k + col].abs();
-                    if v > best {
-                        best = v;
-                        p = r;
-                    }
-                }
-                if best == 0.0 {
-                    return Err(IntegrationError::Factorization {
-                        t,
-                        message: "singular diagonal block".into(),
-                    });
-                }
-                self.piv[pos + col] = p as u32;
-                if p != col {
-                    for j in 0..k {
-                        a.swap(col * k + j, p * k + j);
-                    }
-                }
-                let d = a[col * k + col];
-                let (upper, lower) = a.split_at_mut((col + 1) * k);
-                let prow = &upper[col * k + col + 1..(col + 1) * k];
-                for row in lower.chunks_exact_mut(k) {
-                    let f = row[col] / d;
-                    row[col] = f;
-                    if f != 0.0 {
-                        for (x, &p) in row[col + 1..].iter_mut().zip(prow) {
-                            *x -= f * p;
-                        }
-                    }
-                }
-            }
-            pos += k;
-        }
-        Ok(())
-    }
-
-    fn solve(&mut self, rhs: &mut [f64]) {
-        let mut pos = 0;
-        for (b, idx) in self.blocks.iter().enumerate() {
-            let k = idx.len();
-            let a = &self.lu[self.start[b]..self.start[b + 1]];
-            let x = &mut self.buf[..k];
-            for (xi, &g) in x.iter_mut().zip(idx) {
-                *xi = rhs[g];
-            }
-            for col in 0..k {
-                x.swap(col, self.piv[pos + col] as usize);
-            }
-            // rows are contiguous: both substitutions are dot products
-            for r in 1..k {
-                x[r] -= dot(&a[r * k..r * k + r], &x[..r]);
-            }
-            for r in (0..k).rev() {
-                let s = x[r] - dot(&a[r * k + r + 1..(r + 1) * k], &x[r + 1..]);
-                x[r] = s / a[r * k + r];
-            }
-            for (&g, &v) in idx.iter().zip(x.iter()) {
-                rhs[g] = v;
-            }
-            pos += k;
+            block_of[g] = b as u32;
         }
     }
-}
-
-/// Dot product with four accumulators (vectorises).
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
-        }
+    if block_of.contains(&u32::MAX) {
+        return Err(IntegrationError::Invalid(
+            "the coupling blocks do not cover the state".into(),
+        ));
     }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
+    Ok(block_of)
 }
 
 /// The Newton matrix `I - c J` and its factorisation (sparse LU or
@@ -529,12 +435,13 @@ struct Newton {
     n: usize,
     col_ptr: Vec<usize>,
     row: Vec<usize>,
-    diag_pos: Vec<usize>,
     jac: Vec<f64>,
     /// the state the Jacobian was evaluated at
     y_jac: Vec<f64>,
     sparse: Option<SparseLu>,
-    blocks: Option<BlockJacobi>,
+    /// block-Jacobi: the block-diagonal part of `I - c J` as one sparse LU
+    /// (its fill stays inside the blocks)
+    block_lu: Option<SparseLu>,
     use_blocks: bool,
     factored: bool,
 }
@@ -543,37 +450,33 @@ impl Newton {
     fn new(sys: &dyn OdeSystem, solver: NewtonSolver) -> Result<Self, IntegrationError> {
         let n = sys.dim();
         let (cp, ri) = sys.jacobian_pattern();
-        let mut diag_pos = Vec::with_capacity(n);
-        for j in 0..n {
-            let col = &ri[cp[j]..cp[j + 1]];
-            let k = col.binary_search(&j).map_err(|_| {
-                IntegrationError::Invalid(format!("the Jacobian pattern lacks diagonal entry {j}"))
-            })?;
-            diag_pos.push(cp[j] + k);
-        }
         let blocks = match solver {
             NewtonSolver::SparseLu => None,
-            NewtonSolver::Auto => sys
-                .coupling_blocks()
-                .map(|b| BlockJacobi::new(n, b))
-                .transpose()?,
-            NewtonSolver::BlockJacobi => Some(BlockJacobi::new(
-                n,
-                sys.coupling_blocks().ok_or_else(|| {
-                    IntegrationError::Invalid("the system offers no coupling blocks".into())
-                })?,
-            )?),
+            NewtonSolver::Auto => sys.coupling_blocks(),
+            NewtonSolver::BlockJacobi => Some(sys.coupling_blocks().ok_or_else(|| {
+                IntegrationError::Invalid("the system offers no coupling blocks".into())
+            })?),
         };
+        let block_lu = match blocks {
+            Some(b) => Some(SparseLu::block_diagonal(
+                n,
+                cp,
+                ri,
+                &block_membership(n, &b)?,
+            )?),
+            None => None,
+        };
+        // validates the pattern's diagonal early
+        diag_positions(n, cp, ri)?;
         Ok(Newton {
             n,
             col_ptr: cp.to_vec(),
             row: ri.to_vec(),
-            diag_pos,
             jac: vec![0.0; ri.len()],
             y_jac: vec![0.0; n],
             sparse: None,
-            use_blocks: blocks.is_some(),
-            blocks,
+            use_blocks: block_lu.is_some(),
+            block_lu,
             factored: false,
         })
     }
@@ -592,14 +495,16 @@ impl Newton {
     fn factor(&mut self, c: f64, t: f64) -> Result<(), IntegrationError> {
         self.factored = false;
         if self.use_blocks {
-            let b = self.blocks.as_mut().expect("blocks exist when used");
-            b.factor(c, &self.col_ptr, &self.row, &self.jac, t)?;
+            self.block_lu
+                .as_mut()
+                .expect("blocks exist when used")
+                .factor(c, &self.jac, t)?;
         } else {
             if self.sparse.is_none() {
                 self.sparse = Some(SparseLu::new(self.n, &self.col_ptr, &self.row)?);
             }
             let s = self.sparse.as_mut().expect("just made");
-            s.factor(c, &self.jac, &self.diag_pos, t)?;
+            s.factor(c, &self.jac, t)?;
         }
         self.factored = true;
         Ok(())
@@ -607,7 +512,7 @@ impl Newton {
 
     fn solve(&mut self, rhs: &mut [f64]) {
         if self.use_blocks {
-            self.blocks
+            self.block_lu
                 .as_mut()
                 .expect("blocks exist when used")
                 .solve(rhs);

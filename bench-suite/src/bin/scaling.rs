@@ -1,8 +1,18 @@
-//! Scaling harness: `scaling cover [--max N]`.
+//! Scaling harness.
 //!
-//! Times the whole cover pipeline (best of several runs) for growing N and
-//! fits the growth exponent `t ~ N^k` by least squares on a log-log scale.
+//! * `scaling cover [--max N]`: the whole cover pipeline (parse, solve,
+//!   validate, Pareto check, statistics, JSON) for N = 10^2 ... 10^5, with
+//!   the growth exponent fitted on a log-log scale;
+//! * `scaling simulate [--max N] [--scipy]`: the paper's example at
+//!   theta = 15 (10 s) for N = 47, 100, 300, 1000, 3000, 10000: states,
+//!   time per simulated second, peak memory (each case in a child process),
+//!   the traditional observer where it fits, and with `--scipy` scipy's
+//!   Radau with the exact sparse Jacobian on the same design files, side
+//!   by side (needs python3 with numpy and scipy).
+//!
+//! Run with `cargo run --release -p bench-suite --bin scaling -- simulate`.
 
+use std::process::Command;
 use std::time::Instant;
 
 use bench_suite::{cover_pipeline, grid_texts};
@@ -48,18 +58,220 @@ fn cover(max: usize) {
     println!("growth exponent (N >= 1000): {:.2}", fit_exponent(&tail));
 }
 
+/// Peak resident memory of this process in MiB (Linux `VmHWM`).
+fn peak_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// One case in this process: prints a JSON line.
+fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>) {
+    use closed_loop::integrate::Bdf;
+    use closed_loop::scenario::{example, CoverKind};
+    use closed_loop::simulate::simulate_loop;
+    let kind = if full {
+        CoverKind::Full
+    } else {
+        CoverKind::Paper
+    };
+    let sc = example(nodes, 0.85, kind, 1).expect("example builds");
+    if let Some(path) = design_out {
+        let (d, extra) = sc.design_file(15.0, None).expect("design");
+        std::fs::write(path, d.to_json(&extra).to_string()).expect("write design");
+    }
+    let t0 = Instant::now();
+    let cl = sc.assemble_for_tests(15.0);
+    let t_build = t0.elapsed().as_secs_f64();
+    let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+    let s = closed_loop::simulate::SimulationSettings::default();
+    let bdf = Bdf::default();
+    let mut last = None;
+    let t = time_best(reps, || {
+        last = Some(simulate_loop(&cl, &z0, &s, &bdf).expect("simulates"));
+    });
+    let r = last.expect("ran");
+    println!(
+        "{{\"nodes\": {nodes}, \"full\": {full}, \"states\": {}, \"nnz\": {}, \"build_s\": {t_build}, \"simulate_s\": {t}, \"steps\": {}, \"I_xr\": {}, \"peak_mib\": {}}}",
+        cl.dim(),
+        cl.m.nnz(),
+        r.stats.steps,
+        r.i_x,
+        peak_mib()
+    );
+}
+
+fn child(args: &[String]) -> Option<serde_json::Value> {
+    let exe = std::env::current_exe().ok()?;
+    let out = Command::new(exe).args(args).output().ok()?;
+    if !out.status.success() {
+        eprintln!(
+            "case {args:?} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        return None;
+    }
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).ok()
+}
+
+fn scipy(design: &str) -> Option<serde_json::Value> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/scipy_closed_loop.py");
+    let out = Command::new("python3")
+        .args([script, design, "--rtol", "1e-8", "--atol", "1e-10"])
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        eprintln!("scipy run failed: {}", String::from_utf8_lossy(&out.stderr));
+        return None;
+    }
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).ok()
+}
+
+fn simulate(max: usize, with_scipy: bool) {
+    println!("the paper's example at theta = 15, 10 s, BDF rtol 1e-8 atol 1e-10 (best of several runs; each case in its own process)");
+    println!(
+        "{:>6} {:>8} {:>9} {:>12} {:>14} {:>10} {:>10}",
+        "N", "states", "nnz(M)", "sim [ms]", "ms / sim. s", "peak MiB", "steps"
+    );
+    let dir = std::env::temp_dir().join(format!("cbdo-scaling-{}", std::process::id()));
+    let _ = std::fs::create_dir_all(&dir);
+    let mut pts = Vec::new();
+    let mut rows = Vec::new();
+    for &n in [47usize, 100, 300, 1000, 3000, 10000]
+        .iter()
+        .filter(|&&n| n <= max)
+    {
+        let reps = if n <= 300 {
+            5
+        } else if n <= 1000 {
+            3
+        } else {
+            1
+        };
+        let design = dir.join(format!("design{n}.json"));
+        let d = design.display().to_string();
+        let want_design = with_scipy && (n == 47 || n == 1000);
+        let mut args = vec![
+            "simulate-one".to_string(),
+            n.to_string(),
+            "paper".into(),
+            reps.to_string(),
+        ];
+        if want_design {
+            args.push(d.clone());
+        }
+        let Some(v) = child(&args) else { continue };
+        let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
+        let states = v["states"].as_u64().unwrap_or(0);
+        println!(
+            "{:>6} {:>8} {:>9} {:>12.1} {:>14.2} {:>10.1} {:>10}",
+            n,
+            states,
+            v["nnz"],
+            t * 1e3,
+            t * 1e3 / 10.0,
+            v["peak_mib"].as_f64().unwrap_or(f64::NAN),
+            v["steps"]
+        );
+        pts.push((states as f64, t));
+        rows.push((n, v, if want_design { Some(d) } else { None }));
+    }
+    if pts.len() >= 3 {
+        println!(
+            "growth of the simulation time with the total observer dimension: exponent {:.2}",
+            fit_exponent(&pts[1..])
+        );
+    }
+    println!();
+    println!("traditional observer (one set of all nodes) against the cover, same networks:");
+    println!(
+        "{:>6} {:>10} {:>10} {:>12} {:>12} {:>11} {:>11}",
+        "N", "states", "cover st.", "time [ms]", "cover [ms]", "time ratio", "mem ratio"
+    );
+    for (n, v, _) in rows.iter().filter(|r| r.0 <= 100) {
+        let Some(f) = child(&[
+            "simulate-one".into(),
+            n.to_string(),
+            "full".into(),
+            "1".into(),
+        ]) else {
+            continue;
+        };
+        let (tf, tc) = (
+            f["simulate_s"].as_f64().unwrap_or(f64::NAN),
+            v["simulate_s"].as_f64().unwrap_or(f64::NAN),
+        );
+        let (mf, mc) = (
+            f["peak_mib"].as_f64().unwrap_or(f64::NAN),
+            v["peak_mib"].as_f64().unwrap_or(f64::NAN),
+        );
+        println!(
+            "{:>6} {:>10} {:>10} {:>12.1} {:>12.1} {:>10.1}x {:>10.1}x",
+            n,
+            f["states"],
+            v["states"],
+            tf * 1e3,
+            tc * 1e3,
+            tf / tc,
+            mf / mc
+        );
+    }
+    if with_scipy {
+        println!();
+        println!("scipy solve_ivp(Radau, exact sparse Jacobian, rtol 1e-8, atol 1e-10) on the same design files:");
+        println!(
+            "{:>6} {:>8} {:>12} {:>12} {:>8} {:>16}",
+            "N", "states", "scipy [ms]", "cbdo [ms]", "ratio", "rel. diff I_xr"
+        );
+        for (n, v, d) in &rows {
+            let Some(d) = d else { continue };
+            let Some(p) = scipy(d) else { continue };
+            let (ts, tc) = (
+                p["simulate_s"].as_f64().unwrap_or(f64::NAN),
+                v["simulate_s"].as_f64().unwrap_or(f64::NAN),
+            );
+            let (is, ic) = (
+                p["I_xr"].as_f64().unwrap_or(f64::NAN),
+                v["I_xr"].as_f64().unwrap_or(f64::NAN),
+            );
+            println!(
+                "{:>6} {:>8} {:>12.1} {:>12.1} {:>7.1}x {:>16.2e}",
+                n,
+                v["states"],
+                ts * 1e3,
+                tc * 1e3,
+                ts / tc,
+                (is - ic).abs() / is
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let max = args
-        .iter()
-        .position(|a| a == "--max")
+    let flag = |name: &str| args.iter().position(|a| a == name);
+    let max = flag("--max")
         .and_then(|k| args.get(k + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(100_000);
+        .and_then(|v| v.parse().ok());
     match args.first().map(String::as_str) {
-        Some("cover") | None => cover(max),
+        Some("cover") | None => cover(max.unwrap_or(100_000)),
+        Some("simulate") => simulate(max.unwrap_or(10_000), flag("--scipy").is_some()),
+        Some("simulate-one") => {
+            let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
+            let full = args.get(2).is_some_and(|v| v == "full");
+            let reps = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(1);
+            simulate_one(n, full, reps, args.get(4).map(String::as_str));
+        }
         Some(other) => {
-            eprintln!("error: unknown harness '{other}' (known: cover)");
+            eprintln!("error: unknown harness '{other}' (known: cover, simulate)");
             std::process::exit(2);
         }
     }
