@@ -400,24 +400,55 @@ pub fn solve_sylvester(
     ))
 }
 
-/// log|det| of a matrix from its LU factors (diagonal of U).
-pub(crate) fn log_abs_det(m: MatRef<'_, f64>) -> f64 {
-    let lu = m.partial_piv_lu();
-    let u = lu.U();
-    (0..m.nrows()).map(|i| u[(i, i)].abs().ln()).sum()
+/// `inv^T * qinv`, only the lower triangle computed (and mirrored) when the
+/// result is known to be symmetric.
+fn sym_product(inv: MatRef<'_, f64>, qinv: MatRef<'_, f64>, symmetric: bool) -> Mat<f64> {
+    if !symmetric {
+        return inv.transpose() * qinv;
+    }
+    use faer::linalg::matmul::triangular::{matmul, BlockStructure};
+    let n = inv.nrows();
+    let mut out = Mat::<f64>::zeros(n, n);
+    matmul(
+        out.as_mut(),
+        BlockStructure::TriangularLower,
+        faer::Accum::Replace,
+        inv.transpose(),
+        BlockStructure::Rectangular,
+        qinv,
+        BlockStructure::Rectangular,
+        1.0,
+        faer::get_global_parallelism(),
+    );
+    for j in 0..n {
+        for i in 0..j {
+            out[(i, j)] = out[(j, i)];
+        }
+    }
+    out
 }
 
 /// Scaled Newton iteration for the sign of `[[A^T, Q], [0, -A]]`.
 /// Returns `X` and the iteration count, or an error if `A` is not Hurwitz
 /// (the iterate does not tend to `-I`) or the iteration stalls.
 fn lyapunov_sign(a: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<(Mat<f64>, usize), DesignError> {
+    let symmetric = is_symmetric(q);
     let n = a.nrows();
     let mut ak = a.to_owned();
     let mut qk = q.to_owned();
     let mut last = f64::INFINITY;
     const MAX_IT: usize = 100;
     for it in 1..=MAX_IT {
-        let inv = ak.partial_piv_lu().inverse();
+        let lu = ak.partial_piv_lu();
+        // determinant scaling while far from convergence (from the same LU)
+        let c = if last > 1e-2 {
+            let u = lu.U();
+            let log_det: f64 = (0..n).map(|i| u[(i, i)].abs().ln()).sum();
+            (-log_det / n as f64).exp()
+        } else {
+            1.0
+        };
+        let inv = lu.inverse();
         if !inv.norm_l2().is_finite() {
             return Err(DesignError::NotConverged {
                 method: "sign iteration",
@@ -425,19 +456,21 @@ fn lyapunov_sign(a: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<(Mat<f64>, us
                 last_change: last,
             });
         }
-        // determinant scaling while far from convergence
-        let c = if last > 1e-2 {
-            (-log_abs_det(ak.as_ref()) / n as f64).exp()
-        } else {
-            1.0
-        };
         let next_a = (&ak * c + &inv * (1.0 / c)) * 0.5;
-        let tq = inv.transpose() * &qk * &inv;
+        // A^-T Q A^-1: symmetric when Q is, so only its lower triangle is
+        // computed and mirrored
+        let qinv = &qk * &inv;
+        let tq = sym_product(inv.as_ref(), qinv.as_ref(), symmetric);
         let next_q = (&qk * c + tq * (1.0 / c)) * 0.5;
         let change = (&next_a - &ak).norm_l2() / next_a.norm_l2().max(1.0);
         ak = next_a;
         qk = next_q;
-        if change < 1e-13 || (change < 1e-8 && change > 0.5 * last) {
+        // quadratic convergence: once unscaled, a change of d leaves an error
+        // of order d^2, so d < 1e-8 is converged to working precision
+        if change < 1e-13
+            || (c.to_bits() == 1f64.to_bits() && change < 1e-8)
+            || (change < 1e-8 && change > 0.5 * last)
+        {
             // converged: A must have reached -I for a Hurwitz A
             let mut dev = ak.clone();
             for i in 0..n {

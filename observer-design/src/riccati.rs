@@ -25,7 +25,6 @@ use faer::{Mat, MatRef, Side};
 
 use crate::dense::symmetrize;
 use crate::error::{check_finite, check_shape, check_square};
-use crate::lyapunov::log_abs_det;
 use crate::{solve_lyapunov, spectral_abscissa, DesignError, LyapunovMethod};
 
 /// Settings of [`solve_care`].
@@ -209,19 +208,25 @@ fn sign(mut z: Mat<f64>, s: &CareSettings) -> Result<(Mat<f64>, usize), DesignEr
                 reason: "the Hamiltonian is singular (an eigenvalue at 0)".into(),
             });
         }
-        let inv = lu.inverse();
         let c = if last > 1e-2 {
-            (log_abs_det(z.as_ref()) / n2 as f64).exp()
+            let log_det: f64 = (0..n2).map(|i| u[(i, i)].abs().ln()).sum();
+            (log_det / n2 as f64).exp()
         } else {
             1.0
         };
+        let inv = lu.inverse();
         let next = (&z * (1.0 / c) + &inv * c) * 0.5;
         let change = (&next - &z).norm_l2() / next.norm_l2();
         z = next;
         if !change.is_finite() {
             break;
         }
-        if change < s.tolerance || (change < 1e-9 && change > 0.5 * last) {
+        // once unscaled the convergence is quadratic: a change of d leaves an
+        // error of order d^2, and the Newton–Kleinman steps polish the rest
+        if change < s.tolerance
+            || (c.to_bits() == 1f64.to_bits() && change < 1e-8)
+            || (change < 1e-9 && change > 0.5 * last)
+        {
             return Ok((z, it));
         }
         last = change;

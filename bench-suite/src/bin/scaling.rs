@@ -10,6 +10,11 @@
 //!   Radau with the exact sparse Jacobian on the same design files, side
 //!   by side (needs python3 with numpy and scipy).
 //!
+//! * `scaling dense [--max n] [--scipy]`: dense Lyapunov and Riccati
+//!   solves at n = 200, 500, 1000, side by side with scipy's
+//!   `solve_continuous_lyapunov` / `solve_continuous_are` on the same
+//!   matrices (`python/scipy_dense.py`).
+//!
 //! Run with `cargo run --release -p bench-suite --bin scaling -- simulate`.
 
 use std::process::Command;
@@ -255,6 +260,97 @@ fn simulate(max: usize, with_scipy: bool) {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The harness's dense test matrices (closed form, the same in
+/// `python/scipy_dense.py`): `M_ij = sin(0.7 i + 1.3 j + 0.1 i j) / sqrt(n)`,
+/// `B_ik = sin(0.3 i + 2.1 k + 0.17 i k)` with `n / 10` columns.
+fn dense_matrices(n: usize) -> (faer::Mat<f64>, faer::Mat<f64>) {
+    let m = faer::Mat::from_fn(n, n, |i, j| {
+        let (i, j) = (i as f64, j as f64);
+        (0.7 * i + 1.3 * j + 0.1 * i * j).sin() / (n as f64).sqrt()
+    });
+    let b = faer::Mat::from_fn(n, (n / 10).max(1), |i, k| {
+        let (i, k) = (i as f64, k as f64);
+        (0.3 * i + 2.1 * k + 0.17 * i * k).sin()
+    });
+    (m, b)
+}
+
+fn dense(max: usize, with_scipy: bool) {
+    use observer_design::{solve_care, solve_lyapunov, CareSettings, LyapunovMethod};
+    println!("dense solvers: Lyapunov A^T X + X A + I = 0 (A = M - 3 I), CARE (A = M, B with n/10 columns, Q = I, R = I)");
+    println!(
+        "{:>6} {:>10} {:>12} {:>12} {:>9} {:>12} {:>12}",
+        "n", "problem", "cbdo [s]", "residual", "scipy [s]", "residual", "ratio"
+    );
+    for &n in [200usize, 500, 1000].iter().filter(|&&n| n <= max) {
+        let (m, b) = dense_matrices(n);
+        let q = faer::Mat::<f64>::identity(n, n);
+        let mut a = m.clone();
+        for i in 0..n {
+            a[(i, i)] -= 3.0;
+        }
+        let reps = if n <= 500 { 3 } else { 1 };
+        let mut res = f64::NAN;
+        let t = time_best(reps, || {
+            let (_, info) =
+                solve_lyapunov(a.as_ref(), q.as_ref(), LyapunovMethod::Auto).expect("solves");
+            res = info.residual;
+        });
+        let py = if with_scipy {
+            scipy_dense(n, false)
+        } else {
+            None
+        };
+        print_dense(n, "lyapunov", t, res, py);
+        let r = faer::Mat::<f64>::identity(b.ncols(), b.ncols());
+        let t = time_best(reps, || {
+            let (_, info) = solve_care(
+                m.as_ref(),
+                b.as_ref(),
+                q.as_ref(),
+                r.as_ref(),
+                &CareSettings::default(),
+            )
+            .expect("solves");
+            res = info.residual;
+        });
+        let py = if with_scipy {
+            scipy_dense(n, true)
+        } else {
+            None
+        };
+        print_dense(n, "care", t, res, py);
+    }
+}
+
+fn print_dense(n: usize, what: &str, t: f64, res: f64, py: Option<serde_json::Value>) {
+    match py {
+        Some(p) => {
+            let ts = p["seconds"].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "{n:>6} {what:>10} {t:>12.3} {res:>12.2e} {ts:>9.3} {:>12.2e} {:>11.1}x",
+                p["residual"].as_f64().unwrap_or(f64::NAN),
+                ts / t
+            );
+        }
+        None => println!("{n:>6} {what:>10} {t:>12.3} {res:>12.2e}"),
+    }
+}
+
+fn scipy_dense(n: usize, care: bool) -> Option<serde_json::Value> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/scipy_dense.py");
+    let mut cmd = Command::new("python3");
+    cmd.arg(script).arg(n.to_string());
+    if care {
+        cmd.arg("--care");
+    }
+    let out = cmd.output().ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).ok()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |name: &str| args.iter().position(|a| a == name);
@@ -264,6 +360,7 @@ fn main() {
     match args.first().map(String::as_str) {
         Some("cover") | None => cover(max.unwrap_or(100_000)),
         Some("simulate") => simulate(max.unwrap_or(10_000), flag("--scipy").is_some()),
+        Some("dense") => dense(max.unwrap_or(1000), flag("--scipy").is_some()),
         Some("simulate-one") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let full = args.get(2).is_some_and(|v| v == "full");
@@ -271,7 +368,7 @@ fn main() {
             simulate_one(n, full, reps, args.get(4).map(String::as_str));
         }
         Some(other) => {
-            eprintln!("error: unknown harness '{other}' (known: cover, simulate)");
+            eprintln!("error: unknown harness '{other}' (known: cover, simulate, dense, design)");
             std::process::exit(2);
         }
     }
