@@ -32,6 +32,7 @@ mod control;
 mod dense;
 mod error;
 mod highgain;
+pub mod lmi;
 pub mod lyapunov;
 pub mod place;
 pub mod riccati;
