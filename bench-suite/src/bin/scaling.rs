@@ -15,6 +15,10 @@
 //!   `solve_continuous_lyapunov` / `solve_continuous_are` on the same
 //!   matrices (`python/scipy_dense.py`).
 //!
+//! * `scaling design [--max N]`: per-node design and localized LQR for
+//!   N = 1000, 10000; localized against exact LQR; with `--features lmi`
+//!   the structured-feedback LMI's time against N.
+//!
 //! Run with `cargo run --release -p bench-suite --bin scaling -- simulate`.
 
 use std::process::Command;
@@ -351,6 +355,60 @@ fn scipy_dense(n: usize, care: bool) -> Option<serde_json::Value> {
     serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).ok()
 }
 
+/// Per-node design and controller gains at scale.
+fn design(max: usize) {
+    use closed_loop::scenario::{example, CoverKind};
+    use observer_design::{dense_gain, design_nodes, localized_lqr, truncated_lqr, HighGainSettings};
+    println!("per-node high-gain design and localized LQR (n = 2, k = 2 hops), the paper's example");
+    println!("{:>7} {:>16} {:>20}", "N", "design [ms]", "localized LQR [ms]");
+    for &n in [1000usize, 10_000].iter().filter(|&&n| n <= max) {
+        let sc = example(n, 0.85, CoverKind::Paper, 1).expect("example");
+        let s = HighGainSettings { theta: 15.0, ..Default::default() };
+        let td = time_best(3, || {
+            std::hint::black_box(design_nodes(&sc.sys, &s).expect("design"));
+        });
+        let tl = time_best(1, || {
+            std::hint::black_box(localized_lqr(&sc.sys, 2, 1.0, 1.0).expect("lqr"));
+        });
+        println!("{n:>7} {:>16.1} {:>20.1}", td * 1e3, tl * 1e3);
+    }
+    println!();
+    println!("localized LQR against the exact (truncated) centralized LQR, on the example with its");
+    println!("coupling c_i V_i V_j scaled up 10^8 times (the example's own coupling, ~1e-8, makes every");
+    println!("LQR gain decoupled and the comparison trivial):");
+    println!("{:>6} {:>6} {:>18} {:>16} {:>22}", "N", "hops", "rel. gain error", "exact LQR [ms]", "truncation cost [%]");
+    for &n in &[50usize, 200] {
+        let pe = cover_graph::random_grid(n, 3.0, 1);
+        let phys = cover_graph::PhysicalNetwork::from_edges(n, &pe, false).expect("network");
+        let mut par = observer_design::MicrogridParameters::random(n, 1);
+        par.k_p.iter_mut().for_each(|k| *k *= 1e8);
+        let sys = observer_design::microgrid_system(&phys, &par).expect("system");
+        let t0 = Instant::now();
+        let (kt, rep) = truncated_lqr(&sys, 1.0, 1.0).expect("exact lqr");
+        let te = t0.elapsed().as_secs_f64();
+        let dt = dense_gain(&sys, &kt);
+        for hops in [1usize, 2, 3] {
+            let kl = localized_lqr(&sys, hops, 1.0, 1.0).expect("lqr");
+            let dl = dense_gain(&sys, &kl);
+            println!("{n:>6} {hops:>6} {:>18.2e} {:>16.1} {:>18.3e}", (&dt - &dl).norm_l2() / dt.norm_l2(), te * 1e3, rep.cost_increase_pct);
+        }
+    }
+    #[cfg(feature = "lmi")]
+    {
+        use observer_design::lmi::structured_feedback;
+        println!();
+        println!("structured-feedback LMI (block-diagonal X, Y with the sparsity of N_i + {{i}}), clarabel:");
+        println!("{:>6} {:>10} {:>12} {:>10} {:>12}", "N", "variables", "LMI rows", "iters", "time [s]");
+        for &n in &[5usize, 10, 20, 40, 60, 70, 80] {
+            let sc = example(n, 0.85, CoverKind::Paper, 1).expect("example");
+            match structured_feedback(&sc.sys) {
+                Ok((_, info)) => println!("{n:>6} {:>10} {:>12} {:>10} {:>12.3}", info.variables, info.constraint_rows, info.iterations, info.seconds),
+                Err(e) => println!("{n:>6} failed: {e}"),
+            }
+        }
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |name: &str| args.iter().position(|a| a == name);
@@ -361,6 +419,7 @@ fn main() {
         Some("cover") | None => cover(max.unwrap_or(100_000)),
         Some("simulate") => simulate(max.unwrap_or(10_000), flag("--scipy").is_some()),
         Some("dense") => dense(max.unwrap_or(1000), flag("--scipy").is_some()),
+        Some("design") => design(max.unwrap_or(10_000)),
         Some("simulate-one") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let full = args.get(2).is_some_and(|v| v == "full");
