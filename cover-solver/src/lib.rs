@@ -37,16 +37,22 @@
 //! assert_eq!(stats.max_dim, 2 * 16); // the centre is in 8 sets of 2
 //! ```
 
+mod bounds;
 mod check;
 mod cover;
 mod error;
+mod objective;
+mod pairs;
 mod paper;
 mod stats;
 mod strategy;
 
+pub use bounds::{lower_bounds, LowerBounds};
 pub use check::{pareto_check, prune, validate, ParetoMove, PruneReport, Violation};
 pub use cover::Cover;
 pub use error::CoverError;
+pub use objective::{CoverCost, CoverObjective};
+pub use pairs::{PairMerge, PairMergeSettings};
 pub use paper::{MergeRecord, PaperGreedy, PaperGreedySettings};
 pub use stats::CoverStats;
 pub use strategy::{CoverProblem, CoverSolution, CoverStrategy, SolveInfo};

@@ -6,7 +6,8 @@ mod common;
 use common::{data_dir, load_grid, GRIDS};
 use cover_graph::similarity;
 use cover_solver::{
-    pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy, PaperGreedy,
+    lower_bounds, pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy,
+    PairMerge, PaperGreedy,
 };
 use serde_json::Value;
 
@@ -116,5 +117,25 @@ fn prune_removes_every_move_on_the_grids() {
             assert!(rep.nodes_deleted + rep.sets_deleted > 0, "{name}");
             assert!(cover.total() < before.iter().sum::<usize>(), "{name}");
         }
+    }
+}
+
+#[test]
+fn pair_merge_beats_the_paper_on_the_larger_grids() {
+    for name in ["case118", "case300", "case1354pegase"] {
+        let (p, c) = load_grid(name);
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
+        let ours = PairMerge::default().solve(&problem).unwrap().cover;
+        assert!(validate(&problem, &ours).is_empty());
+        let (tp, to) = (paper.total(), ours.total());
+        assert!((to as f64) < 0.85 * tp as f64, "{name}: {to} vs paper {tp}");
+        let lb = lower_bounds(&problem);
+        assert!(lb.improved_sum <= to && lb.improved_sum >= lb.basic_sum);
+        println!(
+            "{name}: total {to} vs paper {tp} ({:+.1} %), improved bound {}",
+            100.0 * (to as f64 / tp as f64 - 1.0),
+            lb.improved_sum
+        );
     }
 }

@@ -3,7 +3,8 @@
 
 use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 use cover_solver::{
-    pareto_check, prune, validate, CoverProblem, CoverStrategy, PaperGreedy, PaperGreedySettings,
+    lower_bounds, pareto_check, prune, validate, CoverObjective, CoverProblem, CoverStrategy,
+    PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
 };
 use proptest::prelude::*;
 
@@ -74,6 +75,37 @@ proptest! {
             prop_assert!(after.total() < cover.total());
         }
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    #[test]
+    fn pair_merge_is_valid_deterministic_pareto_and_above_the_bounds((n, comm, phys, directed) in networks()) {
+        let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
+        let c = CommNetwork::from_edges(n, &comm).unwrap();
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let lb = lower_bounds(&problem);
+        for objective in [CoverObjective::Total, CoverObjective::Max, CoverObjective::Mix(0.5)] {
+            let s = PairMerge { settings: PairMergeSettings { objective, ..Default::default() } };
+            let a = s.solve(&problem).unwrap();
+            let b = s.solve(&problem).unwrap();
+            prop_assert_eq!(a.cover.sets(), b.cover.sets());
+            let v = validate(&problem, &a.cover);
+            prop_assert!(v.is_empty(), "invalid: {:?}", v);
+            prop_assert!(pareto_check(&problem, &a.cover).is_empty());
+            for i in 0..n {
+                prop_assert!(lb.basic[i] <= lb.improved[i]);
+                prop_assert!(lb.improved[i] <= a.cover.d(i), "node {}: bound {} > D {}", i, lb.improved[i], a.cover.d(i));
+            }
+        }
+        // the bounds hold for the paper's cover too
+        let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
+        for i in 0..n {
+            prop_assert!(lb.improved[i] <= paper.d(i));
+        }
+    }
+
 }
 
 /// `L` sets `{0, 1, k}` all sharing the pair `{0, 1}`: every subset of the

@@ -358,12 +358,22 @@ fn scipy_dense(n: usize, care: bool) -> Option<serde_json::Value> {
 /// Per-node design and controller gains at scale.
 fn design(max: usize) {
     use closed_loop::scenario::{example, CoverKind};
-    use observer_design::{dense_gain, design_nodes, localized_lqr, truncated_lqr, HighGainSettings};
-    println!("per-node high-gain design and localized LQR (n = 2, k = 2 hops), the paper's example");
-    println!("{:>7} {:>16} {:>20}", "N", "design [ms]", "localized LQR [ms]");
+    use observer_design::{
+        dense_gain, design_nodes, localized_lqr, truncated_lqr, HighGainSettings,
+    };
+    println!(
+        "per-node high-gain design and localized LQR (n = 2, k = 2 hops), the paper's example"
+    );
+    println!(
+        "{:>7} {:>16} {:>20}",
+        "N", "design [ms]", "localized LQR [ms]"
+    );
     for &n in [1000usize, 10_000].iter().filter(|&&n| n <= max) {
         let sc = example(n, 0.85, CoverKind::Paper, 1).expect("example");
-        let s = HighGainSettings { theta: 15.0, ..Default::default() };
+        let s = HighGainSettings {
+            theta: 15.0,
+            ..Default::default()
+        };
         let td = time_best(3, || {
             std::hint::black_box(design_nodes(&sc.sys, &s).expect("design"));
         });
@@ -373,10 +383,17 @@ fn design(max: usize) {
         println!("{n:>7} {:>16.1} {:>20.1}", td * 1e3, tl * 1e3);
     }
     println!();
-    println!("localized LQR against the exact (truncated) centralized LQR, on the example with its");
-    println!("coupling c_i V_i V_j scaled up 10^8 times (the example's own coupling, ~1e-8, makes every");
+    println!(
+        "localized LQR against the exact (truncated) centralized LQR, on the example with its"
+    );
+    println!(
+        "coupling c_i V_i V_j scaled up 10^8 times (the example's own coupling, ~1e-8, makes every"
+    );
     println!("LQR gain decoupled and the comparison trivial):");
-    println!("{:>6} {:>6} {:>18} {:>16} {:>22}", "N", "hops", "rel. gain error", "exact LQR [ms]", "truncation cost [%]");
+    println!(
+        "{:>6} {:>6} {:>18} {:>16} {:>22}",
+        "N", "hops", "rel. gain error", "exact LQR [ms]", "truncation cost [%]"
+    );
     for &n in &[50usize, 200] {
         let pe = cover_graph::random_grid(n, 3.0, 1);
         let phys = cover_graph::PhysicalNetwork::from_edges(n, &pe, false).expect("network");
@@ -390,7 +407,12 @@ fn design(max: usize) {
         for hops in [1usize, 2, 3] {
             let kl = localized_lqr(&sys, hops, 1.0, 1.0).expect("lqr");
             let dl = dense_gain(&sys, &kl);
-            println!("{n:>6} {hops:>6} {:>18.2e} {:>16.1} {:>18.3e}", (&dt - &dl).norm_l2() / dt.norm_l2(), te * 1e3, rep.cost_increase_pct);
+            println!(
+                "{n:>6} {hops:>6} {:>18.2e} {:>16.1} {:>18.3e}",
+                (&dt - &dl).norm_l2() / dt.norm_l2(),
+                te * 1e3,
+                rep.cost_increase_pct
+            );
         }
     }
     #[cfg(feature = "lmi")]
@@ -398,11 +420,17 @@ fn design(max: usize) {
         use observer_design::lmi::structured_feedback;
         println!();
         println!("structured-feedback LMI (block-diagonal X, Y with the sparsity of N_i + {{i}}), clarabel:");
-        println!("{:>6} {:>10} {:>12} {:>10} {:>12}", "N", "variables", "LMI rows", "iters", "time [s]");
+        println!(
+            "{:>6} {:>10} {:>12} {:>10} {:>12}",
+            "N", "variables", "LMI rows", "iters", "time [s]"
+        );
         for &n in &[5usize, 10, 20, 40, 60, 70, 80] {
             let sc = example(n, 0.85, CoverKind::Paper, 1).expect("example");
             match structured_feedback(&sc.sys) {
-                Ok((_, info)) => println!("{n:>6} {:>10} {:>12} {:>10} {:>12.3}", info.variables, info.constraint_rows, info.iterations, info.seconds),
+                Ok((_, info)) => println!(
+                    "{n:>6} {:>10} {:>12} {:>10} {:>12.3}",
+                    info.variables, info.constraint_rows, info.iterations, info.seconds
+                ),
                 Err(e) => println!("{n:>6} failed: {e}"),
             }
         }

@@ -1,0 +1,129 @@
+//! Cover quality of every strategy on the shipped grids and on random
+//! networks: total states, worst agent, mean, messages, time, and the
+//! lower bounds. Run with
+//! `cargo run --release -p cover-solver --example quality [-- --svg PATH]`.
+
+use std::time::Instant;
+
+use cover_graph::{
+    node_count, random_grid, rewire_communication, CommNetwork, EdgeList, PhysicalNetwork,
+};
+use cover_solver::{
+    lower_bounds, prune, validate, CoverCost, CoverProblem, CoverStrategy, PairMerge, PaperGreedy,
+    PaperGreedySettings,
+};
+
+struct Row {
+    name: &'static str,
+    cost: CoverCost,
+    mean: f64,
+    ms: f64,
+}
+
+fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
+    let n = 2;
+    let nodes = problem.nodes() as f64;
+    let mut rows = Vec::new();
+    let mut push = |name, cover: &cover_solver::Cover, ms| {
+        assert!(validate(problem, cover).is_empty(), "{name} invalid");
+        let cost = CoverCost::of(cover, problem.communication(), n);
+        rows.push(Row {
+            name,
+            mean: cost.total as f64 / nodes,
+            cost,
+            ms,
+        });
+    };
+    let t = Instant::now();
+    let p1 = PaperGreedy::new(PaperGreedySettings {
+        phase1_only: true,
+        ..Default::default()
+    })
+    .solve(problem)
+    .unwrap();
+    push("paper phase 1", &p1.cover, t.elapsed().as_secs_f64() * 1e3);
+    let t = Instant::now();
+    let p = PaperGreedy::default().solve(problem).unwrap();
+    push("paper", &p.cover, t.elapsed().as_secs_f64() * 1e3);
+    let t = Instant::now();
+    let mut pp = PaperGreedy::default().solve(problem).unwrap().cover;
+    prune(problem, &mut pp);
+    push("paper + prune", &pp, t.elapsed().as_secs_f64() * 1e3);
+    let t = Instant::now();
+    let s = PairMerge::default().solve(problem).unwrap();
+    push("pair-merge", &s.cover, t.elapsed().as_secs_f64() * 1e3);
+    rows
+}
+
+fn main() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids");
+    println!("| grid | strategy | total states | max | mean | messages | time [ms] |");
+    println!("|---|---|---|---|---|---|---|");
+    for name in [
+        "case14",
+        "case30",
+        "case39",
+        "case57",
+        "case118",
+        "case300",
+        "case1354pegase",
+    ] {
+        let pl = EdgeList::read(dir.join(format!("{name}.csv"))).unwrap();
+        let cl = EdgeList::read(dir.join(format!("{name}.comm.csv"))).unwrap();
+        let nn = node_count(&[&pl, &cl], None).unwrap();
+        let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
+        let c = CommNetwork::from_edges(nn, &cl).unwrap();
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        for r in run_all(&problem) {
+            println!(
+                "| {name} | {} | {} | {} | {:.2} | {} | {:.2} |",
+                r.name, r.cost.total, r.cost.max, r.mean, r.cost.messages, r.ms
+            );
+        }
+        let lb = lower_bounds(&problem);
+        println!(
+            "| {name} | lower bound |N_i ∪ {{i}}| / improved | {} / {} | {} / {} | | | |",
+            2 * lb.basic_sum,
+            2 * lb.improved_sum,
+            2 * lb.basic_max,
+            2 * lb.improved_max
+        );
+    }
+    println!();
+    println!("| N | S_pc | strategy | total states (mean of 10) | max | mean | messages |");
+    println!("|---|---|---|---|---|---|---|");
+    for &nn in &[200usize, 2000] {
+        for &s in &[0.5, 0.7, 0.85, 1.0] {
+            let mut acc: Vec<(&str, f64, f64, f64, f64)> = Vec::new();
+            let mut lbs = (0.0, 0.0);
+            for seed in 0..10u64 {
+                let pl = random_grid(nn, 3.0, 500 + seed);
+                let cl = rewire_communication(nn, &pl, s, 600 + seed);
+                let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
+                let c = CommNetwork::from_edges(nn, &cl).unwrap();
+                let problem = CoverProblem::new(&p, &c).unwrap();
+                for (k, r) in run_all(&problem).into_iter().enumerate() {
+                    if acc.len() <= k {
+                        acc.push((r.name, 0.0, 0.0, 0.0, 0.0));
+                    }
+                    acc[k].1 += r.cost.total as f64 / 10.0;
+                    acc[k].2 += r.cost.max as f64 / 10.0;
+                    acc[k].3 += r.mean / 10.0;
+                    acc[k].4 += r.cost.messages as f64 / 10.0;
+                }
+                let lb = lower_bounds(&problem);
+                lbs.0 += 2.0 * lb.improved_sum as f64 / 10.0;
+                lbs.1 += 2.0 * lb.improved_max as f64 / 10.0;
+            }
+            for (name, t, m, me, msg) in acc {
+                println!("| {nn} | {s:.2} | {name} | {t:.0} | {m:.1} | {me:.2} | {msg:.0} |");
+            }
+            println!(
+                "| {nn} | {s:.2} | lower bound (improved) | {:.0} | {:.1} | {:.2} | |",
+                lbs.0,
+                lbs.1,
+                lbs.0 / nn as f64
+            );
+        }
+    }
+}

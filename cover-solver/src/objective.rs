@@ -1,0 +1,64 @@
+//! What a cover costs.
+
+use cover_graph::CommNetwork;
+
+use crate::Cover;
+
+/// A cover's cost as users care about it, for subsystems of dimension `n`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CoverObjective {
+    /// Total observer states `n sum_p |O_p|^2 = n sum_i D(P_i)`: the
+    /// network-wide compute and memory.
+    Total,
+    /// The worst agent's `n max_i D(P_i)`.
+    Max,
+    /// `w * total / N + (1 - w) * max` (both per agent, in states), `w` in
+    /// `[0, 1]`.
+    Mix(f64),
+}
+
+/// The costs of a cover.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoverCost {
+    /// `n sum_i D(P_i)`.
+    pub total: usize,
+    /// `n max_i D(P_i)`.
+    pub max: usize,
+    /// Messages per observer step: for every set, the communication edges
+    /// inside it, counted per set (each carries the estimates of that set).
+    pub messages: usize,
+}
+
+impl CoverCost {
+    /// The costs of `cover` for state dimension `n`.
+    pub fn of(cover: &Cover, comm: &CommNetwork, n: usize) -> Self {
+        let total = n * cover.total();
+        let max = n * cover.d_all().iter().copied().max().unwrap_or(0);
+        let mut messages = 0;
+        for s in cover.sets() {
+            for &u in s {
+                messages += comm
+                    .neighbors(u as usize)
+                    .iter()
+                    .filter(|&&v| v > u && s.binary_search(&v).is_ok())
+                    .count();
+            }
+        }
+        CoverCost {
+            total,
+            max,
+            messages,
+        }
+    }
+
+    /// The scalar value of an objective (lower is better).
+    pub fn value(&self, objective: CoverObjective, nodes: usize) -> f64 {
+        match objective {
+            CoverObjective::Total => self.total as f64,
+            CoverObjective::Max => self.max as f64,
+            CoverObjective::Mix(w) => {
+                w * self.total as f64 / nodes.max(1) as f64 + (1.0 - w) * self.max as f64
+            }
+        }
+    }
+}
