@@ -137,3 +137,53 @@ fn generate_then_cover() {
     let s = String::from_utf8_lossy(&st.stdout);
     assert!(s.contains("500 nodes") && s.contains("valid: yes"), "{s}");
 }
+
+#[test]
+fn strategies_rank_on_case14_and_exact_proves_its_optimum() {
+    let total = |strategy: &str| -> u64 {
+        let out = tmp(&format!("s14-{strategy}")).join("cover.json");
+        let st = cbdo()
+            .args(["cover", "--strategy", strategy, "--physical"])
+            .arg(grids().join("case14.csv"))
+            .arg("--comm")
+            .arg(grids().join("case14.comm.csv"))
+            .arg("--json")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let stdout = String::from_utf8_lossy(&st.stdout);
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(j["valid"], true);
+        if strategy == "exact" {
+            assert!(
+                stdout.contains("optimal for the total objective (proven)"),
+                "{stdout}"
+            );
+            assert_eq!(j["proven_optimal"], true);
+        }
+        j["stats"]["total_states"].as_u64().unwrap()
+    };
+    let (paper, pair, exact) = (total("paper"), total("pair-merge"), total("exact"));
+    assert!(exact <= pair && pair <= paper, "{exact} {pair} {paper}");
+    assert!(exact < paper);
+}
+
+#[test]
+fn exact_refuses_networks_beyond_its_reach() {
+    let st = cbdo()
+        .args(["cover", "--strategy", "exact", "--physical"])
+        .arg(grids().join("case118.csv"))
+        .arg("--comm")
+        .arg(grids().join("case118.comm.csv"))
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(err.contains("at most 64 nodes"), "{err}");
+}

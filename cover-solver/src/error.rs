@@ -22,4 +22,20 @@ pub enum CoverError {
         /// The node count.
         nodes: usize,
     },
+    /// The exact solver handles at most 64 nodes and 128 requirements.
+    #[error("the exact solver handles at most 64 nodes and 128 requirements (pairs plus nodes without one); this problem has {nodes} nodes and {requirements} requirements")]
+    TooLarge {
+        /// Nodes.
+        nodes: usize,
+        /// Requirement pairs plus nodes without a pair.
+        requirements: usize,
+    },
+    /// The exact search hit a limit before proving optimality.
+    #[error("the exact search stopped at its limit after {nodes_explored} nodes without proving optimality (best value found {value})")]
+    NotProven {
+        /// Best objective value found.
+        value: f64,
+        /// Branch-and-bound nodes explored.
+        nodes_explored: u64,
+    },
 }

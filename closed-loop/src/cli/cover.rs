@@ -53,11 +53,20 @@ pub struct CoverArgs {
     /// Apply improving Pareto moves until none is left.
     #[arg(long)]
     prune: bool,
-    /// Cover strategy: paper (MODEL.md §3, the default) or pair-merge (one
-    /// set per physical pair, merged where it lowers the total observer
-    /// states, then pruned: about 20 % fewer states on the grids).
-    #[arg(long, value_name = "NAME", default_value = "paper", value_parser = ["paper", "pair-merge"])]
+    /// Cover strategy: paper (MODEL.md §3, the default), pair-merge (one
+    /// set per physical pair, merged where it lowers the objective, then
+    /// pruned: about 20 % fewer states on the grids) or exact (the optimum
+    /// by branch and bound; networks up to about 20 nodes, at most 64).
+    #[arg(long, value_name = "NAME", default_value = "paper", value_parser = ["paper", "pair-merge", "exact"])]
     strategy: String,
+    /// What pair-merge and exact minimise: total (observer states of all
+    /// agents) or max (the worst agent's observer states).
+    #[arg(long, value_name = "OBJ", default_value = "total", value_parser = ["total", "max"])]
+    objective: String,
+    /// Wall-time budget of the exact search, in seconds; when it runs out
+    /// the best cover found is reported as not proven optimal.
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+    time_limit: f64,
     /// Write the cover and its statistics as JSON to this file.
     #[arg(long, value_name = "OUT")]
     json: Option<PathBuf>,
@@ -67,6 +76,9 @@ pub struct CoverArgs {
 struct CoverJson<'a> {
     nodes: usize,
     strategy: &'a str,
+    /// `exact` only: whether the search proved the cover optimal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    proven_optimal: Option<bool>,
     sets: &'a [Vec<u32>],
     d: &'a [usize],
     valid: bool,
@@ -102,14 +114,50 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         merge_limit: a.merge_limit,
         phase1_only: a.phase1_only,
     });
-    let pair = cover_solver::PairMerge::default();
-    let strategy: &dyn CoverStrategy = if a.strategy == "pair-merge" {
-        &pair
+    let objective = if a.objective == "max" {
+        cover_solver::CoverObjective::Max
     } else {
-        &paper
+        cover_solver::CoverObjective::Total
+    };
+    let pair = cover_solver::PairMerge {
+        settings: cover_solver::PairMergeSettings {
+            objective,
+            ..Default::default()
+        },
+    };
+    if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
+        return Err(CliError::input(format!(
+            "--time-limit must be a positive number of seconds, got {}",
+            a.time_limit
+        )));
+    }
+    let exact = cover_solver::Exact {
+        settings: cover_solver::ExactSettings {
+            objective,
+            time_limit: Some(std::time::Duration::from_secs_f64(a.time_limit)),
+            ..Default::default()
+        },
     };
     let t1 = Instant::now();
-    let mut sol = strategy.solve(&problem).map_err(CliError::other)?;
+    let mut proven: Option<bool> = None;
+    let (strategy_name, mut sol) = match a.strategy.as_str() {
+        "pair-merge" => (pair.name(), pair.solve(&problem).map_err(CliError::other)?),
+        "exact" => {
+            let s = exact.search(&problem).map_err(CliError::input)?;
+            proven = Some(s.optimal);
+            (
+                exact.name(),
+                cover_solver::CoverSolution {
+                    cover: s.cover,
+                    info: cover_solver::SolveInfo::new(exact.name()),
+                },
+            )
+        }
+        _ => (
+            paper.name(),
+            paper.solve(&problem).map_err(CliError::other)?,
+        ),
+    };
     let pruned = a.prune.then(|| prune(&problem, &mut sol.cover));
     let t_solve = t1.elapsed();
     let violations = validate(&problem, &sol.cover);
@@ -124,7 +172,8 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     if let Some(path) = &a.json {
         let j = CoverJson {
             nodes: n_nodes,
-            strategy: strategy.name(),
+            strategy: strategy_name,
+            proven_optimal: proven,
             sets: sol.cover.sets(),
             d: sol.cover.d_all(),
             valid: violations.is_empty(),
@@ -164,12 +213,25 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     let _ = writeln!(
         o,
         "cover ({}{}): {} sets, largest {}, mean size {:.2}",
-        strategy.name(),
+        strategy_name,
         if pruned.is_some() { " + prune" } else { "" },
         stats.sets_count,
         stats.max_set_size,
         stats.mean_set_size
     );
+    match proven {
+        Some(true) => {
+            let _ = writeln!(o, "optimal for the {} objective (proven)", a.objective);
+        }
+        Some(false) => {
+            let _ = writeln!(
+                o,
+                "NOT proven optimal: the exact search stopped at its limit (--time-limit {} s); this is the best cover it found",
+                a.time_limit
+            );
+        }
+        None => {}
+    }
     let _ = writeln!(
         o,
         "observer dimension per agent (n = {}): max {} / mean {:.2} / min {}; traditional {}",
