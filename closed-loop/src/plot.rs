@@ -348,3 +348,127 @@ pub fn dimensions(
 ) -> Result<(), PlotError> {
     render(path, (1100, 520), &Dims(series, title))
 }
+
+/// One curve of a [`lines`] plot.
+#[derive(Debug, Clone)]
+pub struct Curve {
+    /// Legend entry.
+    pub label: String,
+    /// The points `(x, y)`.
+    pub points: Vec<(f64, f64)>,
+    /// Drawn dashed (e.g. a bound rather than a measurement).
+    pub dashed: bool,
+}
+
+struct Lines<'a>(&'a [Curve], &'a str, &'a str, &'a str);
+impl Figure for Lines<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        lines_draw(root, self.0, self.1, self.2, self.3)
+    }
+}
+
+fn lines_draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    curves: &[Curve],
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<(), String> {
+    let pts = || curves.iter().flat_map(|c| c.points.iter().copied());
+    let (x0, x1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| {
+        (a.min(x), b.max(x))
+    });
+    let y1 = pts().fold(0.0f64, |a, (_, y)| a.max(y)) * 1.1;
+    if !(x0.is_finite() && x1.is_finite() && y1.is_finite()) {
+        return Err("no finite points to plot".into());
+    }
+    let pad = 0.03 * (x1 - x0).max(1e-9);
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(70)
+        .build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..y1.max(1e-9))
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (k, c) in curves.iter().enumerate() {
+        let col = PALETTE[k % PALETTE.len()];
+        let style = col.stroke_width(2);
+        if c.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(c.points.iter().copied(), 8, 5, style))
+                .map_err(|e| e.to_string())?
+                .label(c.label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col));
+        } else {
+            chart
+                .draw_series(LineSeries::new(c.points.iter().copied(), style))
+                .map_err(|e| e.to_string())?
+                .label(c.label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col));
+            chart
+                .draw_series(c.points.iter().map(|&p| Circle::new(p, 3, col.filled())))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// A line plot of several curves (solid with markers, or dashed).
+///
+/// # Errors
+/// [`PlotError`] if the file cannot be written or there is nothing finite
+/// to plot.
+pub fn lines(
+    path: &Path,
+    curves: &[Curve],
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<(), PlotError> {
+    render(path, (900, 560), &Lines(curves, title, x_desc, y_desc))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_plot_has_its_labels_and_refuses_nothing_to_draw() {
+        let dir = std::env::temp_dir().join(format!("cbdo-lines-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("l.svg");
+        let curves = vec![
+            Curve {
+                label: "measured".into(),
+                points: vec![(0.5, 30.0), (1.0, 12.0)],
+                dashed: false,
+            },
+            Curve {
+                label: "bound".into(),
+                points: vec![(0.5, 10.0), (1.0, 8.0)],
+                dashed: true,
+            },
+        ];
+        lines(&path, &curves, "mean dimension", "S_pc", "states").unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        for text in ["mean dimension", "S_pc", "states", "measured", "bound"] {
+            assert!(svg.contains(text), "{text} missing");
+        }
+        assert!(lines(&dir.join("e.svg"), &[], "t", "x", "y").is_err());
+    }
+}

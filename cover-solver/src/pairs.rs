@@ -5,7 +5,8 @@ use cover_graph::{path_union, BfsScratch};
 
 use crate::cover::is_subset;
 use crate::{
-    prune, Cover, CoverError, CoverObjective, CoverProblem, CoverSolution, CoverStrategy, SolveInfo,
+    prune, Cover, CoverCost, CoverError, CoverObjective, CoverProblem, CoverSolution,
+    CoverStrategy, SolveInfo,
 };
 
 /// Settings of [`PairMerge`].
@@ -13,7 +14,8 @@ use crate::{
 pub struct PairMergeSettings {
     /// What the merges minimise (default: total observer states).
     pub objective: CoverObjective,
-    /// Largest set the merge phase may create (default 12).
+    /// Largest set the merge phase may create (default: no limit; the
+    /// objective alone decides).
     pub max_set: usize,
 }
 
@@ -21,7 +23,7 @@ impl Default for PairMergeSettings {
     fn default() -> Self {
         PairMergeSettings {
             objective: CoverObjective::Total,
-            max_set: 12,
+            max_set: usize::MAX,
         }
     }
 }
@@ -39,7 +41,22 @@ impl Default for PairMergeSettings {
 ///    objective most — for the total `sum_p |O_p|^2` this is
 ///    `|U|^2 - sum_{S ⊆ U} |S|^2 < 0`, e.g. three edges of a triangle
 ///    become one set — until a pass applies nothing;
-/// 3. applies the Pareto moves ([`prune`]).
+/// 3. applies the Pareto moves ([`prune`]);
+/// 4. relieves the worst agent `w` while it can: a set `S ∋ w` is rebuilt
+///    from the pairs only it covers — those not at `w` in one connected set
+///    that avoids `w`, each pair at `w` in a shortest-path set of its own —
+///    or (for the worst-agent and mixed objectives) two sets of `P_w` are
+///    merged, whenever `D(P_w)` drops and no agent reaches the old
+///    maximum; then prunes again. For the total this step is kept only if
+///    it does not raise the total.
+///
+/// For the worst-agent and mixed objectives, steps 2–4 run from three
+/// starts (merging by the total, merging by the objective, no merging) and
+/// the best cover by the objective is returned (ties: the lower total).
+///
+/// Measured on the shipped grids (`docs/cover-quality.md`): with the total
+/// objective 22–25 % fewer observer states than the paper's cover; with
+/// the worst-agent objective a worst agent 31–50 % below the paper's.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs
 /// `s^2` states, paid by each of its members. Deterministic (no
@@ -48,7 +65,8 @@ impl Default for PairMergeSettings {
 /// # Complexity
 /// One early-stopping BFS per uncovered pair; a merge pass examines the
 /// pairs of sets sharing a node (`sum_i |P_i|^2` candidates, each costing
-/// about the sizes of the sets involved).
+/// about the sizes of the sets involved); each relief step rebuilds the
+/// sets of one agent by early-stopping BFS.
 #[derive(Debug, Clone, Default)]
 pub struct PairMerge {
     /// The settings.
@@ -90,8 +108,52 @@ impl CoverStrategy for PairMerge {
             }
         }
         info.phase1_sets = Some(cover.sets().to_vec());
-        merge_phase(&mut cover, &self.settings, &mut info);
-        cover.compact();
+        let obj = self.settings.objective;
+        let value = |c: &Cover| {
+            let cost = CoverCost::of(c, problem.communication(), 1);
+            (cost.value(obj, n), cost.total)
+        };
+        // (merge criterion or none, whether the worst-agent step may merge)
+        let runs: &[(Option<CoverObjective>, bool)] = if obj == CoverObjective::Total {
+            &[(Some(CoverObjective::Total), false)]
+        } else {
+            &[
+                (Some(CoverObjective::Total), true),
+                (Some(obj), true),
+                (None, true),
+            ]
+        };
+        let mut best: Option<((f64, usize), Cover, Vec<crate::MergeRecord>)> = None;
+        for &(merge, relieve_merges) in runs {
+            let mut c = cover.clone();
+            let mut run_info = SolveInfo::new(self.name());
+            if let Some(m) = merge {
+                let ms = PairMergeSettings {
+                    objective: m,
+                    ..self.settings.clone()
+                };
+                merge_phase(&mut c, &ms, &mut run_info);
+                c.compact();
+            }
+            prune(problem, &mut c);
+            let before = c.clone();
+            relieve_worst(problem, &mut c, relieve_merges);
+            c.compact();
+            prune(problem, &mut c);
+            // for the total, the worst-agent step is kept only if it costs nothing
+            if obj == CoverObjective::Total && value(&c).1 > value(&before).1 {
+                c = before;
+            }
+            let v = value(&c);
+            if best
+                .as_ref()
+                .is_none_or(|(b, _, _)| v.0 < b.0 - 1e-9 || (v.0 <= b.0 + 1e-9 && v.1 < b.1))
+            {
+                best = Some((v, c, run_info.merges));
+            }
+        }
+        let (_, mut cover, merges) = best.expect("at least one run");
+        info.merges = merges;
         prune(problem, &mut cover);
         Ok(CoverSolution { cover, info })
     }
@@ -113,7 +175,7 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
                 for (x, &a) in ps.iter().enumerate() {
                     for &b in &ps[x + 1..] {
                         let (sa, sb) = (cover.set(a as usize), cover.set(b as usize));
-                        if sa.len() + sb.len() > s.max_set + 1 {
+                        if sa.len() + sb.len() > s.max_set.saturating_add(1) {
                             continue;
                         }
                         union.clear();
@@ -204,6 +266,251 @@ fn merge_delta(cover: &Cover, u: &[u32], objective: CoverObjective) -> f64 {
                 }
                 CoverObjective::Total => unreachable!("handled above"),
             }
+        }
+    }
+}
+
+/// At the worst agent `w` (dimension `dmax`), the merge of two of its
+/// sets (deleting every set inside the union) that lowers `D(P_w)` most
+/// while keeping every agent below `dmax`; applied if there is one.
+fn merge_at_worst(cover: &mut Cover, w: usize, dmax: usize) -> bool {
+    let ps = cover.memberships(w).to_vec();
+    let mut best: Option<(i64, Vec<u32>, Vec<u32>)> = None;
+    for (x, &a) in ps.iter().enumerate() {
+        for &b in &ps[x + 1..] {
+            let mut u: Vec<u32> = cover.set(a as usize).to_vec();
+            u.extend_from_slice(cover.set(b as usize));
+            u.sort_unstable();
+            u.dedup();
+            let mut inside: Vec<u32> = u
+                .iter()
+                .flat_map(|&v| cover.memberships(v as usize).iter().copied())
+                .collect();
+            inside.sort_unstable();
+            inside.dedup();
+            inside.retain(|&q| is_subset(cover.set(q as usize), &u));
+            let new_d = |v: u32| -> i64 {
+                let mut d = cover.d(v as usize) as i64 + u.len() as i64;
+                for &q in cover.memberships(v as usize) {
+                    if inside.binary_search(&q).is_ok() {
+                        d -= cover.set(q as usize).len() as i64;
+                    }
+                }
+                d
+            };
+            let dw = new_d(w as u32);
+            if dw < dmax as i64
+                && u.iter().all(|&v| new_d(v) < dmax as i64)
+                && best.as_ref().is_none_or(|(b, _, _)| dw < *b)
+            {
+                best = Some((dw, u.clone(), inside.clone()));
+            }
+        }
+    }
+    let Some((_, u, inside)) = best else {
+        return false;
+    };
+    for &q in &inside[1..] {
+        cover.replace_set(q as usize, Vec::new());
+    }
+    cover.replace_set(inside[0] as usize, u);
+    true
+}
+
+/// Undirected requirement adjacency: `b` in `req[a]` when `a ∈ N_b` or
+/// `b ∈ N_a`.
+fn requirement_adjacency(problem: &CoverProblem<'_>) -> Vec<Vec<u32>> {
+    let phys = problem.physical();
+    let n = problem.nodes();
+    let mut req: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for i in 0..n {
+        for &j in phys.neighbors(i) {
+            if j as usize != i {
+                req[i].push(j);
+                req[j as usize].push(i as u32);
+            }
+        }
+    }
+    for r in &mut req {
+        r.sort_unstable();
+        r.dedup();
+    }
+    req
+}
+
+/// A connected set containing `terminals` (sorted, non-empty) and not
+/// `avoid`: grown from the first terminal by shortest communication paths
+/// to the nearest terminal not yet reached. `None` if `avoid` separates
+/// them.
+fn steiner_avoiding(
+    comm: &cover_graph::CommNetwork,
+    terminals: &[u32],
+    avoid: Option<u32>,
+    mark: &mut [u32],
+    parent: &mut [u32],
+    stamp: &mut u32,
+) -> Option<Vec<u32>> {
+    let mut tree: Vec<u32> = vec![terminals[0]];
+    let mut in_tree = std::collections::HashSet::from([terminals[0]]);
+    let is_terminal = |v: u32| terminals.binary_search(&v).is_ok();
+    let mut left = terminals.len() - 1;
+    let mut queue = Vec::new();
+    while left > 0 {
+        *stamp += 1;
+        let g = *stamp;
+        queue.clear();
+        for &t in &tree {
+            mark[t as usize] = g;
+            parent[t as usize] = u32::MAX;
+            queue.push(t);
+        }
+        let mut head = 0;
+        let mut found = None;
+        'bfs: while head < queue.len() {
+            let u = queue[head];
+            head += 1;
+            for &v in comm.neighbors(u as usize) {
+                if Some(v) == avoid || mark[v as usize] == g {
+                    continue;
+                }
+                mark[v as usize] = g;
+                parent[v as usize] = u;
+                if is_terminal(v) {
+                    found = Some(v);
+                    break 'bfs;
+                }
+                queue.push(v);
+            }
+        }
+        let mut v = found?;
+        while v != u32::MAX && !in_tree.contains(&v) {
+            in_tree.insert(v);
+            tree.push(v);
+            if is_terminal(v) {
+                left -= 1;
+            }
+            v = parent[v as usize];
+        }
+        // terminals already inside the tree (reached as relays) count too
+        left = terminals.iter().filter(|t| !in_tree.contains(t)).count();
+    }
+    tree.sort_unstable();
+    Some(tree)
+}
+
+/// Lowers the worst agent's dimension while it can: for the agent `w`
+/// with the largest `D(P_w)`, each set `S ∋ w` is rebuilt from the pairs
+/// only it covers — those not involving `w` in a set that avoids `w`, those
+/// involving `w` in a set of their own — and the change is kept when `w`
+/// gains and no agent reaches the old maximum. Each kept change lowers
+/// the maximum or the number of agents at it, so this ends.
+fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bool) {
+    let comm = problem.communication();
+    let n = problem.nodes();
+    if n == 0 {
+        return;
+    }
+    let req = requirement_adjacency(problem);
+    let mut mark = vec![0u32; n];
+    let mut parent = vec![u32::MAX; n];
+    let mut stamp = 0u32;
+    let mut stuck = vec![false; n];
+    loop {
+        let dmax = cover.d_all().iter().copied().max().unwrap_or(0);
+        // the worst agent not known to be stuck at this maximum
+        let Some(w) = (0..n).find(|&v| cover.d(v) == dmax && !stuck[v]) else {
+            break;
+        };
+        let mut improved = false;
+        let mut sets: Vec<u32> = cover.memberships(w).to_vec();
+        sets.sort_by_key(|&p| std::cmp::Reverse(cover.set(p as usize).len()));
+        for p in sets {
+            let set = cover.set(p as usize).to_vec();
+            // pairs only this set covers
+            let mut with_w: Vec<u32> = Vec::new();
+            let mut rest: Vec<u32> = Vec::new();
+            for &a in &set {
+                for &b in &req[a as usize] {
+                    if b > a
+                        && set.binary_search(&b).is_ok()
+                        && cover.shared_sets(a as usize, b as usize) == 1
+                    {
+                        if a as usize == w || b as usize == w {
+                            with_w.push(if a as usize == w { b } else { a });
+                        } else {
+                            rest.push(a);
+                            rest.push(b);
+                        }
+                    }
+                }
+            }
+            rest.sort_unstable();
+            rest.dedup();
+            with_w.sort_unstable();
+            let mut new_sets: Vec<Vec<u32>> = Vec::new();
+            if !rest.is_empty() {
+                match steiner_avoiding(
+                    comm,
+                    &rest,
+                    Some(w as u32),
+                    &mut mark,
+                    &mut parent,
+                    &mut stamp,
+                ) {
+                    Some(t) => new_sets.push(t),
+                    None => continue,
+                }
+            }
+            for &j in &with_w {
+                // one small set per pair at w: the cheapest way to keep it
+                let t = steiner_avoiding(
+                    comm,
+                    &[(w as u32).min(j), (w as u32).max(j)],
+                    None,
+                    &mut mark,
+                    &mut parent,
+                    &mut stamp,
+                )
+                .expect("the communication network is connected");
+                new_sets.push(t);
+            }
+            // nodes only this set held need a set still
+            for &v in &set {
+                if cover.memberships(v as usize).len() == 1
+                    && !new_sets.iter().any(|s| s.binary_search(&v).is_ok())
+                {
+                    new_sets.push(vec![v]);
+                }
+            }
+            // evaluate: D after removing S and adding the new sets
+            let mut change: std::collections::HashMap<u32, i64> = std::collections::HashMap::new();
+            for &v in &set {
+                *change.entry(v).or_default() -= set.len() as i64;
+            }
+            for s in &new_sets {
+                for &v in s {
+                    *change.entry(v).or_default() += s.len() as i64;
+                }
+            }
+            let new_d = |v: u32| cover.d(v as usize) as i64 + change.get(&v).copied().unwrap_or(0);
+            let gains = new_d(w as u32) < dmax as i64;
+            let safe = change.keys().all(|&v| new_d(v) < dmax as i64);
+            if gains && safe {
+                cover.replace_set(p as usize, Vec::new());
+                for s in new_sets {
+                    cover.push_set(s);
+                }
+                improved = true;
+                break;
+            }
+        }
+        if !improved && allow_merges {
+            improved = merge_at_worst(cover, w, dmax);
+        }
+        if improved {
+            stuck.iter_mut().for_each(|s| *s = false);
+        } else {
+            stuck[w] = true;
         }
     }
 }

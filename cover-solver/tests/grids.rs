@@ -6,8 +6,8 @@ mod common;
 use common::{data_dir, load_grid, GRIDS};
 use cover_graph::similarity;
 use cover_solver::{
-    lower_bounds, pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy,
-    PairMerge, PaperGreedy,
+    lower_bounds, pareto_check, prune, validate, CoverObjective, CoverProblem, CoverStats,
+    CoverStrategy, PairMerge, PairMergeSettings, PaperGreedy,
 };
 use serde_json::Value;
 
@@ -122,20 +122,44 @@ fn prune_removes_every_move_on_the_grids() {
 
 #[test]
 fn pair_merge_beats_the_paper_on_the_larger_grids() {
+    // the targets: total states at least 20 % below the paper's (total
+    // objective), worst agent at least 30 % below (worst-agent objective)
     for name in ["case118", "case300", "case1354pegase"] {
         let (p, c) = load_grid(name);
         let problem = CoverProblem::new(&p, &c).unwrap();
         let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
         let ours = PairMerge::default().solve(&problem).unwrap().cover;
+        let worst = PairMerge {
+            settings: PairMergeSettings {
+                objective: CoverObjective::Max,
+                ..Default::default()
+            },
+        }
+        .solve(&problem)
+        .unwrap()
+        .cover;
         assert!(validate(&problem, &ours).is_empty());
+        assert!(validate(&problem, &worst).is_empty());
         let (tp, to) = (paper.total(), ours.total());
-        assert!((to as f64) < 0.85 * tp as f64, "{name}: {to} vs paper {tp}");
+        assert!(
+            (to as f64) <= 0.8 * tp as f64,
+            "{name}: total {to} vs paper {tp}"
+        );
+        let max = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap();
+        let (mp, mo) = (max(&paper), max(&worst));
+        assert!(
+            (mo as f64) <= 0.7 * mp as f64,
+            "{name}: worst {mo} vs paper {mp}"
+        );
         let lb = lower_bounds(&problem);
         assert!(lb.improved_sum <= to && lb.improved_sum >= lb.basic_sum);
+        assert!(lb.improved_max <= mo);
         println!(
-            "{name}: total {to} vs paper {tp} ({:+.1} %), improved bound {}",
+            "{name}: total {to} vs paper {tp} ({:+.1} %), worst {mo} vs {mp} ({:+.1} %), improved bound {} / {}",
             100.0 * (to as f64 / tp as f64 - 1.0),
-            lb.improved_sum
+            100.0 * (mo as f64 / mp as f64 - 1.0),
+            lb.improved_sum,
+            lb.improved_max
         );
     }
 }

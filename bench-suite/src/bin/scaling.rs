@@ -19,6 +19,11 @@
 //!   N = 1000, 10000; localized against exact LQR; with `--features lmi`
 //!   the structured-feedback LMI's time against N.
 //!
+//! * `scaling quality [--max N] [--svg PATH]`: mean observer dimension
+//!   against S_pc for every cover strategy and the bounds on random
+//!   networks of N nodes (default 200); `docs/cover-quality.svg` is its
+//!   plot.
+//!
 //! Run with `cargo run --release -p bench-suite --bin scaling -- simulate`.
 
 use std::process::Command;
@@ -437,6 +442,94 @@ fn design(max: usize) {
     }
 }
 
+/// Mean observer dimension against the similarity `S_pc`, for every
+/// strategy and the bounds, on random networks; optionally an SVG plot.
+fn quality(nodes: usize, svg: Option<&str>) {
+    use closed_loop::plot::{lines, Curve};
+    use cover_solver::{
+        lower_bounds, prune, CoverCost, CoverProblem, CoverStrategy, PairMerge, PaperGreedy,
+        PaperGreedySettings,
+    };
+    let sims = [0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 1.0];
+    let seeds = 10u64;
+    let names = [
+        "paper phase 1",
+        "paper (with merging)",
+        "paper + prune",
+        "pair-merge",
+        "lower bound |N_i + {i}|",
+        "lower bound, improved",
+    ];
+    let mut curves: Vec<Curve> = names
+        .iter()
+        .enumerate()
+        .map(|(k, n)| Curve {
+            label: n.to_string(),
+            points: vec![],
+            dashed: k >= 4,
+        })
+        .collect();
+    println!("mean observer dimension n D(P_i) (n = 2), N = {nodes}, mean degree 3, {seeds} seeds");
+    print!("{:>6}", "S_pc");
+    for n in &names {
+        print!(" {:>24}", n);
+    }
+    println!();
+    for &s in &sims {
+        let mut acc = [0.0f64; 6];
+        for seed in 0..seeds {
+            let pl = cover_graph::random_grid(nodes, 3.0, 700 + seed);
+            let cl = cover_graph::rewire_communication(nodes, &pl, s, 800 + seed);
+            let p = cover_graph::PhysicalNetwork::from_edges(nodes, &pl, false).expect("net");
+            let c = cover_graph::CommNetwork::from_edges(nodes, &cl).expect("net");
+            let problem = CoverProblem::new(&p, &c).expect("problem");
+            let mean = |cover: &cover_solver::Cover| {
+                CoverCost::of(cover, &c, 2).total as f64 / nodes as f64
+            };
+            let p1 = PaperGreedy::new(PaperGreedySettings {
+                phase1_only: true,
+                ..Default::default()
+            })
+            .solve(&problem)
+            .expect("cover")
+            .cover;
+            let pg = PaperGreedy::default().solve(&problem).expect("cover").cover;
+            let mut pp = pg.clone();
+            prune(&problem, &mut pp);
+            let pm = PairMerge::default().solve(&problem).expect("cover").cover;
+            let lb = lower_bounds(&problem);
+            let vals = [
+                mean(&p1),
+                mean(&pg),
+                mean(&pp),
+                mean(&pm),
+                2.0 * lb.basic_sum as f64 / nodes as f64,
+                2.0 * lb.improved_sum as f64 / nodes as f64,
+            ];
+            for (a, v) in acc.iter_mut().zip(vals) {
+                *a += v / seeds as f64;
+            }
+        }
+        print!("{s:>6.2}");
+        for (k, a) in acc.iter().enumerate() {
+            print!(" {:>24.2}", a);
+            curves[k].points.push((s, *a));
+        }
+        println!();
+    }
+    if let Some(path) = svg {
+        lines(
+            std::path::Path::new(path),
+            &curves,
+            &format!("Cover quality against network similarity (N = {nodes}, {seeds} random networks each)"),
+            "similarity S_pc of the physical and communication networks",
+            "mean observer dimension  [states per agent, n = 2]",
+        )
+        .expect("plot");
+        println!("wrote {path}");
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |name: &str| args.iter().position(|a| a == name);
@@ -448,6 +541,13 @@ fn main() {
         Some("simulate") => simulate(max.unwrap_or(10_000), flag("--scipy").is_some()),
         Some("dense") => dense(max.unwrap_or(1000), flag("--scipy").is_some()),
         Some("design") => design(max.unwrap_or(10_000)),
+        Some("quality") => quality(
+            max.unwrap_or(200),
+            args.iter()
+                .position(|a| a == "--svg")
+                .and_then(|k| args.get(k + 1))
+                .map(String::as_str),
+        ),
         Some("simulate-one") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let full = args.get(2).is_some_and(|v| v == "full");
@@ -455,7 +555,9 @@ fn main() {
             simulate_one(n, full, reps, args.get(4).map(String::as_str));
         }
         Some(other) => {
-            eprintln!("error: unknown harness '{other}' (known: cover, simulate, dense, design)");
+            eprintln!(
+                "error: unknown harness '{other}' (known: cover, simulate, dense, design, quality)"
+            );
             std::process::exit(2);
         }
     }
