@@ -386,13 +386,11 @@ fn steiner_avoiding(
         while v != u32::MAX && !in_tree.contains(&v) {
             in_tree.insert(v);
             tree.push(v);
-            if is_terminal(v) {
-                left -= 1;
-            }
             v = parent[v as usize];
         }
-        // terminals already inside the tree (reached as relays) count too
-        left = terminals.iter().filter(|t| !in_tree.contains(t)).count();
+        // the search stops at the first terminal it meets, so the path's
+        // interior holds none: one terminal joins per round
+        left -= 1;
     }
     tree.sort_unstable();
     Some(tree)
