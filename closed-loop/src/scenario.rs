@@ -2,7 +2,7 @@
 //! scenario: system, networks, cover, gains, initial state.
 
 use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
-use cover_solver::{Cover, CoverProblem, CoverStrategy, PaperGreedy};
+use cover_solver::{Cover, CoverProblem, CoverStrategy, PairMerge, PaperGreedy};
 use observer_design::{
     decoupling_gains, design_nodes, lambda_op, microgrid_system, Block, BlockSystem, DesignError,
     HighGainSettings, MicrogridParameters, NodeDesign,
@@ -25,6 +25,8 @@ pub enum CoverKind {
     Paper,
     /// The traditional observer: one set of all nodes.
     Full,
+    /// The pair-merge strategy (total objective): fewer observer states.
+    PairMerge,
 }
 
 /// A complete scenario.
@@ -100,6 +102,11 @@ pub fn example_on(
                 .cover
         }
         CoverKind::Full => Cover::full(nodes),
+        CoverKind::PairMerge => {
+            PairMerge::default()
+                .solve(&CoverProblem::new(&phys, &comm)?)?
+                .cover
+        }
     };
     Ok(Scenario {
         x0: random_x0(2 * nodes, seed.wrapping_add(1)),

@@ -179,3 +179,63 @@ fn demo_runs_end_to_end_on_a_small_network() {
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["sweep"].as_array().unwrap().len(), 7);
 }
+
+#[test]
+fn the_pair_merge_cover_simulates_with_fewer_states_and_the_same_result() {
+    let d = tmp("pm");
+    let run = |cover: &str| -> (usize, serde_json::Value) {
+        let f = d.join(format!("design-{cover}.json"));
+        let st = cbdo()
+            .args(["design", "--physical"])
+            .arg(grids().join("case57.csv"))
+            .arg("--comm")
+            .arg(grids().join("case57.comm.csv"))
+            .args(["--theta", "12", "--cover", cover, "--out"])
+            .arg(&f)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+        let states: usize = v["cover"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_array().unwrap().len().pow(2))
+            .sum();
+        let out = d.join(format!("run-{cover}"));
+        let st = cbdo()
+            .arg("simulate")
+            .arg(&f)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        (states, s)
+    };
+    let (paper_states, paper) = run("paper");
+    let (pm_states, pm) = run("pair-merge");
+    assert!(pm_states < paper_states, "{pm_states} vs {paper_states}");
+    for s in [&paper, &pm] {
+        assert_eq!(s["status"], "completed");
+        assert!(s["observer_error_final"].as_f64().unwrap() < 1e-6);
+    }
+    // both track the same centralized reference from the same x(0)
+    let (a, b) = (
+        pm["I_xc"].as_f64().unwrap(),
+        paper["I_xc"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() <= 1e-9 * b.abs());
+}

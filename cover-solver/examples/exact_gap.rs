@@ -36,8 +36,8 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// (total, max) of paper phase 1, paper, paper + prune, pair-merge (total
-/// objective) and pair-merge (max objective), in units of n = 1.
+/// (total, max) of paper phase 1, paper, paper + prune and pair-merge with
+/// the total, max and mixed objectives, in units of n = 1.
 fn strategies(problem: &CoverProblem<'_>) -> Vec<(&'static str, f64, f64)> {
     let comm = problem.communication();
     let c = |cover: &cover_solver::Cover| {
@@ -64,12 +64,22 @@ fn strategies(problem: &CoverProblem<'_>) -> Vec<(&'static str, f64, f64)> {
     .solve(problem)
     .unwrap()
     .cover;
+    let pmm = PairMerge {
+        settings: PairMergeSettings {
+            objective: CoverObjective::Mix(0.5),
+            ..Default::default()
+        },
+    }
+    .solve(problem)
+    .unwrap()
+    .cover;
     [
         ("paper phase 1", c(&p1)),
         ("paper", c(&p)),
         ("paper + prune", c(&pp)),
         ("pair-merge", c(&pm)),
         ("pair-merge (max)", c(&pmx)),
+        ("pair-merge (mix 0.5)", c(&pmm)),
     ]
     .into_iter()
     .map(|(n, (t, m))| (n, t, m))
@@ -84,12 +94,12 @@ fn main() {
     println!("median gap to the optimum (%, total | worst agent), 10 random networks per row,");
     println!("mean degree 3; 'proven' counts searches that finished within their limits\n");
     println!(
-        "| N | S_pc | paper phase 1 | paper | paper + prune | pair-merge | pair-merge (max) | bound | proven | exact time [ms] (median / max) |"
+        "| N | S_pc | paper phase 1 | paper | paper + prune | pair-merge (total) | pair-merge (max) | pair-merge (mix 0.5) | bound | proven | exact time [ms] (median / max) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for &nn in &sizes {
         for &s in &[0.5, 0.7, 0.85, 1.0] {
-            let mut gaps: Vec<(Vec<f64>, Vec<f64>)> = vec![(vec![], vec![]); 6];
+            let mut gaps: Vec<(Vec<f64>, Vec<f64>)> = vec![(vec![], vec![]); 7];
             let mut times = vec![];
             let mut proven = 0;
             for seed in 0..10u64 {
@@ -110,10 +120,10 @@ fn main() {
                     gaps[k].1.push(100.0 * (m / em.value - 1.0));
                 }
                 let lb = lower_bounds(&problem);
-                gaps[5]
+                gaps[6]
                     .0
                     .push(100.0 * (lb.improved_sum as f64 / et.value - 1.0));
-                gaps[5]
+                gaps[6]
                     .1
                     .push(100.0 * (lb.improved_max as f64 / em.value - 1.0));
             }

@@ -1,7 +1,7 @@
 //! Cover quality of every strategy on the shipped grids and on random
 //! networks: total states, worst agent, mean, messages, time, and the
-//! lower bounds. Run with
-//! `cargo run --release -p cover-solver --example quality [-- --svg PATH]`.
+//! lower bounds; the optimum on the grids of at most 40 nodes. Run with
+//! `cargo run --release -p cover-solver --example quality`.
 
 use std::time::Instant;
 
@@ -9,8 +9,8 @@ use cover_graph::{
     node_count, random_grid, rewire_communication, CommNetwork, EdgeList, PhysicalNetwork,
 };
 use cover_solver::{
-    lower_bounds, prune, validate, CoverCost, CoverProblem, CoverStrategy, PairMerge, PaperGreedy,
-    PaperGreedySettings,
+    lower_bounds, prune, validate, CoverCost, CoverObjective, CoverProblem, CoverStrategy, Exact,
+    ExactSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
 };
 
 struct Row {
@@ -49,9 +49,48 @@ fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
     let mut pp = PaperGreedy::default().solve(problem).unwrap().cover;
     prune(problem, &mut pp);
     push("paper + prune", &pp, t.elapsed().as_secs_f64() * 1e3);
-    let t = Instant::now();
-    let s = PairMerge::default().solve(problem).unwrap();
-    push("pair-merge", &s.cover, t.elapsed().as_secs_f64() * 1e3);
+    for (name, objective) in [
+        ("pair-merge (total)", CoverObjective::Total),
+        ("pair-merge (max)", CoverObjective::Max),
+        ("pair-merge (mix 0.5)", CoverObjective::Mix(0.5)),
+    ] {
+        let t = Instant::now();
+        let s = PairMerge {
+            settings: PairMergeSettings {
+                objective,
+                ..Default::default()
+            },
+        }
+        .solve(problem)
+        .unwrap();
+        push(name, &s.cover, t.elapsed().as_secs_f64() * 1e3);
+    }
+    if problem.nodes() <= 40 {
+        for (name, objective) in [
+            ("optimum (total)", CoverObjective::Total),
+            ("optimum (max)", CoverObjective::Max),
+        ] {
+            let t = Instant::now();
+            let e = Exact {
+                settings: ExactSettings {
+                    objective,
+                    time_limit: Some(std::time::Duration::from_secs(60)),
+                    ..Default::default()
+                },
+            }
+            .search(problem)
+            .unwrap();
+            let label = if e.optimal {
+                name
+            } else {
+                match objective {
+                    CoverObjective::Total => "best found in 60 s, not proven (total)",
+                    _ => "best found in 60 s, not proven (max)",
+                }
+            };
+            push(label, &e.cover, t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
     rows
 }
 

@@ -15,7 +15,7 @@ use super::CliError;
 /// The system is the frequency loop of droop-controlled microgrids
 /// (MODEL.md §7: n = 2, parameters drawn from --seed), with the decoupling
 /// controller, the per-node high-gain observers at --theta (gamma = 100
-/// theta^2 unless --gamma), the cover (the paper's, or --cover full for the
+/// theta^2 unless --gamma), the cover (the paper's, --cover pair-merge for a smaller one, or --cover full for the
 /// traditional observer), x(0) ~ U[0, 1], every estimate starting at 2,
 /// M = 5 and a 10 s horizon. The file (JSON, format cbdo-design/1, MODEL.md
 /// §8) holds every number a simulation needs; `cbdo simulate` runs it.
@@ -43,8 +43,10 @@ pub struct DesignArgs {
     /// Seed of the system parameters (tau, k_P) and of x(0).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Cover: the paper's algorithm, or one set of all nodes (traditional).
-    #[arg(long, default_value = "paper", value_parser = ["paper", "full"])]
+    /// Cover: the paper's algorithm (paper), one set of all nodes (full: the
+    /// traditional observer), or the pair-merge strategy (pair-merge: about
+    /// 20 % fewer observer states than the paper's).
+    #[arg(long, default_value = "paper", value_parser = ["paper", "full", "pair-merge"])]
     cover: String,
     /// Saturation level M.
     #[arg(long, default_value_t = 5.0)]
@@ -73,10 +75,10 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
     if !(a.saturation > 0.0 && a.t_end > 0.0) {
         return Err(CliError::input("--saturation and --t-end must be positive"));
     }
-    let kind = if a.cover == "full" {
-        CoverKind::Full
-    } else {
-        CoverKind::Paper
+    let kind = match a.cover.as_str() {
+        "full" => CoverKind::Full,
+        "pair-merge" => CoverKind::PairMerge,
+        _ => CoverKind::Paper,
     };
     let mut sc = example_on(phys, comm, kind, a.seed).map_err(CliError::other)?;
     sc.saturation = a.saturation;
