@@ -11,7 +11,9 @@ use closed_loop::plot::{dimensions, performance, trajectories, TrajectoryPanel};
 use closed_loop::scenario::{example_on, random_x0, CoverKind, Run, Scenario};
 use closed_loop::simulate::Status;
 use cover_graph::{random_grid, rewire_communication, similarity, CommNetwork, PhysicalNetwork};
-use cover_solver::{CoverProblem, CoverStats, CoverStrategy, PaperGreedy, PaperGreedySettings};
+use cover_solver::{
+    CoverProblem, CoverStats, CoverStrategy, PairMerge, PaperGreedy, PaperGreedySettings,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde_json::json;
@@ -106,6 +108,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     let n = sc.sys.n();
     let s1 = CoverStats::new(&problem, &p1.cover, n);
     let s2 = CoverStats::new(&problem, &sc.cover, n);
+    // this library's better cover, for comparison (the sweep uses the paper's)
+    let pm = PairMerge::default()
+        .solve(&problem)
+        .map_err(CliError::other)?;
+    let s3 = CoverStats::new(&problem, &pm.cover, n);
     println!(
         "network: {} microgrids, {} physical and {} communication edges, S_pc = {:.4}",
         a.nodes,
@@ -124,6 +131,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     println!(
         "  after merging              {:>5} {:>7.2} {:>6}",
         s2.max_dim, s2.mean_dim, s2.min_dim
+    );
+    println!(
+        "  pair-merge (this library)   {:>5} {:>7.2} {:>6}   (cbdo cover --strategy pair-merge; the sweep uses the paper's)",
+        s3.max_dim, s3.mean_dim, s3.min_dim
     );
     println!(
         "  paper (its 47-node network) {:>4} {:>7.2} {:>6}   (our network differs: the paper's graph is only in a figure)",
@@ -285,6 +296,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         ("traditional".into(), trad),
         ("cover, after phase 1".into(), dim1),
         ("cover, after merging".into(), dim2),
+        (
+            "pair-merge cover".into(),
+            pm.cover.d_all().iter().map(|d| n * d).collect(),
+        ),
     ];
     let exts: &[&str] = if a.png { &["svg", "png"] } else { &["svg"] };
     for ext in exts {
@@ -366,6 +381,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         "nodes": a.nodes, "similarity": spc, "seed": a.seed,
         "cover": {"phase1": {"max": s1.max_dim, "mean": s1.mean_dim, "min": s1.min_dim, "sets": s1.sets_count},
                   "merged": {"max": s2.max_dim, "mean": s2.mean_dim, "min": s2.min_dim, "sets": s2.sets_count},
+                  "pair_merge": {"max": s3.max_dim, "mean": s3.mean_dim, "min": s3.min_dim, "sets": s3.sets_count},
                   "traditional": n * a.nodes, "paper": {"max": PAPER.0, "mean": PAPER.1, "min": PAPER.2}},
         "sweep": table, "sweep_time_s": sweep_s, "baseline_theta15": base_json,
         "total_time_s": t_all.elapsed().as_secs_f64(),
