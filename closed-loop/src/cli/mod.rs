@@ -13,9 +13,12 @@ use clap::{Parser, Subcommand};
 /// The cover-based distributed observer for large-scale linear systems.
 ///
 /// Every agent of a large network of coupled subsystems estimates only the
-/// nodes of its cover sets instead of the whole state. `cbdo cover` computes
-/// the cover of a (physical, communication) network pair and says how good
-/// it is.
+/// nodes of its cover sets instead of the whole state.
+///
+/// Start with `cbdo demo` (the paper's microgrid example end to end, results
+/// and plots in out/). `cbdo cover` computes the cover of a (physical,
+/// communication) network pair and says how good it is; `cbdo design` and
+/// `cbdo simulate` build and run a closed loop on your networks.
 ///
 /// Edge lists: one edge per line, two 0-based node ids separated by a comma
 /// and/or spaces; `#` starts a comment. Example files ship in
