@@ -14,7 +14,7 @@ pub struct ExactSettings {
     pub objective: CoverObjective,
     /// Branch-and-bound nodes explored before giving up (default 20 million).
     pub node_limit: u64,
-    /// Candidate sets enumerated before giving up (default 2 million).
+    /// Connected sets enumerated before giving up (default 2 million).
     pub candidate_limit: usize,
     /// Wall time before giving up (default: none).
     pub time_limit: Option<std::time::Duration>,
@@ -275,6 +275,7 @@ impl Exact {
                     size,
                 });
             };
+            let mut enumerated = 0usize;
             for v in 0..nn {
                 let above: u64 = if v == 63 { 0 } else { !0u64 << (v + 1) };
                 let sub = 1u64 << v;
@@ -290,8 +291,9 @@ impl Exact {
                     &adj,
                     &admissible,
                     &mut |s| push(s),
-                    &mut 0usize,
+                    &mut enumerated,
                     limit,
+                    self.settings.time_limit.map(|t| start + t),
                     &mut overflow,
                 );
                 if overflow {
@@ -302,19 +304,46 @@ impl Exact {
         if obj == CoverObjective::Total {
             // for the total only the size counts: drop a candidate whose
             // requirements another candidate of no larger size covers
+            // (checked against the kept candidates sharing its rarest
+            // requirement)
             cands.sort_by_key(|c| (c.size, c.nodes));
             let mut keep: Vec<Cand> = Vec::with_capacity(cands.len());
-            for c in cands {
-                if !keep
-                    .iter()
-                    .any(|k| k.size <= c.size && c.elems & !k.elems == 0)
-                {
+            let mut holding: Vec<Vec<u32>> = vec![Vec::new(); elements];
+            let deadline = self.settings.time_limit.map(|t| start + t);
+            for (seen, c) in cands.into_iter().enumerate() {
+                if seen % 1024 == 0 && deadline.is_some_and(|d| Instant::now() > d) {
+                    overflow = true;
+                    break;
+                }
+                let mut rarest: Option<usize> = None;
+                let mut e = c.elems;
+                while e != 0 {
+                    let k = e.trailing_zeros() as usize;
+                    e &= e - 1;
+                    if rarest.is_none_or(|r| holding[k].len() < holding[r].len()) {
+                        rarest = Some(k);
+                    }
+                }
+                let r = rarest.expect("a candidate covers a requirement");
+                let dominated = holding[r].iter().any(|&q| {
+                    let k = &keep[q as usize];
+                    k.size <= c.size && c.elems & !k.elems == 0
+                });
+                if !dominated {
+                    let id = keep.len() as u32;
+                    let mut e = c.elems;
+                    while e != 0 {
+                        let k = e.trailing_zeros() as usize;
+                        e &= e - 1;
+                        holding[k].push(id);
+                    }
                     keep.push(c);
                 }
             }
             cands = keep;
         }
         let candidates = cands.len();
+        // `overflow`: a limit stopped the enumeration or the filtering
         let mut sol = ExactSolution {
             cover: incumbent.clone(),
             value: best_value,
@@ -349,7 +378,8 @@ impl Exact {
         // candidates by reduced cost and bounds every search node
         let mut mult = vec![0.0f64; elements];
         if obj == CoverObjective::Total && !cands.is_empty() {
-            let (lroot, u) = lagrangian(&cands, &by_elem, elements, best_value);
+            let deadline = self.settings.time_limit.map(|t| start + t);
+            let (lroot, u) = lagrangian(&cands, &by_elem, elements, best_value, deadline);
             let limit = best_value - 1.0 + 1e-9; // costs are integers
             let mut keep = vec![true; cands.len()];
             for (c, cand) in cands.iter().enumerate() {
@@ -446,11 +476,12 @@ fn esu(
     out: &mut dyn FnMut(u64),
     count: &mut usize,
     limit: usize,
+    deadline: Option<Instant>,
     overflow: &mut bool,
 ) {
     out(sub);
     *count += 1;
-    if *count > limit {
+    if *count > limit || (*count % 4096 == 0 && deadline.is_some_and(|d| Instant::now() > d)) {
         *overflow = true;
         return;
     }
@@ -473,6 +504,7 @@ fn esu(
             out,
             count,
             limit,
+            deadline,
             overflow,
         );
         if *overflow {
@@ -543,7 +575,7 @@ impl Bb<'_> {
     fn go(&mut self, covered: u128, total: u64) {
         self.explored += 1;
         if self.explored > self.limit
-            || (self.explored % 1024 == 0 && self.deadline.is_some_and(|d| Instant::now() > d))
+            || (self.explored % 16 == 0 && self.deadline.is_some_and(|d| Instant::now() > d))
         {
             self.cut = true;
             return;
@@ -665,7 +697,13 @@ fn sum_mult(u: &[f64], elems: u128) -> f64 {
 /// `min sum_c |c|^2 x_c, sum_{c ∋ e} x_c >= 1, x binary`: for multipliers
 /// `u >= 0`, `L(u) = sum_e u_e + sum_c min(0, |c|^2 - sum_{e ∈ c} u_e)` is
 /// a lower bound. Returns the best bound and its multipliers.
-fn lagrangian(cands: &[Cand], by_elem: &[Vec<u32>], elements: usize, ub: f64) -> (f64, Vec<f64>) {
+fn lagrangian(
+    cands: &[Cand],
+    by_elem: &[Vec<u32>],
+    elements: usize,
+    ub: f64,
+    deadline: Option<Instant>,
+) -> (f64, Vec<f64>) {
     let mut u: Vec<f64> = (0..elements)
         .map(|k| {
             by_elem[k]
@@ -708,7 +746,11 @@ fn lagrangian(cands: &[Cand], by_elem: &[Vec<u32>], elements: usize, ub: f64) ->
             }
         }
         let norm: f64 = g.iter().map(|x| x * x).sum();
-        if norm == 0.0 || lambda < 1e-4 || ub - l < 1e-9 {
+        if norm == 0.0
+            || lambda < 1e-4
+            || ub - l < 1e-9
+            || deadline.is_some_and(|d| Instant::now() > d)
+        {
             break;
         }
         let step = lambda * (ub - l).max(1.0) / norm;
