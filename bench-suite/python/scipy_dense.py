@@ -4,7 +4,8 @@ side-by-side comparison.
 
     python3 scipy_dense.py N [--care]
 
-Prints one JSON line: the solve time and the relative residual.
+Prints one JSON line: the solve time (best of three, as the Rust side
+takes its best of several) and the relative residual.
 """
 import json
 import sys
@@ -31,17 +32,21 @@ def main():
     if care:
         a = m
         r = np.eye(b.shape[1])
-        t0 = time.perf_counter()
-        x = sl.solve_continuous_are(a, b, q, r)
-        t = time.perf_counter() - t0
+        t = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            x = sl.solve_continuous_are(a, b, q, r)
+            t = min(t, time.perf_counter() - t0)
         lin = a.T @ x + x @ a
         res = lin - x @ b @ np.linalg.solve(r, b.T) @ x + q
         rel = np.linalg.norm(res) / max(np.linalg.norm(q), np.linalg.norm(lin))
     else:
         a = m - 3.0 * np.eye(n)
-        t0 = time.perf_counter()
-        x = sl.solve_continuous_lyapunov(a.T, -q)
-        t = time.perf_counter() - t0
+        t = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            x = sl.solve_continuous_lyapunov(a.T, -q)
+            t = min(t, time.perf_counter() - t0)
         rel = np.linalg.norm(a.T @ x + x @ a + q) / np.linalg.norm(q)
     print(json.dumps({"n": n, "care": care, "seconds": t, "residual": float(rel)}))
 
