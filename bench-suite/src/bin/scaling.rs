@@ -113,10 +113,15 @@ fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>)
     });
     let r = last.expect("ran");
     println!(
-        "{{\"nodes\": {nodes}, \"full\": {full}, \"states\": {}, \"nnz\": {}, \"build_s\": {t_build}, \"simulate_s\": {t}, \"steps\": {}, \"I_xr\": {}, \"peak_mib\": {}}}",
+        "{{\"nodes\": {nodes}, \"full\": {full}, \"states\": {}, \"nnz\": {}, \"build_s\": {t_build}, \"simulate_s\": {t}, \"steps\": {}, \"rejected\": {}, \"rhs\": {}, \"jacobians\": {}, \"factorizations\": {}, \"solves\": {}, \"I_xr\": {}, \"peak_mib\": {}}}",
         cl.dim(),
         cl.m.nnz(),
         r.stats.steps,
+        r.stats.rejected,
+        r.stats.rhs_evaluations,
+        r.stats.jacobian_evaluations,
+        r.stats.factorizations,
+        r.stats.solves,
         r.i_x,
         peak_mib()
     );
