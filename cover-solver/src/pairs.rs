@@ -166,9 +166,15 @@ impl CoverStrategy for PairMerge {
 fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
     let nodes = cover.nodes();
     let mut union = Vec::new();
+    // a node is re-examined only if a merge touched a set it shares with the
+    // merged union: otherwise its candidates are unchanged and none pays
+    let mut dirty = vec![true; nodes];
     loop {
         let mut changed = false;
         for i in 0..nodes {
+            if !dirty[i] {
+                continue;
+            }
             loop {
                 let ps = cover.memberships(i).to_vec();
                 let mut best: Option<(f64, u32, u32)> = None;
@@ -192,7 +198,10 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
                         }
                     }
                 }
-                let Some((_, a, b)) = best else { break };
+                let Some((_, a, b)) = best else {
+                    dirty[i] = false;
+                    break;
+                };
                 union.clear();
                 union.extend_from_slice(cover.set(a as usize));
                 union.extend_from_slice(cover.set(b as usize));
@@ -213,6 +222,13 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
                 }
                 let size = u.len();
                 cover.replace_set(a as usize, u);
+                for &v in cover.set(a as usize) {
+                    for &q in cover.memberships(v as usize) {
+                        for &w in cover.set(q as usize) {
+                            dirty[w as usize] = true;
+                        }
+                    }
+                }
                 info.merges.push(crate::MergeRecord {
                     node: i as u32,
                     subset: vec![a, b],
@@ -228,15 +244,25 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
     }
 }
 
-/// Change of the objective if `u` replaces every set contained in it.
-fn merge_delta(cover: &Cover, u: &[u32], objective: CoverObjective) -> f64 {
-    let mut inside: Vec<u32> = u
+/// The ids (ascending) of the non-empty sets contained in the sorted node
+/// set `u`: listing, for every node of `u`, the sets that hold it, a set
+/// appears `|q ∩ u|` times, so it lies inside `u` exactly when that count
+/// is its size.
+fn sets_inside(cover: &Cover, u: &[u32]) -> Vec<u32> {
+    let mut all: Vec<u32> = u
         .iter()
         .flat_map(|&v| cover.memberships(v as usize).iter().copied())
         .collect();
-    inside.sort_unstable();
-    inside.dedup();
-    inside.retain(|&q| is_subset(cover.set(q as usize), u));
+    all.sort_unstable();
+    all.chunk_by(|a, b| a == b)
+        .filter(|run| run.len() == cover.set(run[0] as usize).len())
+        .map(|run| run[0])
+        .collect()
+}
+
+/// Change of the objective if `u` replaces every set contained in it.
+fn merge_delta(cover: &Cover, u: &[u32], objective: CoverObjective) -> f64 {
+    let inside = sets_inside(cover, u);
     let removed: Vec<usize> = inside
         .iter()
         .map(|&q| cover.set(q as usize).len())
@@ -282,13 +308,7 @@ fn merge_at_worst(cover: &mut Cover, w: usize, dmax: usize) -> bool {
             u.extend_from_slice(cover.set(b as usize));
             u.sort_unstable();
             u.dedup();
-            let mut inside: Vec<u32> = u
-                .iter()
-                .flat_map(|&v| cover.memberships(v as usize).iter().copied())
-                .collect();
-            inside.sort_unstable();
-            inside.dedup();
-            inside.retain(|&q| is_subset(cover.set(q as usize), &u));
+            let inside = sets_inside(cover, &u);
             let new_d = |v: u32| -> i64 {
                 let mut d = cover.d(v as usize) as i64 + u.len() as i64;
                 for &q in cover.memberships(v as usize) {
