@@ -55,9 +55,9 @@ impl Default for PairMergeSettings {
 /// the best cover by the objective is returned (ties: the lower total).
 ///
 /// Measured on the shipped grids (`docs/cover-quality.md`): with the total
-/// objective 22–25 % fewer observer states than the paper's cover (in about
-/// 7× its run time); with
-/// the worst-agent objective a worst agent 31–50 % below the paper's.
+/// objective 22–25 % fewer observer states than the paper's cover, in about
+/// 7× its run time; with the worst-agent objective a worst agent 31–50 %
+/// below the paper's, in about 20× its run time.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs
 /// `s^2` states, paid by each of its members. Deterministic (no
