@@ -360,17 +360,22 @@ fn requirement_adjacency(problem: &CoverProblem<'_>) -> Vec<Vec<u32>> {
 }
 
 /// A connected set containing `terminals` (sorted, non-empty) and not
-/// `avoid`: grown from the first terminal by shortest communication paths
-/// to the nearest terminal not yet reached. `None` if `avoid` separates
-/// them.
+/// `avoid`, of at most `max_size` nodes: grown from the first terminal by
+/// shortest communication paths to the nearest terminal not yet reached.
+/// `None` if `avoid` separates them or the set would exceed `max_size` (the
+/// search never looks farther than that).
 fn steiner_avoiding(
     comm: &cover_graph::CommNetwork,
     terminals: &[u32],
     avoid: Option<u32>,
+    max_size: usize,
     mark: &mut [u32],
     parent: &mut [u32],
     stamp: &mut u32,
 ) -> Option<Vec<u32>> {
+    if terminals.len() > max_size {
+        return None;
+    }
     let mut tree: Vec<u32> = vec![terminals[0]];
     let mut in_tree = std::collections::HashSet::from([terminals[0]]);
     let is_terminal = |v: u32| terminals.binary_search(&v).is_ok();
@@ -383,13 +388,18 @@ fn steiner_avoiding(
         for &t in &tree {
             mark[t as usize] = g;
             parent[t as usize] = u32::MAX;
-            queue.push(t);
+            queue.push((t, 0usize));
         }
         let mut head = 0;
         let mut found = None;
         'bfs: while head < queue.len() {
-            let u = queue[head];
+            let (u, depth) = queue[head];
             head += 1;
+            // a path through a new node at depth + 1, plus one node for each
+            // terminal still to join, must fit in max_size
+            if tree.len() + depth + left > max_size {
+                continue;
+            }
             for &v in comm.neighbors(u as usize) {
                 if Some(v) == avoid || mark[v as usize] == g {
                     continue;
@@ -400,7 +410,7 @@ fn steiner_avoiding(
                     found = Some(v);
                     break 'bfs;
                 }
-                queue.push(v);
+                queue.push((v, depth + 1));
             }
         }
         let mut v = found?;
@@ -472,6 +482,7 @@ fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bo
                     comm,
                     &rest,
                     Some(w as u32),
+                    dmax - 1,
                     &mut mark,
                     &mut parent,
                     &mut stamp,
@@ -480,18 +491,28 @@ fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bo
                     None => continue,
                 }
             }
+            // one small set per pair at w: the cheapest way to keep it (a set
+            // of dmax nodes or more would put its members at the maximum)
+            let mut fits = true;
             for &j in &with_w {
-                // one small set per pair at w: the cheapest way to keep it
-                let t = steiner_avoiding(
+                match steiner_avoiding(
                     comm,
                     &[(w as u32).min(j), (w as u32).max(j)],
                     None,
+                    dmax - 1,
                     &mut mark,
                     &mut parent,
                     &mut stamp,
-                )
-                .expect("the communication network is connected");
-                new_sets.push(t);
+                ) {
+                    Some(t) => new_sets.push(t),
+                    None => {
+                        fits = false;
+                        break;
+                    }
+                }
+            }
+            if !fits {
+                continue;
             }
             // nodes only this set held need a set still
             for &v in &set {
