@@ -65,3 +65,58 @@ pub(crate) fn fmt_complex(re: f64, im: f64) -> String {
         format!("{re:.6e}{:+.6e}i", im)
     }
 }
+
+/// Order up to which [`lu_inverse`] factors sequentially: faer's parallel
+/// LU and inverse were slower than the sequential ones at n = 200 and 500
+/// on two cores (thread hand-offs dominate at these sizes).
+const SEQUENTIAL_LU_UP_TO: usize = 600;
+
+/// The inverse of a square `a` and the diagonal of its `U` factor (for
+/// determinants and singularity tests), by LU with partial pivoting.
+pub(crate) fn lu_inverse(a: MatRef<'_, f64>) -> (Mat<f64>, Vec<f64>) {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::lu::partial_pivoting::{factor, inverse};
+    let n = a.nrows();
+    let par = if n <= SEQUENTIAL_LU_UP_TO {
+        faer::Par::Seq
+    } else {
+        faer::get_global_parallelism()
+    };
+    let mut lu = a.to_owned();
+    let mut fwd = vec![0usize; n];
+    let mut bwd = vec![0usize; n];
+    let (_, perm) = factor::lu_in_place(
+        lu.as_mut(),
+        &mut fwd,
+        &mut bwd,
+        par,
+        MemStack::new(&mut MemBuffer::new(
+            factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default()),
+        )),
+        Default::default(),
+    );
+    let mut l = Mat::<f64>::identity(n, n);
+    let mut u = Mat::<f64>::zeros(n, n);
+    for j in 0..n {
+        for i in 0..n {
+            if i > j {
+                l[(i, j)] = lu[(i, j)];
+            } else {
+                u[(i, j)] = lu[(i, j)];
+            }
+        }
+    }
+    let diag: Vec<f64> = (0..n).map(|i| u[(i, i)]).collect();
+    let mut out = Mat::<f64>::zeros(n, n);
+    inverse::inverse(
+        out.as_mut(),
+        l.as_ref(),
+        u.as_ref(),
+        perm,
+        par,
+        MemStack::new(&mut MemBuffer::new(inverse::inverse_scratch::<usize, f64>(
+            n, par,
+        ))),
+    );
+    (out, diag)
+}

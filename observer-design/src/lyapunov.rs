@@ -17,10 +17,9 @@
 //!
 //! Every solve returns the residual `||A^T X + X A + Q||_F / ||Q||_F`.
 
-use faer::linalg::solvers::DenseSolveCore;
 use faer::{Mat, MatRef};
 
-use crate::dense::{fmt_complex, from_na, symmetrize, to_na};
+use crate::dense::{fmt_complex, from_na, lu_inverse, symmetrize, to_na};
 use crate::error::{check_finite, check_shape, check_square};
 use crate::DesignError;
 
@@ -439,16 +438,14 @@ fn lyapunov_sign(a: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<(Mat<f64>, us
     let mut last = f64::INFINITY;
     const MAX_IT: usize = 100;
     for it in 1..=MAX_IT {
-        let lu = ak.partial_piv_lu();
+        let (inv, udiag) = lu_inverse(ak.as_ref());
         // determinant scaling while far from convergence (from the same LU)
         let c = if last > 1e-2 {
-            let u = lu.U();
-            let log_det: f64 = (0..n).map(|i| u[(i, i)].abs().ln()).sum();
+            let log_det: f64 = udiag.iter().map(|d| d.abs().ln()).sum();
             (-log_det / n as f64).exp()
         } else {
             1.0
         };
-        let inv = lu.inverse();
         if !inv.norm_l2().is_finite() {
             return Err(DesignError::NotConverged {
                 method: "sign iteration",

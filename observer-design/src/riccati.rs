@@ -20,10 +20,10 @@
 //! because their Lyapunov solves use the sign method that only succeeds for
 //! a Hurwitz matrix, certify that the closed loop is stable.
 
-use faer::linalg::solvers::{DenseSolveCore, SolveLstsq};
+use faer::linalg::solvers::SolveLstsq;
 use faer::{Mat, MatRef, Side};
 
-use crate::dense::symmetrize;
+use crate::dense::{lu_inverse, symmetrize};
 use crate::error::{check_finite, check_shape, check_square};
 use crate::{solve_lyapunov, spectral_abscissa, DesignError, LyapunovMethod};
 
@@ -201,20 +201,18 @@ fn sign(mut z: Mat<f64>, s: &CareSettings) -> Result<(Mat<f64>, usize), DesignEr
     let n2 = z.nrows();
     let mut last = f64::INFINITY;
     for it in 1..=s.max_iterations {
-        let lu = z.partial_piv_lu();
-        let u = lu.U();
-        if (0..n2).any(|i| u[(i, i)] == 0.0) {
+        let (inv, udiag) = lu_inverse(z.as_ref());
+        if udiag.contains(&0.0) {
             return Err(DesignError::NoStabilizingSolution {
                 reason: "the Hamiltonian is singular (an eigenvalue at 0)".into(),
             });
         }
         let c = if last > 1e-2 {
-            let log_det: f64 = (0..n2).map(|i| u[(i, i)].abs().ln()).sum();
+            let log_det: f64 = udiag.iter().map(|d| d.abs().ln()).sum();
             (log_det / n2 as f64).exp()
         } else {
             1.0
         };
-        let inv = lu.inverse();
         let next = (&z * (1.0 / c) + &inv * c) * 0.5;
         let change = (&next - &z).norm_l2() / next.norm_l2();
         z = next;
