@@ -187,3 +187,29 @@ fn exact_refuses_networks_beyond_its_reach() {
     let err = String::from_utf8_lossy(&st.stderr);
     assert!(err.contains("at most 64 nodes"), "{err}");
 }
+
+#[test]
+fn bad_time_limits_are_input_errors_not_panics() {
+    for bad in ["0", "-1", "nan", "inf", "1e300"] {
+        let st = cbdo()
+            .args([
+                "cover",
+                "--strategy",
+                "exact",
+                "--time-limit",
+                bad,
+                "--physical",
+            ])
+            .arg(grids().join("case14.csv"))
+            .arg("--comm")
+            .arg(grids().join("case14.comm.csv"))
+            .output()
+            .unwrap();
+        assert_eq!(st.status.code(), Some(2), "--time-limit {bad}");
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert!(
+            err.contains("--time-limit must be a positive number"),
+            "{bad}: {err}"
+        );
+    }
+}

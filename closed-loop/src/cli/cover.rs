@@ -65,7 +65,12 @@ pub struct CoverArgs {
     objective: String,
     /// Wall-time budget of the exact search, in seconds; when it runs out
     /// the best cover found is reported as not proven optimal.
-    #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = 60.0,
+        allow_negative_numbers = true
+    )]
     time_limit: f64,
     /// Write the cover and its statistics as JSON to this file.
     #[arg(long, value_name = "OUT")]
@@ -125,16 +130,20 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
             ..Default::default()
         },
     };
-    if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
-        return Err(CliError::input(format!(
-            "--time-limit must be a positive number of seconds, got {}",
-            a.time_limit
-        )));
-    }
+    // try_from_secs_f64 refuses negative, non-finite and overflowing values
+    let time_limit = std::time::Duration::try_from_secs_f64(a.time_limit)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .ok_or_else(|| {
+            CliError::input(format!(
+                "--time-limit must be a positive number of seconds, got {}",
+                a.time_limit
+            ))
+        })?;
     let exact = cover_solver::Exact {
         settings: cover_solver::ExactSettings {
             objective,
-            time_limit: Some(std::time::Duration::from_secs_f64(a.time_limit)),
+            time_limit: Some(time_limit),
             ..Default::default()
         },
     };
