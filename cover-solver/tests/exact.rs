@@ -9,27 +9,8 @@ use cover_solver::{
 };
 use proptest::prelude::*;
 
-fn networks(max: usize) -> impl Strategy<Value = (usize, EdgeList, EdgeList, bool)> {
-    (2usize..=max).prop_flat_map(|n| {
-        let tree = proptest::collection::vec(any::<prop::sample::Index>(), n - 1);
-        let extra = proptest::collection::vec((0..n as u32, 0..n as u32), 0..n);
-        let phys = proptest::collection::vec((0..n as u32, 0..n as u32), 0..2 * n);
-        (Just(n), tree, extra, phys, any::<bool>()).prop_map(|(n, tree, extra, phys, directed)| {
-            let mut comm: Vec<(u32, u32)> = tree
-                .iter()
-                .enumerate()
-                .map(|(k, ix)| (ix.index(k + 1) as u32, k as u32 + 1))
-                .collect();
-            comm.extend(extra.into_iter().filter(|e| e.0 != e.1));
-            (
-                n,
-                EdgeList { edges: comm },
-                EdgeList { edges: phys },
-                directed,
-            )
-        })
-    })
-}
+mod common;
+use common::networks;
 
 fn value(objective: CoverObjective, cover: &Cover, comm: &CommNetwork) -> f64 {
     CoverCost::of(cover, comm, 1).value(objective, cover.nodes())

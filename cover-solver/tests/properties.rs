@@ -8,35 +8,14 @@ use cover_solver::{
 };
 use proptest::prelude::*;
 
-/// A random connected communication network (random tree plus extra edges)
-/// and a random physical network, directed or not.
-fn networks() -> impl Strategy<Value = (usize, EdgeList, EdgeList, bool)> {
-    (2usize..200).prop_flat_map(|n| {
-        let tree = proptest::collection::vec(any::<prop::sample::Index>(), n - 1);
-        let extra = proptest::collection::vec((0..n as u32, 0..n as u32), 0..n);
-        let phys = proptest::collection::vec((0..n as u32, 0..n as u32), 0..2 * n);
-        (Just(n), tree, extra, phys, any::<bool>()).prop_map(|(n, tree, extra, phys, directed)| {
-            let mut comm: Vec<(u32, u32)> = tree
-                .iter()
-                .enumerate()
-                .map(|(k, ix)| (ix.index(k + 1) as u32, k as u32 + 1))
-                .collect();
-            comm.extend(extra.into_iter().filter(|e| e.0 != e.1));
-            (
-                n,
-                EdgeList { edges: comm },
-                EdgeList { edges: phys },
-                directed,
-            )
-        })
-    })
-}
+mod common;
+use common::networks;
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
-    fn paper_cover_is_valid_deterministic_and_prunes_cleanly((n, comm, phys, directed) in networks()) {
+    fn paper_cover_is_valid_deterministic_and_prunes_cleanly((n, comm, phys, directed) in networks(199)) {
         let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
         let c = CommNetwork::from_edges(n, &comm).unwrap();
         let problem = CoverProblem::new(&p, &c).unwrap();
@@ -58,7 +37,7 @@ proptest! {
     }
 
     #[test]
-    fn every_reported_move_is_improving_and_valid((n, comm, phys, directed) in networks()) {
+    fn every_reported_move_is_improving_and_valid((n, comm, phys, directed) in networks(199)) {
         let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
         let c = CommNetwork::from_edges(n, &comm).unwrap();
         let problem = CoverProblem::new(&p, &c).unwrap();
@@ -81,7 +60,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
 
     #[test]
-    fn pair_merge_is_valid_deterministic_pareto_and_above_the_bounds((n, comm, phys, directed) in networks()) {
+    fn pair_merge_is_valid_deterministic_pareto_and_above_the_bounds((n, comm, phys, directed) in networks(199)) {
         let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
         let c = CommNetwork::from_edges(n, &comm).unwrap();
         let problem = CoverProblem::new(&p, &c).unwrap();

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
+use proptest::prelude::*;
 
 /// The repo's data folder.
 pub fn data_dir() -> std::path::PathBuf {
@@ -45,3 +46,28 @@ pub const GRIDS: [&str; 7] = [
     "case300",
     "case1354pegase",
 ];
+
+/// A random connected communication network (random tree plus extra edges)
+/// and a random physical network, directed or not, on 2 ..= `max` nodes:
+/// `(nodes, communication edges, physical edges, directed)`.
+pub fn networks(max: usize) -> impl Strategy<Value = (usize, EdgeList, EdgeList, bool)> {
+    (2usize..=max).prop_flat_map(|n| {
+        let tree = proptest::collection::vec(any::<prop::sample::Index>(), n - 1);
+        let extra = proptest::collection::vec((0..n as u32, 0..n as u32), 0..n);
+        let phys = proptest::collection::vec((0..n as u32, 0..n as u32), 0..2 * n);
+        (Just(n), tree, extra, phys, any::<bool>()).prop_map(|(n, tree, extra, phys, directed)| {
+            let mut comm: Vec<(u32, u32)> = tree
+                .iter()
+                .enumerate()
+                .map(|(k, ix)| (ix.index(k + 1) as u32, k as u32 + 1))
+                .collect();
+            comm.extend(extra.into_iter().filter(|e| e.0 != e.1));
+            (
+                n,
+                EdgeList { edges: comm },
+                EdgeList { edges: phys },
+                directed,
+            )
+        })
+    })
+}
