@@ -149,20 +149,11 @@ impl Exact {
     /// [`CoverError::TooLarge`] beyond 64 nodes or 128 requirements.
     pub fn search(&self, problem: &CoverProblem<'_>) -> Result<ExactSolution, CoverError> {
         let start = Instant::now();
-        let (phys, comm) = (problem.physical(), problem.communication());
+        let comm = problem.communication();
         let nn = problem.nodes();
         let obj = self.settings.objective;
         // requirements: pairs, then nodes without any pair
-        let mut pairs: Vec<(u32, u32)> = (0..nn)
-            .flat_map(|i| {
-                phys.neighbors(i)
-                    .iter()
-                    .map(move |&j| ((i as u32).min(j), (i as u32).max(j)))
-            })
-            .filter(|&(a, b)| a != b)
-            .collect();
-        pairs.sort_unstable();
-        pairs.dedup();
+        let pairs = problem.requirement_pairs();
         let mut has_pair = vec![false; nn];
         for &(a, b) in &pairs {
             has_pair[a as usize] = true;
@@ -539,16 +530,18 @@ impl Bb<'_> {
     /// `uncovered` with the candidates not forbidden.
     fn lagrangian_at(&self, uncovered: u128) -> f64 {
         let mut l = sum_mult(&self.mult, uncovered);
-        let mut seen = std::collections::HashSet::new();
         let mut e = uncovered;
         while e != 0 {
             let k = e.trailing_zeros() as usize;
             e &= e - 1;
             for &c in &self.by_elem[k] {
-                if self.forbidden[c as usize] || !seen.insert(c) {
+                let cand = &self.cands[c as usize];
+                // each candidate once: at its first uncovered requirement
+                if self.forbidden[c as usize]
+                    || (cand.elems & uncovered).trailing_zeros() as usize != k
+                {
                     continue;
                 }
-                let cand = &self.cands[c as usize];
                 let rc =
                     (cand.size * cand.size) as f64 - sum_mult(&self.mult, cand.elems & uncovered);
                 l += rc.min(0.0);

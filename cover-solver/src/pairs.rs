@@ -3,7 +3,6 @@
 
 use cover_graph::{path_union, BfsScratch};
 
-use crate::cover::is_subset;
 use crate::{
     prune, Cover, CoverCost, CoverError, CoverObjective, CoverProblem, CoverSolution,
     CoverStrategy, SolveInfo,
@@ -80,22 +79,13 @@ impl CoverStrategy for PairMerge {
     }
 
     fn solve(&self, problem: &CoverProblem<'_>) -> Result<CoverSolution, CoverError> {
-        let (phys, comm) = (problem.physical(), problem.communication());
+        let comm = problem.communication();
         let n = problem.nodes();
         let mut info = SolveInfo::new(self.name());
         let mut cover = Cover::empty(n);
         let mut scratch = BfsScratch::new(n);
         let mut path = Vec::new();
-        let mut pairs: Vec<(u32, u32)> = (0..n)
-            .flat_map(|i| {
-                phys.neighbors(i)
-                    .iter()
-                    .map(move |&j| ((i as u32).min(j), (i as u32).max(j)))
-            })
-            .collect();
-        pairs.sort_unstable();
-        pairs.dedup();
-        for &(i, j) in &pairs {
+        for (i, j) in problem.requirement_pairs() {
             if cover.shared_sets(i as usize, j as usize) > 0 {
                 continue;
             }
@@ -208,21 +198,9 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
                 union.extend_from_slice(cover.set(b as usize));
                 union.sort_unstable();
                 union.dedup();
-                let u = union.clone();
-                // delete every set inside U (including b), then a becomes U
-                let mut inside: Vec<u32> = u
-                    .iter()
-                    .flat_map(|&v| cover.memberships(v as usize).to_vec())
-                    .collect();
-                inside.sort_unstable();
-                inside.dedup();
-                for q in inside {
-                    if q != a && is_subset(cover.set(q as usize), &u) {
-                        cover.replace_set(q as usize, Vec::new());
-                    }
-                }
-                let size = u.len();
-                cover.replace_set(a as usize, u);
+                let size = union.len();
+                let inside = sets_inside(cover, &union);
+                apply_union(cover, union.clone(), &inside, a);
                 for &v in cover.set(a as usize) {
                     for &q in cover.memberships(v as usize) {
                         for &w in cover.set(q as usize) {
@@ -261,6 +239,29 @@ fn sets_inside(cover: &Cover, u: &[u32]) -> Vec<u32> {
         .collect()
 }
 
+/// `D(P_v)` after the sets `inside` (ascending ids) are replaced by one
+/// set of `u_len` nodes that contains `v`.
+fn d_after_union(cover: &Cover, v: u32, u_len: usize, inside: &[u32]) -> usize {
+    let removed: usize = cover
+        .memberships(v as usize)
+        .iter()
+        .filter(|q| inside.binary_search(q).is_ok())
+        .map(|&q| cover.set(q as usize).len())
+        .sum();
+    cover.d(v as usize) + u_len - removed
+}
+
+/// Replaces the sets `inside` (ascending ids, among them `keep`) by `u`,
+/// which takes the id `keep`.
+fn apply_union(cover: &mut Cover, u: Vec<u32>, inside: &[u32], keep: u32) {
+    for &q in inside {
+        if q != keep {
+            cover.replace_set(q as usize, Vec::new());
+        }
+    }
+    cover.replace_set(keep as usize, u);
+}
+
 /// Change of the objective if `u` replaces every set contained in it.
 fn merge_delta(cover: &Cover, u: &[u32], objective: CoverObjective) -> f64 {
     let inside = sets_inside(cover, u);
@@ -274,16 +275,11 @@ fn merge_delta(cover: &Cover, u: &[u32], objective: CoverObjective) -> f64 {
         CoverObjective::Total => total_delta,
         CoverObjective::Max | CoverObjective::Mix(_) => {
             // new D of the members of U; others unchanged
-            let mut new_max_u = 0usize;
-            for &v in u {
-                let mut d = cover.d(v as usize) + u.len();
-                for &q in cover.memberships(v as usize) {
-                    if inside.binary_search(&q).is_ok() {
-                        d -= cover.set(q as usize).len();
-                    }
-                }
-                new_max_u = new_max_u.max(d);
-            }
+            let new_max_u = u
+                .iter()
+                .map(|&v| d_after_union(cover, v, u.len(), &inside))
+                .max()
+                .unwrap_or(0);
             let old_max_u = u.iter().map(|&v| cover.d(v as usize)).max().unwrap_or(0);
             let max_delta = new_max_u as f64 - old_max_u as f64;
             match objective {
@@ -302,7 +298,7 @@ fn merge_delta(cover: &Cover, u: &[u32], objective: CoverObjective) -> f64 {
 /// while keeping every agent below `dmax`; applied if there is one.
 fn merge_at_worst(cover: &mut Cover, w: usize, dmax: usize) -> bool {
     let ps = cover.memberships(w).to_vec();
-    let mut best: Option<(i64, Vec<u32>, Vec<u32>)> = None;
+    let mut best: Option<(usize, Vec<u32>, Vec<u32>)> = None;
     for (x, &a) in ps.iter().enumerate() {
         for &b in &ps[x + 1..] {
             let mut u: Vec<u32> = cover.set(a as usize).to_vec();
@@ -310,51 +306,34 @@ fn merge_at_worst(cover: &mut Cover, w: usize, dmax: usize) -> bool {
             u.sort_unstable();
             u.dedup();
             let inside = sets_inside(cover, &u);
-            let new_d = |v: u32| -> i64 {
-                let mut d = cover.d(v as usize) as i64 + u.len() as i64;
-                for &q in cover.memberships(v as usize) {
-                    if inside.binary_search(&q).is_ok() {
-                        d -= cover.set(q as usize).len() as i64;
-                    }
-                }
-                d
-            };
-            let dw = new_d(w as u32);
-            if dw < dmax as i64
-                && u.iter().all(|&v| new_d(v) < dmax as i64)
+            let dw = d_after_union(cover, w as u32, u.len(), &inside);
+            if dw < dmax
+                && u.iter()
+                    .all(|&v| d_after_union(cover, v, u.len(), &inside) < dmax)
                 && best.as_ref().is_none_or(|(b, _, _)| dw < *b)
             {
-                best = Some((dw, u.clone(), inside.clone()));
+                best = Some((dw, u, inside));
             }
         }
     }
     let Some((_, u, inside)) = best else {
         return false;
     };
-    for &q in &inside[1..] {
-        cover.replace_set(q as usize, Vec::new());
-    }
-    cover.replace_set(inside[0] as usize, u);
+    apply_union(cover, u, &inside, inside[0]);
     true
 }
 
 /// Undirected requirement adjacency: `b` in `req[a]` when `a ∈ N_b` or
 /// `b ∈ N_a`.
 fn requirement_adjacency(problem: &CoverProblem<'_>) -> Vec<Vec<u32>> {
-    let phys = problem.physical();
-    let n = problem.nodes();
-    let mut req: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for i in 0..n {
-        for &j in phys.neighbors(i) {
-            if j as usize != i {
-                req[i].push(j);
-                req[j as usize].push(i as u32);
-            }
-        }
+    let mut req: Vec<Vec<u32>> = vec![Vec::new(); problem.nodes()];
+    // distinct, as the pairs are; sorted below
+    for (a, b) in problem.requirement_pairs() {
+        req[a as usize].push(b);
+        req[b as usize].push(a);
     }
     for r in &mut req {
         r.sort_unstable();
-        r.dedup();
     }
     req
 }
@@ -482,7 +461,7 @@ fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bo
                     comm,
                     &rest,
                     Some(w as u32),
-                    dmax - 1,
+                    dmax.saturating_sub(1),
                     &mut mark,
                     &mut parent,
                     &mut stamp,
@@ -499,7 +478,7 @@ fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bo
                     comm,
                     &[(w as u32).min(j), (w as u32).max(j)],
                     None,
-                    dmax - 1,
+                    dmax.saturating_sub(1),
                     &mut mark,
                     &mut parent,
                     &mut stamp,

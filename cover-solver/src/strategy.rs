@@ -41,6 +41,23 @@ impl<'a> CoverProblem<'a> {
     pub fn nodes(&self) -> usize {
         self.phys.nodes()
     }
+
+    /// The requirement pairs `{i, j}`, `i < j`, sorted: `j ∈ N_i` or
+    /// `i ∈ N_j`. Validity (MODEL.md §2) asks for each a set holding both.
+    pub fn requirement_pairs(&self) -> Vec<(u32, u32)> {
+        let mut pairs: Vec<(u32, u32)> = (0..self.nodes())
+            .flat_map(|i| {
+                self.phys
+                    .neighbors(i)
+                    .iter()
+                    .map(move |&j| ((i as u32).min(j), (i as u32).max(j)))
+            })
+            .filter(|&(a, b)| a != b)
+            .collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs
+    }
 }
 
 /// Diagnostics of a solve.
