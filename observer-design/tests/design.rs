@@ -41,12 +41,29 @@ proptest! {
             Err(e) => return Err(TestCaseError::fail(e.to_string())),
         };
         prop_assert!(d.error_abscissa < 0.0);
-        // independent check in the original coordinates where it is well
-        // conditioned (moderate gain): A - L C is Hurwitz, abscissa = theta * abscissa(Lam)
+        // independent check in the original coordinates at moderate gain:
+        // A - L C is Hurwitz and its abscissa is theta * abscissa(Lam). In
+        // random coordinates A - L C is far from normal (its norm can be 1e5
+        // times its eigenvalues), so the two computations may differ by the
+        // eigenvalue perturbation bound eps ||A - L C|| kappa, kappa at most
+        // cond(T) (T the observability matrix) times the modest eigenvector
+        // condition of Lam, for which 1e3 stands.
         if theta <= 5.0 {
-            let direct = spectral_abscissa((&a - &d.l * &c).as_ref());
+            let e = &a - &d.l * &c;
+            let direct = spectral_abscissa(e.as_ref());
+            let mut t = Mat::<f64>::zeros(n, n);
+            let mut row = c.clone();
+            for k in 0..n {
+                for j in 0..n {
+                    t[(k, j)] = row[(0, j)];
+                }
+                row = &row * &a;
+            }
+            let sv = t.singular_values().unwrap();
+            let cond_t = sv[0] / sv[n - 1];
+            let tol = 1e-5 * d.error_abscissa.abs() + 1e3 * f64::EPSILON * e.norm_l2() * cond_t;
             prop_assert!(direct < 0.0);
-            prop_assert!((direct - d.error_abscissa).abs() <= 1e-5 * d.error_abscissa.abs(), "{} vs {}", direct, d.error_abscissa);
+            prop_assert!((direct - d.error_abscissa).abs() <= tol, "{} vs {} (tolerance {})", direct, d.error_abscissa, tol);
         }
         let sym = (&d.p - d.p.transpose()).norm_l2() / d.p.norm_l2();
         prop_assert!(sym < 1e-12);
