@@ -85,12 +85,26 @@ impl Csr {
     /// `out = self * x` (overwrite) or `out += self * x` (`add`).
     #[inline]
     pub fn apply(&self, x: &[f64], out: &mut [f64], add: bool) {
-        for (r, o) in out.iter_mut().enumerate() {
-            let (s, e) = (self.row_ptr[r], self.row_ptr[r + 1]);
-            let mut acc = 0.0;
-            for k in s..e {
-                acc += self.val[k] * x[self.col[k] as usize];
+        self.apply_rows(0, x, out, add);
+    }
+
+    /// Rows `lo .. lo + out.len()` of `self * x` into `out`.
+    fn apply_rows(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
+        let ptr = &self.row_ptr[lo..=lo + out.len()];
+        for (o, w) in out.iter_mut().zip(ptr.windows(2)) {
+            let (vals, cols) = (&self.val[w[0]..w[1]], &self.col[w[0]..w[1]]);
+            // two accumulators halve the chain of dependent additions
+            let (mut a0, mut a1) = (0.0, 0.0);
+            let mut k = 0;
+            while k + 1 < vals.len() {
+                a0 += vals[k] * x[cols[k] as usize];
+                a1 += vals[k + 1] * x[cols[k + 1] as usize];
+                k += 2;
             }
+            if k < vals.len() {
+                a0 += vals[k] * x[cols[k] as usize];
+            }
+            let acc = a0 + a1;
             if add {
                 *o += acc;
             } else {

@@ -201,6 +201,9 @@ const MAX_ORDER: usize = 5;
 const NEWTON_MAXITER: usize = 4;
 const MIN_FACTOR: f64 = 0.2;
 const MAX_FACTOR: f64 = 10.0;
+/// A first Newton correction judged by a rate measured on earlier steps
+/// must pass the convergence test with this margin.
+const RATE_MARGIN: f64 = 0.1;
 const KAPPA: [f64; 6] = [0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0];
 
 /// `R` of Shampine's step-change formula (order+1 square, row-major).
@@ -617,6 +620,11 @@ impl Integrator for Bdf {
         newton.y_jac.copy_from_slice(y0);
         st.jacobian_evaluations += 1;
         let mut lu_c = f64::NAN; // the c the current LU was made with
+                                 // the contraction rate of the iteration with the current
+                                 // (approximate) factorisation at exactly its c, and a state of the
+                                 // linear piece it was measured on
+        let mut known_rate: Option<f64> = None;
+        let mut y_rate = vec![0.0; n];
         let mut y_pred = vec![0.0; n];
         let mut psi = vec![0.0; n];
         let mut y_new = vec![0.0; n];
@@ -674,15 +682,24 @@ impl Integrator for Bdf {
                         newton.factor(c, t)?;
                         st.factorizations += 1;
                         lu_c = c;
+                        known_rate = None;
                     }
                     y_new.copy_from_slice(&y_pred);
                     dcorr.iter_mut().for_each(|x| *x = 0.0);
                     let mut converged = false;
                     let mut old_norm: Option<f64> = None;
                     let mut k_done = 0;
-                    let piecewise_exact = newton.exact()
-                        && lu_c.to_bits() == c.to_bits()
-                        && sys.same_linear_piece(&y_pred, &newton.y_jac);
+                    let c_exact = lu_c.to_bits() == c.to_bits();
+                    let piecewise_exact =
+                        newton.exact() && c_exact && sys.same_linear_piece(&y_pred, &newton.y_jac);
+                    // an approximate matrix (block-Jacobi) at its own c on a
+                    // linear piece where its contraction rate was measured:
+                    // the first correction may be accepted from that rate
+                    let rate_before = if !newton.exact() && c_exact {
+                        known_rate.filter(|_| sys.same_linear_piece(&y_pred, &y_rate))
+                    } else {
+                        None
+                    };
                     for k in 0..NEWTON_MAXITER {
                         k_done = k + 1;
                         sys.rhs(t_new, &y_new, &mut f);
@@ -697,6 +714,15 @@ impl Integrator for Bdf {
                         st.solves += 1;
                         let dy_norm = rms(dy.iter().zip(&scale).map(|(a, s)| a / s), n);
                         let rate = old_norm.map(|o| dy_norm / o);
+                        if k == 1 && !newton.exact() && c_exact {
+                            if let Some(r) = rate {
+                                known_rate = Some(match known_rate {
+                                    Some(old) if rate_before.is_some() => old.max(r),
+                                    _ => r,
+                                });
+                                y_rate.copy_from_slice(&y_new);
+                            }
+                        }
                         if let Some(r) = rate {
                             if r >= 1.0
                                 || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * dy_norm
@@ -716,6 +742,11 @@ impl Integrator for Bdf {
                             || (k == 0
                                 && piecewise_exact
                                 && sys.same_linear_piece(&y_new, &newton.y_jac))
+                            || (k == 0
+                                && rate_before.is_some_and(|r| {
+                                    r < 0.5 && r / (1.0 - r) * dy_norm < RATE_MARGIN * newton_tol
+                                })
+                                && sys.same_linear_piece(&y_new, &y_rate))
                         {
                             converged = true;
                             break;
@@ -841,7 +872,16 @@ impl Integrator for Bdf {
                 .max_by(|&a, &b| factors[a].total_cmp(&factors[b]))
                 .unwrap_or(1);
             let new_order = (order as isize + best as isize - 1) as usize;
-            let factor = MAX_FACTOR.min(safety * factors[best]);
+            let mut factor = MAX_FACTOR.min(safety * factors[best]);
+            // a step a little shorter than proposed that keeps the factorised
+            // matrix exact (c = h / alpha equal to the LU's) is cheaper than
+            // the proposed one with a stale matrix: snap to it
+            if newton.factored && lu_c.is_finite() {
+                let c_prop = h_abs * factor / alpha[new_order];
+                if c_prop >= lu_c && c_prop <= lu_c * (1.0 + self.refactor_ratio) {
+                    factor = lu_c * alpha[new_order] / h_abs;
+                }
+            }
             if new_order == order && (1.0..1.2).contains(&factor) {
                 // keep h (and the factorisation) for small gains
                 continue;

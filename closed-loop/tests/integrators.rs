@@ -157,3 +157,51 @@ fn divergence_is_detected_with_time_and_component() {
     );
     assert!(r.times.iter().all(|&t| t <= r.t_stop + 1e-12));
 }
+
+/// The default BDF (block-Jacobi Newton matrix, first corrections accepted
+/// from a measured contraction rate, steps snapped to the factorised
+/// matrix) against a tight reference with the exact sparse LU, on the
+/// example at the paper's theta = 15 over its 10 s horizon.
+#[test]
+fn default_bdf_is_accurate_on_the_stiff_example() {
+    let sc = example(20, 0.85, CoverKind::Paper, 2).unwrap();
+    let cl = sc.assemble_for_tests(15.0);
+    let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+    let s = SimulationSettings {
+        t_end: 10.0,
+        samples: 51,
+        blowup: 1e6,
+    };
+    let fast = simulate_loop(&cl, &z0, &s, &Bdf::default()).unwrap();
+    let reference = simulate_loop(
+        &cl,
+        &z0,
+        &s,
+        &Bdf {
+            rtol: 1e-12,
+            atol: 1e-14,
+            solver: NewtonSolver::SparseLu,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(fast.status, Status::Completed);
+    assert_eq!(reference.status, Status::Completed);
+    let scale = reference
+        .plant
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for (a, b) in fast.plant.iter().zip(&reference.plant) {
+        for (p, q) in a.iter().zip(b) {
+            assert!((p - q).abs() <= 1e-6 * scale, "{p} vs {q}");
+        }
+    }
+    assert!((fast.i_x - reference.i_x).abs() <= 1e-7 * reference.i_x);
+    // most steps took a single Newton iteration
+    assert!(
+        fast.stats.rhs_evaluations < 2 * fast.stats.steps,
+        "{:?}",
+        fast.stats
+    );
+}
