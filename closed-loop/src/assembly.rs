@@ -515,7 +515,7 @@ impl ClosedLoop {
 /// The closed loop as an ODE, with scratch for the saturation.
 pub struct LoopOde<'a> {
     cl: &'a ClosedLoop,
-    scratch: std::cell::RefCell<(Vec<f64>, Vec<f64>)>,
+    scratch: std::cell::RefCell<Vec<f64>>,
 }
 
 impl<'a> LoopOde<'a> {
@@ -524,7 +524,7 @@ impl<'a> LoopOde<'a> {
         let k = cl.saturated_count();
         LoopOde {
             cl,
-            scratch: std::cell::RefCell::new((vec![0.0; k], vec![0.0; k])),
+            scratch: std::cell::RefCell::new(vec![0.0; k]),
         }
     }
 }
@@ -536,7 +536,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
 
     fn rhs(&self, _t: f64, y: &[f64], dy: &mut [f64]) {
         let mut s = self.scratch.borrow_mut();
-        let w = &mut s.0;
+        let w = &mut *s;
         self.cl.f.apply(y, w, false);
         let mlev = self.cl.saturation;
         for v in w.iter_mut() {
@@ -552,7 +552,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
 
     fn jacobian(&self, _t: f64, y: &[f64], values: &mut [f64]) {
         let mut s = self.scratch.borrow_mut();
-        let w = &mut s.0;
+        let w = &mut *s;
         self.cl.f.apply(y, w, false);
         values.copy_from_slice(&self.cl.jac_base);
         let mlev = self.cl.saturation;
@@ -573,29 +573,23 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         Some(self.cl.target_blocks())
     }
 
-    fn same_linear_piece(&self, y: &[f64], y_ref: &[f64]) -> bool {
+    /// The saturation state of every clamped input: -1, 0 or 1.
+    fn linear_piece(&self, y: &[f64], piece: &mut Vec<i8>) -> bool {
         let mut s = self.scratch.borrow_mut();
-        let (w, w2) = &mut *s;
+        let w = &mut *s;
         self.cl.f.apply(y, w, false);
-        self.cl.f.apply(y_ref, w2, false);
         let m = self.cl.saturation;
-        w.iter().zip(w2.iter()).all(|(a, b)| {
-            let pa = if *a >= m {
+        piece.clear();
+        piece.extend(w.iter().map(|&a| {
+            if a >= m {
                 1
-            } else if *a <= -m {
+            } else if a <= -m {
                 -1
             } else {
                 0
-            };
-            let pb = if *b >= m {
-                1
-            } else if *b <= -m {
-                -1
-            } else {
-                0
-            };
-            pa == pb
-        })
+            }
+        }));
+        true
     }
 }
 
@@ -668,7 +662,8 @@ impl crate::integrate::OdeSystem for LinearOde {
     fn jacobian(&self, _t: f64, _y: &[f64], values: &mut [f64]) {
         values.copy_from_slice(&self.vals);
     }
-    fn same_linear_piece(&self, _y: &[f64], _y_ref: &[f64]) -> bool {
+    fn linear_piece(&self, _y: &[f64], piece: &mut Vec<i8>) -> bool {
+        piece.clear();
         true
     }
     fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {

@@ -19,6 +19,8 @@ use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, Symbolic
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, Par};
 
+use crate::block_lu::BlockLu;
+
 /// A first-order system `y' = f(t, y)` with a sparse Jacobian of fixed
 /// pattern (compressed sparse columns, diagonal included).
 pub trait OdeSystem {
@@ -31,10 +33,12 @@ pub trait OdeSystem {
     fn jacobian_pattern(&self) -> (&[usize], &[usize]);
     /// The Jacobian values at `(t, y)` in pattern order.
     fn jacobian(&self, t: f64, y: &[f64], values: &mut [f64]);
-    /// Whether the Jacobian at `y` equals the one at `y_ref` (a piecewise
-    /// linear system returns true when both lie in the same linear piece;
-    /// `false` is always safe).
-    fn same_linear_piece(&self, _y: &[f64], _y_ref: &[f64]) -> bool {
+    /// For a piecewise linear system: writes into `piece` what identifies
+    /// the linear piece `y` lies in (two states with equal identifiers
+    /// have the same Jacobian) and returns `true`. The default, for
+    /// systems that are not piecewise linear, returns `false`, which is
+    /// always safe.
+    fn linear_piece(&self, _y: &[f64], _piece: &mut Vec<i8>) -> bool {
         false
     }
     /// A partition of the state into blocks that carry the stiff couplings
@@ -439,12 +443,14 @@ struct Newton {
     col_ptr: Vec<usize>,
     row: Vec<usize>,
     jac: Vec<f64>,
-    /// the state the Jacobian was evaluated at
-    y_jac: Vec<f64>,
     sparse: Option<SparseLu>,
-    /// block-Jacobi: the block-diagonal part of `I - c J` as one sparse LU
-    /// (its fill stays inside the blocks)
+    /// block-Jacobi: the block-diagonal part of `I - c J`, factorised by
+    /// blocks (`small`) or, for large blocks or a refused pivot, as one
+    /// pivoting sparse LU (its fill stays inside the blocks)
     block_lu: Option<SparseLu>,
+    small: Option<BlockLu>,
+    /// what `block_lu` is made from, kept until it is first needed
+    blocks: Option<(Vec<Vec<usize>>, Vec<u32>)>,
     use_blocks: bool,
     factored: bool,
 }
@@ -460,14 +466,19 @@ impl Newton {
                 IntegrationError::Invalid("the system offers no coupling blocks".into())
             })?),
         };
-        let block_lu = match blocks {
-            Some(b) => Some(SparseLu::block_diagonal(
-                n,
-                cp,
-                ri,
-                &block_membership(n, &b)?,
-            )?),
+        let blocks = match blocks {
+            Some(b) => {
+                let of = block_membership(n, &b)?;
+                Some((b, of))
+            }
             None => None,
+        };
+        let small = blocks
+            .as_ref()
+            .and_then(|(b, of)| BlockLu::new(cp, ri, b, of));
+        let block_lu = match (&blocks, &small) {
+            (Some((_, of)), None) => Some(SparseLu::block_diagonal(n, cp, ri, of)?),
+            _ => None,
         };
         // validates the pattern's diagonal early
         diag_positions(n, cp, ri)?;
@@ -476,10 +487,11 @@ impl Newton {
             col_ptr: cp.to_vec(),
             row: ri.to_vec(),
             jac: vec![0.0; ri.len()],
-            y_jac: vec![0.0; n],
             sparse: None,
-            use_blocks: block_lu.is_some(),
+            use_blocks: blocks.is_some(),
             block_lu,
+            small,
+            blocks,
             factored: false,
         })
     }
@@ -487,6 +499,11 @@ impl Newton {
     /// Whether the factorised matrix is the exact `I - c J`.
     fn exact(&self) -> bool {
         !self.use_blocks
+    }
+
+    /// Whether a factorisation costs about a solve (the block LU).
+    fn cheap(&self) -> bool {
+        self.use_blocks && self.small.is_some()
     }
 
     /// Switches to the sparse LU for good.
@@ -498,9 +515,26 @@ impl Newton {
     fn factor(&mut self, c: f64, t: f64) -> Result<(), IntegrationError> {
         self.factored = false;
         if self.use_blocks {
+            if let Some(small) = self.small.as_mut() {
+                if small.factor(c, &self.jac) {
+                    self.factored = true;
+                    return Ok(());
+                }
+                // a pivot the fixed order cannot use: pivot from now on
+                self.small = None;
+            }
+            if self.block_lu.is_none() {
+                let (_, of) = self.blocks.as_ref().expect("blocks exist when used");
+                self.block_lu = Some(SparseLu::block_diagonal(
+                    self.n,
+                    &self.col_ptr,
+                    &self.row,
+                    of,
+                )?);
+            }
             self.block_lu
                 .as_mut()
-                .expect("blocks exist when used")
+                .expect("just made")
                 .factor(c, &self.jac, t)?;
         } else {
             if self.sparse.is_none() {
@@ -515,10 +549,14 @@ impl Newton {
 
     fn solve(&mut self, rhs: &mut [f64]) {
         if self.use_blocks {
-            self.block_lu
-                .as_mut()
-                .expect("blocks exist when used")
-                .solve(rhs);
+            match self.small.as_mut() {
+                Some(small) => small.solve(rhs),
+                None => self
+                    .block_lu
+                    .as_mut()
+                    .expect("blocks exist when used")
+                    .solve(rhs),
+            }
         } else {
             self.sparse
                 .as_mut()
@@ -617,21 +655,25 @@ impl Integrator for Bdf {
         let mut newton = Newton::new(sys, self.solver)?;
         let mut fresh_failures = 0usize;
         sys.jacobian(t0, y0, &mut newton.jac);
-        newton.y_jac.copy_from_slice(y0);
         st.jacobian_evaluations += 1;
-        let mut lu_c = f64::NAN; // the c the current LU was made with
-                                 // the contraction rate of the iteration with the current
-                                 // (approximate) factorisation at exactly its c, and a state of the
-                                 // linear piece it was measured on
+        // the c the current LU was made with
+        let mut lu_c = f64::NAN;
+        // the contraction rate of the iteration with the current
+        // (approximate) factorisation at exactly its c, on the linear piece
+        // `piece_rate`
         let mut known_rate: Option<f64> = None;
-        let mut y_rate = vec![0.0; n];
+        // linear pieces: of the Jacobian's state, of the state the rate was
+        // measured at, of the prediction and of the first correction
+        let (mut piece_jac, mut piece_rate) = (Vec::new(), Vec::new());
+        let (mut piece_pred, mut piece_new) = (Vec::new(), Vec::new());
+        let mut jac_piecewise = sys.linear_piece(y0, &mut piece_jac);
         let mut y_pred = vec![0.0; n];
         let mut psi = vec![0.0; n];
         let mut y_new = vec![0.0; n];
         let mut dcorr = vec![0.0; n];
         let mut f = vec![0.0; n];
         let mut dy = vec![0.0; n];
-        let mut scale = vec![0.0; n];
+        let mut inv_scale = vec![0.0; n];
 
         loop {
             let min_step = 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
@@ -663,17 +705,20 @@ impl Integrator for Bdf {
                 }
                 let h = t_new - t;
                 h_abs = h;
-                y_pred.copy_from_slice(&d[0]);
-                psi.iter_mut().for_each(|v| *v = 0.0);
+                // prediction, psi and the inverse weights in one pass
+                let mut gk = [0.0; MAX_ORDER + 1];
                 for k in 1..=order {
-                    let gk = gamma[k] / alpha[order];
-                    for ((yp, ps), &dk) in y_pred.iter_mut().zip(psi.iter_mut()).zip(&d[k]) {
-                        *yp += dk;
-                        *ps += gk * dk;
-                    }
+                    gk[k] = gamma[k] / alpha[order];
                 }
-                for (sc, yp) in scale.iter_mut().zip(&y_pred) {
-                    *sc = atol + rtol * yp.abs();
+                for i in 0..n {
+                    let (mut yp, mut ps) = (d[0][i], 0.0);
+                    for (dk, g) in d[1..=order].iter().zip(&gk[1..]) {
+                        yp += dk[i];
+                        ps += g * dk[i];
+                    }
+                    y_pred[i] = yp;
+                    psi[i] = ps;
+                    inv_scale[i] = 1.0 / (atol + rtol * yp.abs());
                 }
                 let c = h / alpha[order];
                 // Newton iterations
@@ -690,13 +735,18 @@ impl Integrator for Bdf {
                     let mut old_norm: Option<f64> = None;
                     let mut k_done = 0;
                     let c_exact = lu_c.to_bits() == c.to_bits();
-                    let piecewise_exact =
-                        newton.exact() && c_exact && sys.same_linear_piece(&y_pred, &newton.y_jac);
+                    let pred_piecewise = c_exact
+                        && (newton.exact() && jac_piecewise || known_rate.is_some())
+                        && sys.linear_piece(&y_pred, &mut piece_pred);
+                    let piecewise_exact = newton.exact()
+                        && pred_piecewise
+                        && jac_piecewise
+                        && piece_pred == piece_jac;
                     // an approximate matrix (block-Jacobi) at its own c on a
                     // linear piece where its contraction rate was measured:
                     // the first correction may be accepted from that rate
-                    let rate_before = if !newton.exact() && c_exact {
-                        known_rate.filter(|_| sys.same_linear_piece(&y_pred, &y_rate))
+                    let rate_before = if !newton.exact() && pred_piecewise {
+                        known_rate.filter(|_| piece_pred == piece_rate)
                     } else {
                         None
                     };
@@ -712,15 +762,32 @@ impl Integrator for Bdf {
                         }
                         newton.solve(&mut dy);
                         st.solves += 1;
-                        let dy_norm = rms(dy.iter().zip(&scale).map(|(a, s)| a / s), n);
+                        // the correction's weighted norm, applied in the same
+                        // pass (a diverging iteration is discarded as a whole)
+                        let mut sum = 0.0;
+                        for (((v, w), yn), dc) in dy
+                            .iter()
+                            .zip(&inv_scale)
+                            .zip(y_new.iter_mut())
+                            .zip(dcorr.iter_mut())
+                        {
+                            let e = v * w;
+                            sum += e * e;
+                            *yn += v;
+                            *dc += v;
+                        }
+                        let dy_norm = (sum / n as f64).sqrt();
                         let rate = old_norm.map(|o| dy_norm / o);
                         if k == 1 && !newton.exact() && c_exact {
                             if let Some(r) = rate {
-                                known_rate = Some(match known_rate {
-                                    Some(old) if rate_before.is_some() => old.max(r),
-                                    _ => r,
-                                });
-                                y_rate.copy_from_slice(&y_new);
+                                if sys.linear_piece(&y_new, &mut piece_rate) {
+                                    known_rate = Some(match known_rate {
+                                        Some(old) if rate_before.is_some() => old.max(r),
+                                        _ => r,
+                                    });
+                                } else {
+                                    known_rate = None;
+                                }
                             }
                         }
                         if let Some(r) = rate {
@@ -731,22 +798,20 @@ impl Integrator for Bdf {
                                 break;
                             }
                         }
-                        for i in 0..n {
-                            y_new[i] += dy[i];
-                            dcorr[i] += dy[i];
-                        }
                         // an exact Jacobian of an affine piece solves the
                         // (affine) Newton equation in one step
                         if dy_norm == 0.0
                             || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol)
                             || (k == 0
                                 && piecewise_exact
-                                && sys.same_linear_piece(&y_new, &newton.y_jac))
+                                && sys.linear_piece(&y_new, &mut piece_new)
+                                && piece_new == piece_jac)
                             || (k == 0
                                 && rate_before.is_some_and(|r| {
                                     r < 0.5 && r / (1.0 - r) * dy_norm < RATE_MARGIN * newton_tol
                                 })
-                                && sys.same_linear_piece(&y_new, &y_rate))
+                                && sys.linear_piece(&y_new, &mut piece_new)
+                                && piece_new == piece_rate)
                         {
                             converged = true;
                             break;
@@ -771,7 +836,7 @@ impl Integrator for Bdf {
                         break (converged, k_done);
                     }
                     sys.jacobian(t_new, &y_pred, &mut newton.jac);
-                    newton.y_jac.copy_from_slice(&y_pred);
+                    jac_piecewise = sys.linear_piece(&y_pred, &mut piece_jac);
                     st.jacobian_evaluations += 1;
                     newton.factored = false;
                     current_jac = true;
@@ -785,16 +850,14 @@ impl Integrator for Bdf {
                 }
                 let safety =
                     0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
-                for i in 0..n {
-                    scale[i] = atol + rtol * y_new[i].abs();
+                // inverse weights at the new state (kept for the order choice)
+                let mut sum = 0.0;
+                for ((w, &y), &dc) in inv_scale.iter_mut().zip(&y_new).zip(&dcorr) {
+                    *w = 1.0 / (atol + rtol * y.abs());
+                    let e = dc * *w;
+                    sum += e * e;
                 }
-                let err = rms(
-                    dcorr
-                        .iter()
-                        .zip(&scale)
-                        .map(|(a, s)| error_const[order] * a / s),
-                    n,
-                );
+                let err = error_const[order].abs() * (sum / n as f64).sqrt();
                 if err > 1.0 {
                     st.rejected += 1;
                     let factor = MIN_FACTOR.max(safety * err.powf(-1.0 / (order as f64 + 1.0)));
@@ -848,7 +911,9 @@ impl Integrator for Bdf {
                 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + n_iter) as f64;
             let err_at = |k: usize, src: &[f64]| {
                 rms(
-                    src.iter().zip(&scale).map(|(a, s)| error_const[k] * a / s),
+                    src.iter()
+                        .zip(&inv_scale)
+                        .map(|(a, w)| error_const[k] * a * w),
                     n,
                 )
             };
@@ -880,6 +945,11 @@ impl Integrator for Bdf {
                 let c_prop = h_abs * factor / alpha[new_order];
                 if c_prop >= lu_c && c_prop <= lu_c * (1.0 + self.refactor_ratio) {
                     factor = lu_c * alpha[new_order] / h_abs;
+                } else if c_prop < lu_c && newton.cheap() {
+                    // a shorter step with a stale matrix costs a Newton
+                    // iteration on every step; a factorisation by blocks
+                    // costs about one
+                    newton.factored = false;
                 }
             }
             if new_order == order && (1.0..1.2).contains(&factor) {

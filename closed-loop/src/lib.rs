@@ -11,6 +11,7 @@
 //!   divergence detection.
 
 pub mod assembly;
+mod block_lu;
 pub mod design_file;
 pub mod integrate;
 pub mod output;
