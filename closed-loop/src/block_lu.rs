@@ -42,6 +42,11 @@ pub(crate) struct BlockLu {
     /// `upper[p] = U_ki` for `i = adj[p]`, `p` in row / column `k`'s range
     lower: Vec<f64>,
     upper: Vec<f64>,
+    /// the Jacobian values (in `load` order) and the `c` the current
+    /// factors were made from: a block whose values and `c` are unchanged
+    /// keeps its factors
+    loaded: Vec<f64>,
+    loaded_c: f64,
     /// dense scratch of the largest block (all zero between uses)
     scratch: Vec<f64>,
     work: Vec<f64>,
@@ -123,12 +128,15 @@ impl BlockLu {
             });
         }
         let largest = blocks.iter().map(Vec::len).max().unwrap_or(0);
+        let n_load = load.len();
         Some(BlockLu {
             blocks: out,
             load,
             inv_diag: vec![0.0; n],
             lower: vec![0.0; fill],
             upper: vec![0.0; fill],
+            loaded: vec![f64::NAN; n_load],
+            loaded_c: f64::NAN,
             scratch: vec![0.0; largest * largest],
             work: vec![0.0; largest],
         })
@@ -138,9 +146,25 @@ impl BlockLu {
     /// the pattern given to [`BlockLu::new`]). `false` if a pivot is not
     /// usable (the factors are then invalid).
     pub(crate) fn factor(&mut self, c: f64, jac: &[f64]) -> bool {
+        let same_c = c.to_bits() == self.loaded_c.to_bits();
+        self.loaded_c = c;
         let mut d = 0;
         for blk in &self.blocks {
             let b = blk.idx.len();
+            // unchanged blocks keep their factors (a saturation switch
+            // changes a few blocks)
+            let mut same = same_c;
+            for (&(j, _), old) in self.load[blk.load.clone()]
+                .iter()
+                .zip(&mut self.loaded[blk.load.clone()])
+            {
+                same &= jac[j].to_bits() == old.to_bits();
+                *old = jac[j];
+            }
+            if same {
+                d += b;
+                continue;
+            }
             let a = &mut self.scratch[..b * b];
             for &(j, p) in &self.load[blk.load.clone()] {
                 a[p as usize] = -c * jac[j];
@@ -191,6 +215,7 @@ impl BlockLu {
                 }
             }
             if !ok {
+                self.loaded_c = f64::NAN;
                 return false;
             }
             d += b;

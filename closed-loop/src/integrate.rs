@@ -724,10 +724,17 @@ impl Integrator for Bdf {
                 // Newton iterations
                 let (converged, iters) = loop {
                     if !newton.factored || (c / lu_c - 1.0).abs() > self.refactor_ratio {
+                        // the rate of a block matrix comes from the couplings
+                        // between blocks, which scale with c; another matrix
+                        // starts unknown
+                        known_rate = if newton.cheap() && newton.factored {
+                            known_rate.map(|r| r * (c / lu_c).max(1.0))
+                        } else {
+                            None
+                        };
                         newton.factor(c, t)?;
                         st.factorizations += 1;
                         lu_c = c;
-                        known_rate = None;
                     }
                     y_new.copy_from_slice(&y_pred);
                     dcorr.iter_mut().for_each(|x| *x = 0.0);
@@ -736,20 +743,34 @@ impl Integrator for Bdf {
                     let mut k_done = 0;
                     let c_exact = lu_c.to_bits() == c.to_bits();
                     let pred_piecewise = c_exact
-                        && (newton.exact() && jac_piecewise || known_rate.is_some())
-                        && sys.linear_piece(&y_pred, &mut piece_pred);
-                    let piecewise_exact = newton.exact()
-                        && pred_piecewise
                         && jac_piecewise
-                        && piece_pred == piece_jac;
-                    // an approximate matrix (block-Jacobi) at its own c on a
-                    // linear piece where its contraction rate was measured:
+                        && (newton.exact() || newton.cheap() || known_rate.is_some())
+                        && sys.linear_piece(&y_pred, &mut piece_pred);
+                    if pred_piecewise && newton.cheap() && piece_pred != piece_jac {
+                        // a block matrix is cheap to remake: keep its blocks
+                        // exact on the prediction's piece
+                        sys.jacobian(t_new, &y_pred, &mut newton.jac);
+                        st.jacobian_evaluations += 1;
+                        piece_jac.clone_from(&piece_pred);
+                        newton.factor(c, t)?;
+                        st.factorizations += 1;
+                    }
+                    let on_jac_piece = pred_piecewise && piece_pred == piece_jac;
+                    let piecewise_exact = newton.exact() && on_jac_piece;
+                    // an approximate matrix (block-Jacobi) at its own c whose
+                    // contraction rate was measured (for the block LU, made
+                    // on the prediction's piece; otherwise, on that piece):
                     // the first correction may be accepted from that rate
-                    let rate_before = if !newton.exact() && pred_piecewise {
-                        known_rate.filter(|_| piece_pred == piece_rate)
-                    } else {
+                    let rate_before = if newton.exact() || !c_exact {
                         None
+                    } else if newton.cheap() {
+                        known_rate.filter(|_| on_jac_piece)
+                    } else {
+                        known_rate.filter(|_| pred_piecewise && piece_pred == piece_rate)
                     };
+                    // the first correction must stay on the Jacobian's piece
+                    // (block LU) or the one the rate was measured on
+                    let cheap = newton.cheap();
                     for k in 0..NEWTON_MAXITER {
                         k_done = k + 1;
                         sys.rhs(t_new, &y_new, &mut f);
@@ -780,7 +801,11 @@ impl Integrator for Bdf {
                         let rate = old_norm.map(|o| dy_norm / o);
                         if k == 1 && !newton.exact() && c_exact {
                             if let Some(r) = rate {
-                                if sys.linear_piece(&y_new, &mut piece_rate) {
+                                if newton.cheap() {
+                                    if on_jac_piece {
+                                        known_rate = Some(r);
+                                    }
+                                } else if sys.linear_piece(&y_new, &mut piece_rate) {
                                     known_rate = Some(match known_rate {
                                         Some(old) if rate_before.is_some() => old.max(r),
                                         _ => r,
@@ -811,7 +836,7 @@ impl Integrator for Bdf {
                                     r < 0.5 && r / (1.0 - r) * dy_norm < RATE_MARGIN * newton_tol
                                 })
                                 && sys.linear_piece(&y_new, &mut piece_new)
-                                && piece_new == piece_rate)
+                                && piece_new == *if cheap { &piece_jac } else { &piece_rate })
                         {
                             converged = true;
                             break;
