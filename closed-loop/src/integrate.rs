@@ -8,11 +8,19 @@
 //! size with the modified divided differences, local error estimate from
 //! the Newton correction, order and step selection after `order + 1` equal
 //! steps. The Newton matrix `I - c J` uses the system's exact sparse
-//! Jacobian, factorised by faer's sparse LU with the symbolic analysis done
-//! once (the pattern is fixed). Step-size increases below 20 % are not
-//! taken, so that one factorisation serves many steps; a linear (or
-//! piecewise-linear) system then costs one right-hand side and one
-//! triangular solve per step.
+//! Jacobian, either whole (faer's sparse LU, symbolic analysis once) or,
+//! when the system names blocks that carry its stiff couplings
+//! ([`OdeSystem::coupling_blocks`]), its block-diagonal part as a
+//! block-Jacobi matrix, factorised block by block by the crate's own
+//! fixed-order LU (only the blocks that changed; faer's pivoting LU when a
+//! pivot is refused). Step-size increases below 20 % are not taken, and a
+//! step at most `refactor_ratio` longer than the factorised one is snapped
+//! to it, so that one factorisation serves many steps. A piecewise-linear
+//! system ([`OdeSystem::linear_piece`]) then costs one right-hand side and
+//! one solve per step: with the exact matrix on the Jacobian's piece the
+//! Newton equation is affine and solved in one correction; with the
+//! block-Jacobi matrix the first correction is accepted from the
+//! contraction rate measured on earlier steps (with a margin of 10).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
@@ -60,8 +68,8 @@ pub enum NewtonSolver {
     /// Always the exact sparse LU of `I - c J`.
     SparseLu,
     /// Always block-Jacobi (modified Newton with the block-diagonal part
-    /// of `I - c J`, factorised as one sparse LU whose fill stays inside
-    /// the blocks); needs [`OdeSystem::coupling_blocks`].
+    /// of `I - c J`, factorised block by block; fill stays inside the
+    /// blocks); needs [`OdeSystem::coupling_blocks`].
     BlockJacobi,
 }
 
