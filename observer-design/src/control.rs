@@ -14,7 +14,7 @@ use crate::{lqr, place, solve_lyapunov, spectral_abscissa, DesignError, Lyapunov
 /// `K_ii ≈ -[1/tau_i, 1]`).
 ///
 /// # Errors
-/// From [`place`] (uncontrollable node), or mismatched parameters.
+/// From [`place()`] (uncontrollable node), or mismatched parameters.
 pub fn decoupling_gains(
     sys: &BlockSystem,
     par: &MicrogridParameters,

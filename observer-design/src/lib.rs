@@ -9,7 +9,7 @@
 //! * [`solve_care`] / [`lqr`]: the stabilizing solution of
 //!   `A^T X + X A - X B R^{-1} B^T X + Q = 0` (Hamiltonian sign function +
 //!   Newton–Kleinman refinement);
-//! * [`place`] / [`place_observer`]: single-input (single-output) pole
+//! * [`place()`] / [`place_observer`]: single-input (single-output) pole
 //!   placement in controller-Hessenberg form; [`pbh_controllability`],
 //!   [`pbh_observability`]: the PBH test per mode;
 //! * [`BlockSystem`]: `x_i' = sum_j A_ij x_j + B_i u_i`, `y_i = C_i x_i`, and

@@ -7,7 +7,7 @@
 //! [`Lmi::lower`] turns it into the standard conic form
 //! `min c^T x  s.t.  A x + s = b, s ∈ K` with `K` a product of PSD cones in
 //! the scaled upper-triangle vectorisation ([`svec`]) — pure Rust, always
-//! available. With the `lmi` cargo feature, [`Lmi::solve`] hands it to
+//! available. With the `lmi` cargo feature, `Lmi::solve` hands it to
 //! clarabel (its PSD cones need BLAS/LAPACK: Debian's `libopenblas-dev`
 //! and `libgfortran-12-dev`).
 //!

@@ -51,7 +51,7 @@ pub struct DesignArgs {
     /// Saturation level M.
     #[arg(long, default_value_t = 5.0)]
     saturation: f64,
-    /// Horizon [s].
+    /// Horizon in seconds.
     #[arg(long, default_value_t = 10.0)]
     t_end: f64,
     /// Output design file.
