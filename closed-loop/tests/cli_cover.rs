@@ -213,3 +213,62 @@ fn bad_time_limits_are_input_errors_not_panics() {
         );
     }
 }
+
+#[test]
+fn mixed_objective_trades_total_for_the_worst_agent() {
+    // (total states, worst agent) of pair-merge on case118 for an objective
+    let run = |objective: &str| -> (u64, u64) {
+        let out = tmp(&format!("mix-{}", objective.replace(':', "-"))).join("cover.json");
+        let st = cbdo()
+            .args([
+                "cover",
+                "--strategy",
+                "pair-merge",
+                "--objective",
+                objective,
+            ])
+            .arg("--physical")
+            .arg(grids().join("case118.csv"))
+            .arg("--comm")
+            .arg(grids().join("case118.comm.csv"))
+            .arg("--json")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(j["valid"], true);
+        (
+            j["stats"]["total_states"].as_u64().unwrap(),
+            j["stats"]["max_dim"].as_u64().unwrap(),
+        )
+    };
+    let (total, max, mix) = (run("total"), run("max"), run("mix:0.8"));
+    // the mix lies between the two pure objectives on both axes
+    assert!(
+        total.0 <= mix.0 && mix.0 <= max.0,
+        "{total:?} {mix:?} {max:?}"
+    );
+    assert!(
+        max.1 <= mix.1 && mix.1 <= total.1,
+        "{total:?} {mix:?} {max:?}"
+    );
+    assert!(mix != total && mix != max, "{total:?} {mix:?} {max:?}");
+    for bad in ["mix:2", "mix:x", "mix:", "median"] {
+        let st = cbdo()
+            .args(["cover", "--objective", bad, "--physical"])
+            .arg(grids().join("case14.csv"))
+            .arg("--comm")
+            .arg(grids().join("case14.comm.csv"))
+            .output()
+            .unwrap();
+        assert_eq!(st.status.code(), Some(2), "--objective {bad}");
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert!(err.contains("--objective"), "{bad}: {err}");
+    }
+}

@@ -66,7 +66,7 @@ fn strategies(problem: &CoverProblem<'_>) -> Vec<(&'static str, f64, f64)> {
     .cover;
     let pmm = PairMerge {
         settings: PairMergeSettings {
-            objective: CoverObjective::Mix(0.5),
+            objective: CoverObjective::Mix(0.8),
             ..Default::default()
         },
     }
@@ -79,7 +79,7 @@ fn strategies(problem: &CoverProblem<'_>) -> Vec<(&'static str, f64, f64)> {
         ("paper + prune", c(&pp)),
         ("pair-merge", c(&pm)),
         ("pair-merge (max)", c(&pmx)),
-        ("pair-merge (mix 0.5)", c(&pmm)),
+        ("pair-merge (mix 0.8)", c(&pmm)),
     ]
     .into_iter()
     .map(|(n, (t, m))| (n, t, m))
@@ -94,7 +94,7 @@ fn main() {
     println!("median gap to the optimum (%, total | worst agent), 10 random networks per row,");
     println!("mean degree 3; 'proven' counts searches that finished within their limits\n");
     println!(
-        "| N | S_pc | paper phase 1 | paper | paper + prune | pair-merge (total) | pair-merge (max) | pair-merge (mix 0.5) | bound | proven | exact time [ms] (median / max) |"
+        "| N | S_pc | paper phase 1 | paper | paper + prune | pair-merge (total) | pair-merge (max) | pair-merge (mix 0.8) | bound | proven | exact time [ms] (median / max) |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for &nn in &sizes {

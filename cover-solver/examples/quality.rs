@@ -52,7 +52,7 @@ fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
     for (name, objective) in [
         ("pair-merge (total)", CoverObjective::Total),
         ("pair-merge (max)", CoverObjective::Max),
-        ("pair-merge (mix 0.5)", CoverObjective::Mix(0.5)),
+        ("pair-merge (mix 0.8)", CoverObjective::Mix(0.8)),
     ] {
         let t = Instant::now();
         let s = PairMerge {

@@ -41,22 +41,26 @@ impl Default for PairMergeSettings {
 ///    `|U|^2 - sum_{S ⊆ U} |S|^2 < 0`, e.g. three edges of a triangle
 ///    become one set — until a pass applies nothing;
 /// 3. applies the Pareto moves ([`prune`]);
-/// 4. relieves the worst agent `w` while it can: a set `S ∋ w` is rebuilt
-///    from the pairs only it covers — those not at `w` in one connected set
-///    that avoids `w`, each pair at `w` in a shortest-path set of its own —
-///    or (for the worst-agent and mixed objectives) two sets of `P_w` are
-///    merged, whenever `D(P_w)` drops and no agent reaches the old
-///    maximum; then prunes again. For the total this step is kept only if
-///    it does not raise the total.
+/// 4. relieves the worst agent `w` while it can: of the sets `S ∋ w`, the
+///    one whose rebuild adds the fewest states is rebuilt from the pairs
+///    only it covers — those not at `w` grouped by shared nodes, each group
+///    in a connected set that avoids `w`, each pair at `w` in a
+///    shortest-path set of its own — or (for the worst-agent and mixed
+///    objectives) two sets of `P_w` are merged, whenever `D(P_w)` drops and
+///    no agent reaches the old maximum; for the mixed objective a change is
+///    kept only if it lowers the objective. Then prunes again. For the total
+///    this step is kept only if, pruned, it does not raise the total.
 ///
-/// For the worst-agent and mixed objectives, steps 2–4 run from three
-/// starts (merging by the total, merging by the objective, no merging) and
-/// the best cover by the objective is returned (ties: the lower total).
+/// For the worst-agent objective, steps 2–4 run from three starts (merging
+/// by the total, merging by the worst agent, no merging), for the mixed one
+/// from two (by the total, none), and the best cover by the objective is
+/// returned (ties: the lower total).
 ///
-/// Measured on the shipped grids (`docs/cover-quality.md`): with the total
-/// objective 22–25 % fewer observer states than the paper's cover, in about
-/// 7× its run time; with the worst-agent objective a worst agent 31–50 %
-/// below the paper's, in about 20× its run time.
+/// Measured on the shipped grids from case118 up (`docs/cover-quality.md`):
+/// with the total objective 22–25 % fewer observer states than the paper's
+/// cover, in 5–8× its run time; with the worst-agent objective a worst
+/// agent 31–50 % below the paper's, in 16–31×; `Mix(0.8)` in between
+/// (case118: total −21 %, worst agent −25 %) in 10–16×.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs
 /// `s^2` states, paid by each of its members. Deterministic (no
@@ -100,19 +104,18 @@ impl CoverStrategy for PairMerge {
         }
         info.phase1_sets = Some(cover.sets().to_vec());
         let obj = self.settings.objective;
-        let value = |c: &Cover| {
-            let cost = CoverCost::of(c, problem.communication(), 1);
-            (cost.value(obj, n), cost.total)
-        };
+        let value = |c: &Cover| (objective_value(c, obj), c.total());
         // (merge criterion or none, whether the worst-agent step may merge)
-        let runs: &[(Option<CoverObjective>, bool)] = if obj == CoverObjective::Total {
-            &[(Some(CoverObjective::Total), false)]
-        } else {
-            &[
+        let runs: &[(Option<CoverObjective>, bool)] = match obj {
+            CoverObjective::Total => &[(Some(CoverObjective::Total), false)],
+            // merging by the mixed objective never won on the grids or the
+            // random networks measured: two starts
+            CoverObjective::Mix(_) => &[(Some(CoverObjective::Total), true), (None, true)],
+            CoverObjective::Max => &[
                 (Some(CoverObjective::Total), true),
                 (Some(obj), true),
                 (None, true),
-            ]
+            ],
         };
         let mut best: Option<((f64, usize), Cover, Vec<crate::MergeRecord>)> = None;
         for &(merge, relieve_merges) in runs {
@@ -128,10 +131,11 @@ impl CoverStrategy for PairMerge {
             }
             prune(problem, &mut c);
             let before = c.clone();
-            relieve_worst(problem, &mut c, relieve_merges);
+            relieve_worst(problem, &mut c, relieve_merges, obj);
             c.compact();
             prune(problem, &mut c);
-            // for the total, the worst-agent step is kept only if it costs nothing
+            // for the total, the worst-agent step (whose rebuilds may pay
+            // for each other once pruned) is kept only if it costs nothing
             if obj == CoverObjective::Total && value(&c).1 > value(&before).1 {
                 c = before;
             }
@@ -143,11 +147,21 @@ impl CoverStrategy for PairMerge {
                 best = Some((v, c, run_info.merges));
             }
         }
-        let (_, mut cover, merges) = best.expect("at least one run");
+        // every run ends pruned
+        let (_, cover, merges) = best.expect("at least one run");
         info.merges = merges;
-        prune(problem, &mut cover);
         Ok(CoverSolution { cover, info })
     }
+}
+
+/// The objective's value of `cover` for `n = 1` (no messages counted).
+fn objective_value(cover: &Cover, objective: CoverObjective) -> f64 {
+    CoverCost {
+        total: cover.total(),
+        max: cover.d_all().iter().copied().max().unwrap_or(0),
+        messages: 0,
+    }
+    .value(objective, cover.nodes())
 }
 
 /// Greedy merging by objective decrease, in passes over the nodes: at node
@@ -157,6 +171,8 @@ impl CoverStrategy for PairMerge {
 fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
     let nodes = cover.nodes();
     let mut union = Vec::new();
+    let (mut all, mut inside) = (Vec::new(), Vec::new());
+    let mut ps: Vec<u32> = Vec::new();
     // a node is re-examined only if a merge touched a set it shares with the
     // merged union: otherwise its candidates are unchanged and none pays
     let mut dirty = vec![true; nodes];
@@ -167,7 +183,8 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
                 continue;
             }
             loop {
-                let ps = cover.memberships(i).to_vec();
+                ps.clear();
+                ps.extend_from_slice(cover.memberships(i));
                 let mut best: Option<(f64, u32, u32)> = None;
                 for (x, &a) in ps.iter().enumerate() {
                     for &b in &ps[x + 1..] {
@@ -183,7 +200,8 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
                         if union.len() > s.max_set {
                             continue;
                         }
-                        let delta = merge_delta(cover, &union, s.objective);
+                        let delta =
+                            merge_delta(cover, &union, s.objective, (&mut all, &mut inside));
                         if delta < -1e-9 && best.is_none_or(|(d, _, _)| delta < d) {
                             best = Some((delta, a, b));
                         }
@@ -228,15 +246,25 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
 /// appears `|q ∩ u|` times, so it lies inside `u` exactly when that count
 /// is its size.
 fn sets_inside(cover: &Cover, u: &[u32]) -> Vec<u32> {
-    let mut all: Vec<u32> = u
-        .iter()
-        .flat_map(|&v| cover.memberships(v as usize).iter().copied())
-        .collect();
+    let mut out = Vec::new();
+    sets_inside_into(cover, u, &mut Vec::new(), &mut out);
+    out
+}
+
+/// [`sets_inside`] into `out`, with `all` as scratch (no allocation once
+/// both have grown).
+fn sets_inside_into(cover: &Cover, u: &[u32], all: &mut Vec<u32>, out: &mut Vec<u32>) {
+    all.clear();
+    for &v in u {
+        all.extend_from_slice(cover.memberships(v as usize));
+    }
     all.sort_unstable();
-    all.chunk_by(|a, b| a == b)
-        .filter(|run| run.len() == cover.set(run[0] as usize).len())
-        .map(|run| run[0])
-        .collect()
+    out.clear();
+    out.extend(
+        all.chunk_by(|a, b| a == b)
+            .filter(|run| run.len() == cover.set(run[0] as usize).len())
+            .map(|run| run[0]),
+    );
 }
 
 /// `D(P_v)` after the sets `inside` (ascending ids) are replaced by one
@@ -262,22 +290,30 @@ fn apply_union(cover: &mut Cover, u: Vec<u32>, inside: &[u32], keep: u32) {
     cover.replace_set(keep as usize, u);
 }
 
-/// Change of the objective if `u` replaces every set contained in it.
-fn merge_delta(cover: &Cover, u: &[u32], objective: CoverObjective) -> f64 {
-    let inside = sets_inside(cover, u);
-    let removed: Vec<usize> = inside
+/// Change of the objective if `u` replaces every set contained in it
+/// (`all`, `inside`: scratch).
+fn merge_delta(
+    cover: &Cover,
+    u: &[u32],
+    objective: CoverObjective,
+    (all, inside): (&mut Vec<u32>, &mut Vec<u32>),
+) -> f64 {
+    sets_inside_into(cover, u, all, inside);
+    let removed: f64 = inside
         .iter()
-        .map(|&q| cover.set(q as usize).len())
-        .collect();
-    let total_delta =
-        (u.len() * u.len()) as f64 - removed.iter().map(|&s| (s * s) as f64).sum::<f64>();
+        .map(|&q| {
+            let s = cover.set(q as usize).len();
+            (s * s) as f64
+        })
+        .sum();
+    let total_delta = (u.len() * u.len()) as f64 - removed;
     match objective {
         CoverObjective::Total => total_delta,
         CoverObjective::Max | CoverObjective::Mix(_) => {
             // new D of the members of U; others unchanged
             let new_max_u = u
                 .iter()
-                .map(|&v| d_after_union(cover, v, u.len(), &inside))
+                .map(|&v| d_after_union(cover, v, u.len(), inside))
                 .max()
                 .unwrap_or(0);
             let old_max_u = u.iter().map(|&v| cover.d(v as usize)).max().unwrap_or(0);
@@ -407,12 +443,20 @@ fn steiner_avoiding(
 }
 
 /// Lowers the worst agent's dimension while it can: for the agent `w`
-/// with the largest `D(P_w)`, each set `S ∋ w` is rebuilt from the pairs
-/// only it covers — those not involving `w` in a set that avoids `w`, those
-/// involving `w` in a set of their own — and the change is kept when `w`
-/// gains and no agent reaches the old maximum. Each kept change lowers
-/// the maximum or the number of agents at it, so this ends.
-fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bool) {
+/// with the largest `D(P_w)`, each set `S ∋ w` is a candidate for a
+/// rebuild from the pairs only it covers — those not involving `w` in
+/// connected sets that avoid `w`, one per group of pairs sharing nodes,
+/// those involving `w` in a set of their own. Of the rebuilds under which
+/// `w` gains and no agent reaches the old maximum, the one that adds the
+/// fewest observer states is applied — for the mixed objective only if it
+/// lowers the objective. Each applied change lowers the maximum or the
+/// number of agents at it, so this ends.
+fn relieve_worst(
+    problem: &CoverProblem<'_>,
+    cover: &mut Cover,
+    allow_merges: bool,
+    objective: CoverObjective,
+) {
     let comm = problem.communication();
     let n = problem.nodes();
     if n == 0 {
@@ -429,81 +473,24 @@ fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bo
         let Some(w) = (0..n).find(|&v| cover.d(v) == dmax && !stuck[v]) else {
             break;
         };
-        let mut improved = false;
-        let mut sets: Vec<u32> = cover.memberships(w).to_vec();
-        sets.sort_by_key(|&p| std::cmp::Reverse(cover.set(p as usize).len()));
-        for p in sets {
-            let set = cover.set(p as usize).to_vec();
-            // pairs only this set covers
-            let mut with_w: Vec<u32> = Vec::new();
-            let mut rest: Vec<u32> = Vec::new();
-            for &a in &set {
-                for &b in &req[a as usize] {
-                    if b > a
-                        && set.binary_search(&b).is_ok()
-                        && cover.shared_sets(a as usize, b as usize) == 1
-                    {
-                        if a as usize == w || b as usize == w {
-                            with_w.push(if a as usize == w { b } else { a });
-                        } else {
-                            rest.push(a);
-                            rest.push(b);
-                        }
-                    }
-                }
-            }
-            rest.sort_unstable();
-            rest.dedup();
-            with_w.sort_unstable();
-            let mut new_sets: Vec<Vec<u32>> = Vec::new();
-            if !rest.is_empty() {
-                match steiner_avoiding(
-                    comm,
-                    &rest,
-                    Some(w as u32),
-                    dmax.saturating_sub(1),
-                    &mut mark,
-                    &mut parent,
-                    &mut stamp,
-                ) {
-                    Some(t) => new_sets.push(t),
-                    None => continue,
-                }
-            }
-            // one small set per pair at w: the cheapest way to keep it (a set
-            // of dmax nodes or more would put its members at the maximum)
-            let mut fits = true;
-            for &j in &with_w {
-                match steiner_avoiding(
-                    comm,
-                    &[(w as u32).min(j), (w as u32).max(j)],
-                    None,
-                    dmax.saturating_sub(1),
-                    &mut mark,
-                    &mut parent,
-                    &mut stamp,
-                ) {
-                    Some(t) => new_sets.push(t),
-                    None => {
-                        fits = false;
-                        break;
-                    }
-                }
-            }
-            if !fits {
+        // (added states, set to replace, its replacement)
+        let mut best: Option<(i64, u32, Vec<Vec<u32>>)> = None;
+        for &p in cover.memberships(w) {
+            let Some(new_sets) = rebuild_avoiding(
+                comm,
+                &req,
+                cover,
+                p,
+                w as u32,
+                dmax,
+                (&mut mark, &mut parent, &mut stamp),
+            ) else {
                 continue;
-            }
-            // nodes only this set held need a set still
-            for &v in &set {
-                if cover.memberships(v as usize).len() == 1
-                    && !new_sets.iter().any(|s| s.binary_search(&v).is_ok())
-                {
-                    new_sets.push(vec![v]);
-                }
-            }
-            // evaluate: D after removing S and adding the new sets
+            };
+            let set = cover.set(p as usize);
+            // D after removing S and adding the new sets
             let mut change: std::collections::HashMap<u32, i64> = std::collections::HashMap::new();
-            for &v in &set {
+            for &v in set {
                 *change.entry(v).or_default() -= set.len() as i64;
             }
             for s in &new_sets {
@@ -514,17 +501,33 @@ fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bo
             let new_d = |v: u32| cover.d(v as usize) as i64 + change.get(&v).copied().unwrap_or(0);
             let gains = new_d(w as u32) < dmax as i64;
             let safe = change.keys().all(|&v| new_d(v) < dmax as i64);
-            if gains && safe {
-                cover.replace_set(p as usize, Vec::new());
-                for s in new_sets {
-                    cover.push_set(s);
-                }
-                improved = true;
-                break;
+            let added = new_sets
+                .iter()
+                .map(|s| (s.len() * s.len()) as i64)
+                .sum::<i64>()
+                - (set.len() * set.len()) as i64;
+            if gains && safe && best.as_ref().is_none_or(|(b, _, _)| added < *b) {
+                best = Some((added, p, new_sets));
             }
+        }
+        let mut improved = false;
+        let before = matches!(objective, CoverObjective::Mix(_))
+            .then(|| (objective_value(cover, objective), cover.clone()));
+        if let Some((_, p, new_sets)) = best {
+            cover.replace_set(p as usize, Vec::new());
+            for s in new_sets {
+                cover.push_set(s);
+            }
+            improved = true;
         }
         if !improved && allow_merges {
             improved = merge_at_worst(cover, w, dmax);
+        }
+        if let (true, Some((v, old))) = (improved, before) {
+            if objective_value(cover, objective) >= v - 1e-9 {
+                *cover = old;
+                improved = false;
+            }
         }
         if improved {
             stuck.iter_mut().for_each(|s| *s = false);
@@ -532,4 +535,96 @@ fn relieve_worst(problem: &CoverProblem<'_>, cover: &mut Cover, allow_merges: bo
             stuck[w] = true;
         }
     }
+}
+
+/// The replacement of set `p ∋ w` by sets that keep every pair only `p`
+/// covers: the pairs not at `w` grouped by shared nodes, each group in a
+/// connected set avoiding `w`; each pair at `w` in a shortest-path set of
+/// its own; a singleton for a node only `p` held. Every new set stays below
+/// `dmax` nodes (a larger one would put its members at the maximum).
+/// `None` if a group cannot avoid `w` within that size.
+fn rebuild_avoiding(
+    comm: &cover_graph::CommNetwork,
+    req: &[Vec<u32>],
+    cover: &Cover,
+    p: u32,
+    w: u32,
+    dmax: usize,
+    (mark, parent, stamp): (&mut [u32], &mut [u32], &mut u32),
+) -> Option<Vec<Vec<u32>>> {
+    let set = cover.set(p as usize);
+    let mut with_w: Vec<u32> = Vec::new();
+    let mut rest: Vec<(u32, u32)> = Vec::new();
+    for &a in set {
+        for &b in &req[a as usize] {
+            if b > a
+                && set.binary_search(&b).is_ok()
+                && cover.shared_sets(a as usize, b as usize) == 1
+            {
+                if a == w || b == w {
+                    with_w.push(if a == w { b } else { a });
+                } else {
+                    rest.push((a, b));
+                }
+            }
+        }
+    }
+    with_w.sort_unstable();
+    // groups of the pairs not at w: components of the graph they form
+    let mut nodes: Vec<u32> = rest.iter().flat_map(|&(a, b)| [a, b]).collect();
+    nodes.sort_unstable();
+    nodes.dedup();
+    let mut root: Vec<usize> = (0..nodes.len()).collect();
+    fn find(root: &mut [usize], mut x: usize) -> usize {
+        while root[x] != x {
+            root[x] = root[root[x]];
+            x = root[x];
+        }
+        x
+    }
+    let at = |v: u32| nodes.binary_search(&v).expect("an endpoint");
+    for &(a, b) in &rest {
+        let (ra, rb) = (find(&mut root, at(a)), find(&mut root, at(b)));
+        if ra != rb {
+            root[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let mut groups: Vec<Vec<u32>> = vec![Vec::new(); nodes.len()];
+    for (k, &v) in nodes.iter().enumerate() {
+        let r = find(&mut root, k);
+        groups[r].push(v);
+    }
+    let mut new_sets: Vec<Vec<u32>> = Vec::new();
+    for g in groups.iter().filter(|g| !g.is_empty()) {
+        new_sets.push(steiner_avoiding(
+            comm,
+            g,
+            Some(w),
+            dmax.saturating_sub(1),
+            mark,
+            parent,
+            stamp,
+        )?);
+    }
+    // one small set per pair at w: the cheapest way to keep it
+    for &j in &with_w {
+        new_sets.push(steiner_avoiding(
+            comm,
+            &[w.min(j), w.max(j)],
+            None,
+            dmax.saturating_sub(1),
+            mark,
+            parent,
+            stamp,
+        )?);
+    }
+    // nodes only this set held need a set still
+    for &v in set {
+        if cover.memberships(v as usize).len() == 1
+            && !new_sets.iter().any(|s| s.binary_search(&v).is_ok())
+        {
+            new_sets.push(vec![v]);
+        }
+    }
+    Some(new_sets)
 }

@@ -60,9 +60,11 @@ pub struct CoverArgs {
     #[arg(long, value_name = "NAME", default_value = "paper", value_parser = ["paper", "pair-merge", "exact"])]
     strategy: String,
     /// What pair-merge and exact minimise: total (observer states of all
-    /// agents) or max (the worst agent's observer states).
-    #[arg(long, value_name = "OBJ", default_value = "total", value_parser = ["total", "max"])]
-    objective: String,
+    /// agents), max (the worst agent's observer states) or mix:W, the
+    /// weighted `W * total / N + (1 - W) * max` with W in [0, 1] (e.g.
+    /// mix:0.8 trades a little of the total for a lower worst agent).
+    #[arg(long, value_name = "OBJ", default_value = "total", value_parser = parse_objective)]
+    objective: cover_solver::CoverObjective,
     /// Wall-time budget of the exact search, in seconds; when it runs out
     /// the best cover found is reported as not proven optimal.
     #[arg(
@@ -104,6 +106,35 @@ struct PruneJson {
     nodes_deleted: usize,
 }
 
+/// `total`, `max` or `mix:W` with `W` in `[0, 1]`.
+fn parse_objective(s: &str) -> Result<cover_solver::CoverObjective, String> {
+    use cover_solver::CoverObjective;
+    match s {
+        "total" => Ok(CoverObjective::Total),
+        "max" => Ok(CoverObjective::Max),
+        _ => {
+            let w = s
+                .strip_prefix("mix:")
+                .ok_or_else(|| format!("expected total, max or mix:W, got '{s}'"))?;
+            match w.parse::<f64>() {
+                Ok(w) if (0.0..=1.0).contains(&w) => Ok(CoverObjective::Mix(w)),
+                _ => Err(format!(
+                    "the weight of mix:W must be a number in [0, 1], got '{w}'"
+                )),
+            }
+        }
+    }
+}
+
+/// How the objective is named in messages.
+fn objective_name(o: cover_solver::CoverObjective) -> String {
+    match o {
+        cover_solver::CoverObjective::Total => "total".into(),
+        cover_solver::CoverObjective::Max => "max".into(),
+        cover_solver::CoverObjective::Mix(w) => format!("mix:{w}"),
+    }
+}
+
 pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     let t0 = Instant::now();
     let pl = EdgeList::read(&a.physical).map_err(CliError::input)?;
@@ -119,11 +150,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         merge_limit: a.merge_limit,
         phase1_only: a.phase1_only,
     });
-    let objective = if a.objective == "max" {
-        cover_solver::CoverObjective::Max
-    } else {
-        cover_solver::CoverObjective::Total
-    };
+    let objective = a.objective;
     let pair = cover_solver::PairMerge {
         settings: cover_solver::PairMergeSettings {
             objective,
@@ -230,7 +257,11 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     );
     match proven {
         Some(true) => {
-            let _ = writeln!(o, "optimal for the {} objective (proven)", a.objective);
+            let _ = writeln!(
+                o,
+                "optimal for the {} objective (proven)",
+                objective_name(a.objective)
+            );
         }
         Some(false) => {
             let _ = writeln!(
