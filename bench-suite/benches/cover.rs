@@ -1,8 +1,13 @@
-//! Criterion benchmarks of the paper's cover solver.
+//! Criterion benchmarks of the cover solvers: the paper's greedy at scale,
+//! the whole `cbdo cover` pipeline, and every strategy on the shipped grids
+//! (side by side, for the run-time ratios of `docs/cover-quality.md`).
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use bench_suite::{cover_pipeline, grid_networks, grid_texts, shipped_grid_texts};
-use cover_solver::{CoverProblem, CoverStrategy, PaperGreedy};
+use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
+use cover_solver::{
+    CoverObjective, CoverProblem, CoverStrategy, PairMerge, PairMergeSettings, PaperGreedy,
+};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 
 fn solve(c: &mut Criterion) {
@@ -32,5 +37,38 @@ fn pipeline(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, solve, pipeline);
+fn strategies(c: &mut Criterion) {
+    let mut g = c.benchmark_group("strategies");
+    g.sample_size(30);
+    for name in ["case118", "case300", "case1354pegase"] {
+        let (p, cm) = shipped_grid_texts(name);
+        let pl = EdgeList::parse(&p, "physical").unwrap();
+        let cl = EdgeList::parse(&cm, "comm").unwrap();
+        let n = node_count(&[&pl, &cl], None).unwrap();
+        let phys = PhysicalNetwork::from_edges(n, &pl, false).unwrap();
+        let comm = CommNetwork::from_edges(n, &cl).unwrap();
+        let problem = CoverProblem::new(&phys, &comm).unwrap();
+        g.bench_function(BenchmarkId::new("paper", name), |b| {
+            b.iter(|| PaperGreedy::default().solve(&problem).unwrap())
+        });
+        for (label, objective) in [
+            ("pair-merge-total", CoverObjective::Total),
+            ("pair-merge-mix0.8", CoverObjective::Mix(0.8)),
+            ("pair-merge-max", CoverObjective::Max),
+        ] {
+            let s = PairMerge {
+                settings: PairMergeSettings {
+                    objective,
+                    ..Default::default()
+                },
+            };
+            g.bench_function(BenchmarkId::new(label, name), |b| {
+                b.iter(|| s.solve(&problem).unwrap())
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, solve, pipeline, strategies);
 criterion_main!(benches);
