@@ -88,6 +88,36 @@ impl Csr {
         self.apply_rows(0, x, out, add);
     }
 
+    /// [`Csr::apply`] split by rows over the threads of the current rayon
+    /// pool when the matrix is large enough to pay for it (the same sums,
+    /// so the same result).
+    pub fn apply_par(&self, x: &[f64], out: &mut [f64], add: bool) {
+        let parts = rayon::current_num_threads();
+        if parts < 2 || self.nnz() < PARALLEL_NNZ {
+            self.apply(x, out, add);
+        } else {
+            self.split_apply(0, x, out, add, parts);
+        }
+    }
+
+    fn split_apply(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool, parts: usize) {
+        let hi = lo + out.len();
+        if parts < 2 || out.len() < 2 {
+            self.apply_rows(lo, x, out, add);
+            return;
+        }
+        let left = parts / 2;
+        let (a, b) = (self.row_ptr[lo], self.row_ptr[hi]);
+        let target = a + (b - a) * left / parts;
+        let mid =
+            (lo + self.row_ptr[lo..=hi].partition_point(|&p| p < target)).clamp(lo + 1, hi - 1);
+        let (o1, o2) = out.split_at_mut(mid - lo);
+        rayon::join(
+            || self.split_apply(lo, x, o1, add, left),
+            || self.split_apply(mid, x, o2, add, parts - left),
+        );
+    }
+
     /// Rows `lo .. lo + out.len()` of `self * x` into `out`.
     fn apply_rows(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
         let ptr = &self.row_ptr[lo..=lo + out.len()];
@@ -113,6 +143,11 @@ impl Csr {
         }
     }
 }
+
+/// Products with fewer non-zeros run on one thread: below this one takes
+/// tens of microseconds and handing half of it to another thread costs a
+/// noticeable part of that.
+const PARALLEL_NNZ: usize = 60_000;
 
 /// Options of the closed loop.
 #[derive(Debug, Clone, PartialEq)]
@@ -542,7 +577,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         for v in w.iter_mut() {
             *v = v.clamp(-mlev, mlev);
         }
-        self.cl.m.apply(y, dy, false);
+        self.cl.m.apply_par(y, dy, false);
         self.cl.g.apply(w, dy, true);
     }
 

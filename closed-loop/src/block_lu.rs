@@ -23,15 +23,26 @@ struct Block {
     idx: Vec<usize>,
     /// the positions `> k` in the filled pattern of row and column `k`
     /// (the pattern is symmetric) are `adj[adj_ptr[k] - base..adj_ptr[k +
-    /// 1] - base]`, `base = adj_ptr[0]`; `adj_ptr` counts over all blocks
-    /// (it indexes `lower` and `upper`)
+    /// 1] - base]`, `base = adj_ptr[0]`; `adj_ptr` counts over the part's
+    /// blocks (it indexes the part's `lower` and `upper`)
     adj_ptr: Vec<usize>,
     adj: Vec<u16>,
-    /// this block's entries of `BlockLu::load`
+    /// this block's entries of `Part::load`
     load: std::ops::Range<usize>,
 }
 
-pub(crate) struct BlockLu {
+/// A block's structure before it is placed in a part.
+struct Built {
+    idx: Vec<usize>,
+    /// from 0
+    adj_ptr: Vec<usize>,
+    adj: Vec<u16>,
+    load: Vec<(usize, u32)>,
+}
+
+/// Consecutive blocks with their own storage (parts are factorised and
+/// solved independently, on different threads when there are several).
+struct Part {
     blocks: Vec<Block>,
     /// `(position in the Jacobian's values, row-major position in the
     /// block's scratch)` of every Jacobian entry inside a block
@@ -50,7 +61,17 @@ pub(crate) struct BlockLu {
     /// dense scratch of the largest block (all zero between uses)
     scratch: Vec<f64>,
     work: Vec<f64>,
+    /// the part's right-hand side, gathered (parallel solves)
+    gathered: Vec<f64>,
 }
+
+pub(crate) struct BlockLu {
+    parts: Vec<Part>,
+}
+
+/// Below this many filled entries one thread solves: a solve takes tens of
+/// microseconds and waking another thread costs a noticeable part of it.
+const PARALLEL_FILL: usize = 20_000;
 
 impl BlockLu {
     /// The structure for the entries of the CSC pattern `(cp, ri)` whose
@@ -93,9 +114,7 @@ impl BlockLu {
                 }
             }
         }
-        let mut out = Vec::with_capacity(blocks.len());
-        let mut fill = 0;
-        let mut load = Vec::new();
+        let mut built = Vec::with_capacity(blocks.len());
         // position of every global index in elimination order
         let mut pos = vec![0usize; n];
         for ((b, adj), ent) in blocks.iter().zip(adjacency).zip(&entries) {
@@ -105,7 +124,7 @@ impl BlockLu {
             for (k, &g) in idx.iter().enumerate() {
                 pos[g] = k;
             }
-            let mut adj_ptr = vec![fill];
+            let mut adj_ptr = vec![0];
             let mut list = Vec::new();
             for k in 0..size {
                 for j in k + 1..size {
@@ -113,39 +132,122 @@ impl BlockLu {
                         list.push(j as u16);
                     }
                 }
-                adj_ptr.push(fill + list.len());
+                adj_ptr.push(list.len());
             }
-            fill += list.len();
-            let first = load.len();
-            for &(j, row, col) in ent {
-                load.push((j, (pos[row] * size + pos[col]) as u32));
-            }
-            out.push(Block {
+            let load = ent
+                .iter()
+                .map(|&(j, row, col)| (j, (pos[row] * size + pos[col]) as u32))
+                .collect();
+            built.push(Built {
                 idx,
                 adj_ptr,
                 adj: list,
-                load: first..load.len(),
+                load,
             });
         }
-        let largest = blocks.iter().map(Vec::len).max().unwrap_or(0);
-        let n_load = load.len();
-        Some(BlockLu {
-            blocks: out,
-            load,
-            inv_diag: vec![0.0; n],
-            lower: vec![0.0; fill],
-            upper: vec![0.0; fill],
-            loaded: vec![f64::NAN; n_load],
-            loaded_c: f64::NAN,
-            scratch: vec![0.0; largest * largest],
-            work: vec![0.0; largest],
-        })
+        // parts of about equal fill, one per thread when it pays
+        let fill: usize = built.iter().map(|b| b.adj.len()).sum();
+        let threads = rayon::current_num_threads();
+        let count = if fill >= PARALLEL_FILL {
+            threads.max(1)
+        } else {
+            1
+        };
+        let mut parts = Vec::with_capacity(count);
+        let mut rest = built.into_iter().peekable();
+        let mut done = 0;
+        for k in 0..count {
+            let target = fill * (k + 1) / count;
+            let mut mine = Vec::new();
+            while let Some(b) = rest.peek() {
+                if k + 1 < count && done + b.adj.len() > target && !mine.is_empty() {
+                    break;
+                }
+                done += b.adj.len();
+                mine.push(rest.next().expect("peeked"));
+            }
+            parts.push(Part::new(mine));
+        }
+        Some(BlockLu { parts })
     }
 
     /// Factorises `I - c J` (block part; `jac` the Jacobian's values in
     /// the pattern given to [`BlockLu::new`]). `false` if a pivot is not
     /// usable (the factors are then invalid).
     pub(crate) fn factor(&mut self, c: f64, jac: &[f64]) -> bool {
+        use rayon::prelude::*;
+        if self.parts.len() == 1 {
+            return self.parts[0].factor(c, jac);
+        }
+        // every part runs (no short cut), so each knows its own state
+        self.parts
+            .par_iter_mut()
+            .map(|p| p.factor(c, jac))
+            .collect::<Vec<bool>>()
+            .into_iter()
+            .all(|ok| ok)
+    }
+
+    /// Solves `(L U) x = rhs` in place.
+    pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
+        use rayon::prelude::*;
+        if self.parts.len() == 1 {
+            self.parts[0].solve(rhs);
+            return;
+        }
+        let src: &[f64] = rhs;
+        self.parts
+            .par_iter_mut()
+            .for_each(|p| p.solve_gathered(src));
+        for p in &self.parts {
+            let mut k = 0;
+            for blk in &p.blocks {
+                for &g in &blk.idx {
+                    rhs[g] = p.gathered[k];
+                    k += 1;
+                }
+            }
+        }
+    }
+}
+
+impl Part {
+    fn new(built: Vec<Built>) -> Self {
+        let mut blocks = Vec::with_capacity(built.len());
+        let mut load = Vec::new();
+        let mut fill = 0;
+        let mut dim = 0;
+        let mut largest = 0;
+        for b in built {
+            let first = load.len();
+            load.extend(b.load);
+            largest = largest.max(b.idx.len());
+            dim += b.idx.len();
+            let adj_ptr = b.adj_ptr.iter().map(|p| p + fill).collect();
+            fill += b.adj.len();
+            blocks.push(Block {
+                idx: b.idx,
+                adj_ptr,
+                adj: b.adj,
+                load: first..load.len(),
+            });
+        }
+        let n_load = load.len();
+        Part {
+            blocks,
+            load,
+            inv_diag: vec![0.0; dim],
+            lower: vec![0.0; fill],
+            upper: vec![0.0; fill],
+            loaded: vec![f64::NAN; n_load],
+            loaded_c: f64::NAN,
+            scratch: vec![0.0; largest * largest],
+            work: vec![0.0; largest],
+            gathered: vec![0.0; dim],
+        }
+    }
+
+    fn factor(&mut self, c: f64, jac: &[f64]) -> bool {
         let same_c = c.to_bits() == self.loaded_c.to_bits();
         self.loaded_c = c;
         let mut d = 0;
@@ -223,38 +325,63 @@ impl BlockLu {
         true
     }
 
-    /// Solves `(L U) x = rhs` in place.
-    pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
+    /// `y <- (L U)^-1 y` for one block (`y` its entries in elimination
+    /// order, `d` the block's first position in `inv_diag`).
+    fn solve_block(&self, blk: &Block, d: usize, y: &mut [f64]) {
+        let base = blk.adj_ptr[0];
+        for k in 0..y.len() {
+            let yk = y[k];
+            if yk != 0.0 {
+                let (s, e) = (blk.adj_ptr[k], blk.adj_ptr[k + 1]);
+                for (&i, &l) in blk.adj[s - base..e - base].iter().zip(&self.lower[s..e]) {
+                    y[i as usize] -= l * yk;
+                }
+            }
+        }
+        for k in (0..y.len()).rev() {
+            let (s, e) = (blk.adj_ptr[k], blk.adj_ptr[k + 1]);
+            let mut acc = y[k];
+            for (&j, &u) in blk.adj[s - base..e - base].iter().zip(&self.upper[s..e]) {
+                acc -= u * y[j as usize];
+            }
+            y[k] = acc * self.inv_diag[d + k];
+        }
+    }
+
+    /// Solves in place in the global vector.
+    fn solve(&mut self, rhs: &mut [f64]) {
+        let mut work = std::mem::take(&mut self.work);
         let mut d = 0;
         for blk in &self.blocks {
             let b = blk.idx.len();
-            let base = blk.adj_ptr[0];
-            let y = &mut self.work[..b];
+            let y = &mut work[..b];
             for (yk, &g) in y.iter_mut().zip(&blk.idx) {
                 *yk = rhs[g];
             }
-            for k in 0..b {
-                let yk = y[k];
-                if yk != 0.0 {
-                    let (s, e) = (blk.adj_ptr[k], blk.adj_ptr[k + 1]);
-                    for (&i, &l) in blk.adj[s - base..e - base].iter().zip(&self.lower[s..e]) {
-                        y[i as usize] -= l * yk;
-                    }
-                }
-            }
-            for k in (0..b).rev() {
-                let (s, e) = (blk.adj_ptr[k], blk.adj_ptr[k + 1]);
-                let mut acc = y[k];
-                for (&j, &u) in blk.adj[s - base..e - base].iter().zip(&self.upper[s..e]) {
-                    acc -= u * y[j as usize];
-                }
-                y[k] = acc * self.inv_diag[d + k];
-            }
+            self.solve_block(blk, d, y);
             for (&yk, &g) in y.iter().zip(&blk.idx) {
                 rhs[g] = yk;
             }
             d += b;
         }
+        self.work = work;
+    }
+
+    /// Solves into `gathered` (the part's entries in block order) from the
+    /// global vector `src`.
+    fn solve_gathered(&mut self, src: &[f64]) {
+        let mut out = std::mem::take(&mut self.gathered);
+        let mut d = 0;
+        for blk in &self.blocks {
+            let b = blk.idx.len();
+            let y = &mut out[d..d + b];
+            for (yk, &g) in y.iter_mut().zip(&blk.idx) {
+                *yk = src[g];
+            }
+            self.solve_block(blk, d, y);
+            d += b;
+        }
+        self.gathered = out;
     }
 }
 
@@ -288,39 +415,36 @@ fn minimum_degree(mut adj: Vec<Vec<bool>>) -> (Vec<usize>, Vec<Vec<bool>>) {
 mod tests {
     use super::*;
 
-    /// A random block-diagonal matrix with a dominant diagonal: the
-    /// factorisation solves it to rounding.
-    #[test]
-    fn solves_block_diagonal_systems() {
-        let n = 30;
-        let blocks: Vec<Vec<usize>> = vec![
-            (0..n).step_by(3).collect(),
-            (1..n).step_by(3).collect(),
-            (2..n).step_by(3).collect(),
-        ];
-        let mut block_of = vec![0u32; n];
-        for (b, idx) in blocks.iter().enumerate() {
-            for &g in idx {
-                block_of[g] = b as u32;
-            }
-        }
-        // CSC pattern: diagonal, a chain inside each block, one arrow hub
-        // per block, and couplings across blocks (ignored by the LU)
+    /// A CSC matrix with `blocks` interleaved blocks over `n` indices
+    /// (index `g` in block `g % blocks`): a dominant diagonal, a chain
+    /// inside each block, an arrow hub per block, and couplings across
+    /// blocks (which the block LU ignores).
+    struct Problem {
+        cp: Vec<usize>,
+        ri: Vec<usize>,
+        vals: Vec<f64>,
+        blocks: Vec<Vec<usize>>,
+        block_of: Vec<u32>,
+    }
+
+    fn problem(n: usize, nb: usize, seed: u64) -> Problem {
+        let blocks: Vec<Vec<usize>> = (0..nb).map(|b| (b..n).step_by(nb).collect()).collect();
+        let block_of: Vec<u32> = (0..n).map(|g| (g % nb) as u32).collect();
         let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-        let mut seed = 7u64;
+        let mut seed = seed;
         let mut rnd = || {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
             ((seed >> 33) as f64 / (1u64 << 31) as f64) - 0.5
         };
         for g in 0..n {
             cols[g].push((g, -4.0 + rnd()));
-            if g + 3 < n {
-                cols[g].push((g + 3, rnd()));
-                cols[g + 3].push((g, rnd()));
+            if g + nb < n {
+                cols[g].push((g + nb, rnd()));
+                cols[g + nb].push((g, rnd()));
             }
-            if g >= 3 && g % 3 == g / 3 % 3 {
-                cols[g].push((g % 3, rnd()));
-                cols[g % 3].push((g, rnd()));
+            if g >= nb && (g / nb) % 3 == 0 {
+                cols[g].push((g % nb, rnd()));
+                cols[g % nb].push((g, rnd()));
             }
             if g + 1 < n {
                 cols[g].push((g + 1, rnd()));
@@ -338,34 +462,103 @@ mod tests {
             }
             cp.push(ri.len());
         }
-        let mut lu = BlockLu::new(&cp, &ri, &blocks, &block_of).unwrap();
-        let c = 0.7;
-        assert!(lu.factor(c, &vals));
-        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
-        // b = (I - c J_blocks) x
-        let mut b = x.clone();
-        for col in 0..n {
-            for k in cp[col]..cp[col + 1] {
-                if block_of[ri[k]] == block_of[col] {
-                    b[ri[k]] -= c * vals[k] * x[col];
+        Problem {
+            cp,
+            ri,
+            vals,
+            blocks,
+            block_of,
+        }
+    }
+
+    /// `(I - c J_blocks) x`.
+    fn apply(p: &Problem, c: f64, x: &[f64]) -> Vec<f64> {
+        let mut b = x.to_vec();
+        for col in 0..x.len() {
+            for k in p.cp[col]..p.cp[col + 1] {
+                if p.block_of[p.ri[k]] == p.block_of[col] {
+                    b[p.ri[k]] -= c * p.vals[k] * x[col];
                 }
             }
         }
+        b
+    }
+
+    /// The factorisation solves to rounding; a zero pivot is refused.
+    #[test]
+    fn solves_block_diagonal_systems() {
+        let p = problem(30, 3, 7);
+        let mut lu = BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of).unwrap();
+        let c = 0.7;
+        assert!(lu.factor(c, &p.vals));
+        let x: Vec<f64> = (0..30).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut b = apply(&p, c, &x);
         lu.solve(&mut b);
         for (u, v) in b.iter().zip(&x) {
             assert!((u - v).abs() < 1e-12, "{u} vs {v}");
         }
-        // a zero pivot is refused: J = I on the diagonal and c = 1 leave
-        // every diagonal entry of I - c J at zero
-        let mut sing = vals.clone();
-        for col in 0..n {
-            for k in cp[col]..cp[col + 1] {
-                if ri[k] == col {
+        // a new c refactorises every block
+        let mut b = apply(&p, 0.2, &x);
+        assert!(lu.factor(0.2, &p.vals));
+        lu.solve(&mut b);
+        for (u, v) in b.iter().zip(&x) {
+            assert!((u - v).abs() < 1e-12, "{u} vs {v}");
+        }
+        // J = I on the diagonal and c = 1 leave every diagonal entry of
+        // I - c J at zero
+        let mut sing = p.vals.clone();
+        for col in 0..30 {
+            for k in p.cp[col]..p.cp[col + 1] {
+                if p.ri[k] == col {
                     sing[k] = 1.0;
                 }
             }
         }
         assert!(!lu.factor(1.0, &sing));
-        assert!(!lu.factor(f64::NAN, &vals));
+        assert!(!lu.factor(f64::NAN, &p.vals));
+    }
+
+    /// With two threads a large matrix is split in parts, factorised and
+    /// solved in parallel, with the same result as one part; a block whose
+    /// values change is refactorised while the others keep their factors.
+    #[test]
+    fn parts_on_two_threads_agree_with_one() {
+        let n = 12_000;
+        let p = problem(n, 400, 11);
+        let pool = |t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        };
+        let mut one = pool(1).install(|| BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of));
+        let mut two = pool(2).install(|| BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of));
+        let (one, two) = (one.as_mut().unwrap(), two.as_mut().unwrap());
+        assert_eq!(one.parts.len(), 1);
+        assert_eq!(two.parts.len(), 2);
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos()).collect();
+        let mut vals = p.vals.clone();
+        for round in 0..2 {
+            let c = 0.5;
+            let pp = Problem {
+                vals: vals.clone(),
+                cp: p.cp.clone(),
+                ri: p.ri.clone(),
+                blocks: p.blocks.clone(),
+                block_of: p.block_of.clone(),
+            };
+            let b = apply(&pp, c, &x);
+            let (mut b1, mut b2) = (b.clone(), b);
+            assert!(pool(1).install(|| one.factor(c, &vals)));
+            assert!(pool(2).install(|| two.factor(c, &vals)));
+            one.solve(&mut b1);
+            pool(2).install(|| two.solve(&mut b2));
+            for ((u, v), w) in b1.iter().zip(&b2).zip(&x) {
+                assert!((u - w).abs() < 1e-11, "round {round}: {u} vs {w}");
+                assert_eq!(u.to_bits(), v.to_bits(), "round {round}");
+            }
+            // change one entry of one block for the second round
+            vals[p.cp[5]] += 0.25;
+        }
     }
 }

@@ -147,8 +147,9 @@ pub enum IntegrationError {
     Invalid(String),
 }
 
-/// The integrator seam.
-pub trait Integrator {
+/// The integrator seam. Integrators are plain settings, shared between
+/// threads (`Sync`): a simulation may run on a worker of the thread pool.
+pub trait Integrator: Sync {
     /// Integrates from `(t0, y0)` to `t_end`, calling `observer` after every
     /// accepted step.
     ///

@@ -207,8 +207,18 @@ pub fn simulate_loop(
     s: &SimulationSettings,
     integrator: &dyn Integrator,
 ) -> Result<SimulationResult, IntegrationError> {
-    let ode = LoopOde::new(cl);
-    run(&ode, Some(cl), cl.plant_dim(), z0, s, integrator)
+    let go = || {
+        let ode = LoopOde::new(cl);
+        run(&ode, Some(cl), cl.plant_dim(), z0, s, integrator)
+    };
+    if rayon::current_thread_index().is_none() && rayon::current_num_threads() > 1 {
+        // run on a worker of the pool, so that the large products and
+        // block solves split there while this thread sleeps (forked from
+        // here, the idle workers would compete with the integrator)
+        rayon::scope(|_| go())
+    } else {
+        go()
+    }
 }
 
 /// Simulates the linear system `x' = A x` (the centralized reference
