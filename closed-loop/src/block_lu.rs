@@ -69,9 +69,10 @@ pub(crate) struct BlockLu {
     parts: Vec<Part>,
 }
 
-/// Below this many filled entries one thread solves: a solve takes tens of
-/// microseconds and waking another thread costs a noticeable part of it.
-const PARALLEL_FILL: usize = 20_000;
+/// A solve costs about `2 fill + n` operations; below this one thread
+/// solves (measured: at 50,000 a second thread made the simulation 10-30 %
+/// slower, at 150,000 10 % faster; waking it costs tens of microseconds).
+const PARALLEL_WORK: usize = 100_000;
 
 impl BlockLu {
     /// The structure for the entries of the CSC pattern `(cp, ri)` whose
@@ -148,7 +149,7 @@ impl BlockLu {
         // parts of about equal fill, one per thread when it pays
         let fill: usize = built.iter().map(|b| b.adj.len()).sum();
         let threads = rayon::current_num_threads();
-        let count = if fill >= PARALLEL_FILL {
+        let count = if 2 * fill + n >= PARALLEL_WORK {
             threads.max(1)
         } else {
             1
@@ -523,8 +524,8 @@ mod tests {
     /// values change is refactorised while the others keep their factors.
     #[test]
     fn parts_on_two_threads_agree_with_one() {
-        let n = 12_000;
-        let p = problem(n, 400, 11);
+        let n = 60_000;
+        let p = problem(n, 2_000, 11);
         let pool = |t| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(t)
