@@ -388,28 +388,63 @@ impl Part {
 
 /// Minimum-degree elimination order of a small symmetric pattern and the
 /// filled pattern it produces (`filled[u][v]` for original positions;
-/// ties by the lower position, so the order is deterministic).
-fn minimum_degree(mut adj: Vec<Vec<bool>>) -> (Vec<usize>, Vec<Vec<bool>>) {
+/// ties by the lower position, so the order is deterministic). Rows are
+/// bit sets, so the whole order costs about `b^3 / 64` word operations.
+fn minimum_degree(adj: Vec<Vec<bool>>) -> (Vec<usize>, Vec<Vec<bool>>) {
     let b = adj.len();
-    let mut done = vec![false; b];
-    let mut order = Vec::with_capacity(b);
-    for _ in 0..b {
-        let v = (0..b)
-            .filter(|&v| !done[v])
-            .min_by_key(|&v| (0..b).filter(|&u| !done[u] && adj[v][u]).count())
-            .expect("a node is left");
-        let nbrs: Vec<usize> = (0..b).filter(|&u| !done[u] && adj[v][u]).collect();
-        for &x in &nbrs {
-            for &y in &nbrs {
-                if x != y {
-                    adj[x][y] = true;
-                }
+    let w = b.div_ceil(64).max(1);
+    let mut rows = vec![0u64; b * w];
+    for (u, r) in adj.iter().enumerate() {
+        for (v, &on) in r.iter().enumerate() {
+            if on && u != v {
+                rows[u * w + v / 64] |= 1 << (v % 64);
             }
         }
-        done[v] = true;
+    }
+    let mut alive = vec![0u64; w];
+    for v in 0..b {
+        alive[v / 64] |= 1 << (v % 64);
+    }
+    let mut order = Vec::with_capacity(b);
+    let mut nbrs = vec![0u64; w];
+    for _ in 0..b {
+        let degree = |v: usize| -> u32 {
+            rows[v * w..v * w + w]
+                .iter()
+                .zip(&alive)
+                .map(|(r, a)| (r & a).count_ones())
+                .sum()
+        };
+        let v = (0..b)
+            .filter(|&v| alive[v / 64] >> (v % 64) & 1 == 1)
+            .min_by_key(|&v| degree(v))
+            .expect("a node is left");
+        for (n, (r, a)) in nbrs
+            .iter_mut()
+            .zip(rows[v * w..v * w + w].iter().zip(&alive))
+        {
+            *n = r & a;
+        }
+        // the neighbours become a clique
+        for x in 0..b {
+            if nbrs[x / 64] >> (x % 64) & 1 == 1 {
+                for (r, n) in rows[x * w..x * w + w].iter_mut().zip(&nbrs) {
+                    *r |= n;
+                }
+                rows[x * w + x / 64] &= !(1 << (x % 64));
+            }
+        }
+        alive[v / 64] &= !(1 << (v % 64));
         order.push(v);
     }
-    (order, adj)
+    let filled = (0..b)
+        .map(|u| {
+            (0..b)
+                .map(|v| rows[u * w + v / 64] >> (v % 64) & 1 == 1)
+                .collect()
+        })
+        .collect();
+    (order, filled)
 }
 
 #[cfg(test)]
@@ -560,6 +595,64 @@ mod tests {
             }
             // change one entry of one block for the second round
             vals[p.cp[5]] += 0.25;
+        }
+    }
+
+    /// The plain quadratic-per-step minimum degree the bit-set one replaces.
+    fn reference_minimum_degree(mut adj: Vec<Vec<bool>>) -> (Vec<usize>, Vec<Vec<bool>>) {
+        let b = adj.len();
+        let mut done = vec![false; b];
+        let mut order = Vec::with_capacity(b);
+        for _ in 0..b {
+            let v = (0..b)
+                .filter(|&v| !done[v])
+                .min_by_key(|&v| (0..b).filter(|&u| !done[u] && adj[v][u]).count())
+                .unwrap();
+            let nbrs: Vec<usize> = (0..b).filter(|&u| !done[u] && adj[v][u]).collect();
+            for &x in &nbrs {
+                for &y in &nbrs {
+                    if x != y {
+                        adj[x][y] = true;
+                    }
+                }
+            }
+            done[v] = true;
+            order.push(v);
+        }
+        (order, adj)
+    }
+
+    /// Same order and same fill (on the pairs the factorisation reads) as
+    /// the reference, on random patterns across the word boundary.
+    #[test]
+    fn bit_set_minimum_degree_matches_the_reference() {
+        let mut seed = 3u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            seed >> 33
+        };
+        for b in [1usize, 2, 7, 63, 64, 65, 130] {
+            for density in [2u64, 8, 30] {
+                let mut adj = vec![vec![false; b]; b];
+                for u in 0..b {
+                    for v in u + 1..b {
+                        if next() % 100 < density {
+                            adj[u][v] = true;
+                            adj[v][u] = true;
+                        }
+                    }
+                }
+                let (o1, f1) = minimum_degree(adj.clone());
+                let (o2, f2) = reference_minimum_degree(adj);
+                assert_eq!(o1, o2, "b = {b}, density {density}");
+                for k in 0..b {
+                    for j in k + 1..b {
+                        assert_eq!(f1[o1[k]][o1[j]], f2[o2[k]][o2[j]], "b = {b}");
+                    }
+                }
+            }
         }
     }
 }
