@@ -17,14 +17,17 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-#[test]
-fn cover_json_matches_reference_for_case118() {
-    let out = tmp("c118").join("cover.json");
+/// `cbdo cover ARGS` on a shipped grid, which must succeed: its standard
+/// output and its JSON (written under a scratch folder named `tag`).
+fn cover_on(grid: &str, args: &[&str], tag: &str) -> (String, serde_json::Value) {
+    let out = tmp(tag).join("cover.json");
     let st = cbdo()
-        .args(["cover", "--physical"])
-        .arg(grids().join("case118.csv"))
+        .arg("cover")
+        .args(args)
+        .arg("--physical")
+        .arg(grids().join(format!("{grid}.csv")))
         .arg("--comm")
-        .arg(grids().join("case118.comm.csv"))
+        .arg(grids().join(format!("{grid}.comm.csv")))
         .arg("--json")
         .arg(&out)
         .output()
@@ -34,14 +37,18 @@ fn cover_json_matches_reference_for_case118() {
         "{}",
         String::from_utf8_lossy(&st.stderr)
     );
-    let stdout = String::from_utf8_lossy(&st.stdout);
+    let json = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    (String::from_utf8_lossy(&st.stdout).into_owned(), json)
+}
+
+#[test]
+fn cover_json_matches_reference_for_case118() {
+    let (stdout, got) = cover_on("case118", &[], "c118");
     assert!(
         stdout.contains("max 64 / mean 17.64 / min 4; traditional 236"),
         "{stdout}"
     );
     assert!(stdout.contains("improving Pareto moves: 3"), "{stdout}");
-    let got: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let want: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(grids().join("case118.cover.json")).unwrap())
             .unwrap();
@@ -141,24 +148,11 @@ fn generate_then_cover() {
 #[test]
 fn strategies_rank_on_case14_and_exact_proves_its_optimum() {
     let total = |strategy: &str| -> u64 {
-        let out = tmp(&format!("s14-{strategy}")).join("cover.json");
-        let st = cbdo()
-            .args(["cover", "--strategy", strategy, "--physical"])
-            .arg(grids().join("case14.csv"))
-            .arg("--comm")
-            .arg(grids().join("case14.comm.csv"))
-            .arg("--json")
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
+        let (stdout, j) = cover_on(
+            "case14",
+            &["--strategy", strategy],
+            &format!("s14-{strategy}"),
         );
-        let stdout = String::from_utf8_lossy(&st.stdout);
-        let j: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(j["valid"], true);
         if strategy == "exact" {
             assert!(
@@ -218,30 +212,11 @@ fn bad_time_limits_are_input_errors_not_panics() {
 fn mixed_objective_trades_total_for_the_worst_agent() {
     // (total states, worst agent) of pair-merge on case118 for an objective
     let run = |objective: &str| -> (u64, u64) {
-        let out = tmp(&format!("mix-{}", objective.replace(':', "-"))).join("cover.json");
-        let st = cbdo()
-            .args([
-                "cover",
-                "--strategy",
-                "pair-merge",
-                "--objective",
-                objective,
-            ])
-            .arg("--physical")
-            .arg(grids().join("case118.csv"))
-            .arg("--comm")
-            .arg(grids().join("case118.comm.csv"))
-            .arg("--json")
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
+        let (_, j) = cover_on(
+            "case118",
+            &["--strategy", "pair-merge", "--objective", objective],
+            &format!("mix-{}", objective.replace(':', "-")),
         );
-        let j: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(j["valid"], true);
         (
             j["stats"]["total_states"].as_u64().unwrap(),
