@@ -19,8 +19,9 @@
 //! system ([`OdeSystem::linear_piece`]) then costs one right-hand side and
 //! one solve per step: with the exact matrix on the Jacobian's piece the
 //! Newton equation is affine and solved in one correction; with the
-//! block-Jacobi matrix the first correction is accepted from the
-//! contraction rate measured on earlier steps (with a margin of 10).
+//! block-Jacobi matrix of the block LU the first correction is accepted
+//! from the contraction rate measured on earlier steps (with a margin of
+//! 10).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
@@ -667,13 +668,12 @@ impl Integrator for Bdf {
         st.jacobian_evaluations += 1;
         // the c the current LU was made with
         let mut lu_c = f64::NAN;
-        // the contraction rate of the iteration with the current
-        // (approximate) factorisation at exactly its c, on the linear piece
-        // `piece_rate`
+        // the contraction rate of the block-LU iteration, measured on the
+        // second correction of a step at the factorised c
         let mut known_rate: Option<f64> = None;
-        // linear pieces: of the Jacobian's state, of the state the rate was
-        // measured at, of the prediction and of the first correction
-        let (mut piece_jac, mut piece_rate) = (Vec::new(), Vec::new());
+        // linear pieces: of the Jacobian's state, of the prediction and of
+        // the first correction
+        let mut piece_jac = Vec::new();
         let (mut piece_pred, mut piece_new) = (Vec::new(), Vec::new());
         let mut jac_piecewise = sys.linear_piece(y0, &mut piece_jac);
         let mut y_pred = vec![0.0; n];
@@ -753,7 +753,7 @@ impl Integrator for Bdf {
                     let c_exact = lu_c.to_bits() == c.to_bits();
                     let pred_piecewise = c_exact
                         && jac_piecewise
-                        && (newton.exact() || newton.cheap() || known_rate.is_some())
+                        && (newton.exact() || newton.cheap())
                         && sys.linear_piece(&y_pred, &mut piece_pred);
                     if pred_piecewise && newton.cheap() && piece_pred != piece_jac {
                         // a block matrix is cheap to remake: keep its blocks
@@ -766,20 +766,15 @@ impl Integrator for Bdf {
                     }
                     let on_jac_piece = pred_piecewise && piece_pred == piece_jac;
                     let piecewise_exact = newton.exact() && on_jac_piece;
-                    // an approximate matrix (block-Jacobi) at its own c whose
-                    // contraction rate was measured (for the block LU, made
-                    // on the prediction's piece; otherwise, on that piece):
-                    // the first correction may be accepted from that rate
-                    let rate_before = if newton.exact() || !c_exact {
-                        None
-                    } else if newton.cheap() {
+                    // the block LU at its own c, made on the prediction's
+                    // piece, with a measured contraction rate: the first
+                    // correction may be accepted from that rate (the faer
+                    // fallback of block-Jacobi always checks a second one)
+                    let rate_before = if newton.cheap() {
                         known_rate.filter(|_| on_jac_piece)
                     } else {
-                        known_rate.filter(|_| pred_piecewise && piece_pred == piece_rate)
+                        None
                     };
-                    // the first correction must stay on the Jacobian's piece
-                    // (block LU) or the one the rate was measured on
-                    let cheap = newton.cheap();
                     for k in 0..NEWTON_MAXITER {
                         k_done = k + 1;
                         sys.rhs(t_new, &y_new, &mut f);
@@ -808,21 +803,8 @@ impl Integrator for Bdf {
                         }
                         let dy_norm = (sum / n as f64).sqrt();
                         let rate = old_norm.map(|o| dy_norm / o);
-                        if k == 1 && !newton.exact() && c_exact {
-                            if let Some(r) = rate {
-                                if newton.cheap() {
-                                    if on_jac_piece {
-                                        known_rate = Some(r);
-                                    }
-                                } else if sys.linear_piece(&y_new, &mut piece_rate) {
-                                    known_rate = Some(match known_rate {
-                                        Some(old) if rate_before.is_some() => old.max(r),
-                                        _ => r,
-                                    });
-                                } else {
-                                    known_rate = None;
-                                }
-                            }
+                        if k == 1 && newton.cheap() && on_jac_piece {
+                            known_rate = rate;
                         }
                         if let Some(r) = rate {
                             if r >= 1.0
@@ -845,7 +827,7 @@ impl Integrator for Bdf {
                                     r < 0.5 && r / (1.0 - r) * dy_norm < RATE_MARGIN * newton_tol
                                 })
                                 && sys.linear_piece(&y_new, &mut piece_new)
-                                && piece_new == *if cheap { &piece_jac } else { &piece_rate })
+                                && piece_new == piece_jac)
                         {
                             converged = true;
                             break;

@@ -511,7 +511,10 @@ fn relieve_worst(
             }
         }
         let mut improved = false;
-        let before = matches!(objective, CoverObjective::Mix(_))
+        // the mixed objective may refuse the change: keep what to go back to
+        // (only when there is a change to try)
+        let before = (matches!(objective, CoverObjective::Mix(_))
+            && (best.is_some() || allow_merges))
             .then(|| (objective_value(cover, objective), cover.clone()));
         if let Some((_, p, new_sets)) = best {
             cover.replace_set(p as usize, Vec::new());
