@@ -52,7 +52,9 @@ impl Default for PairMergeSettings {
 ///    this step is kept only if, pruned, it does not raise the total.
 ///
 /// For the worst-agent objective, steps 2–4 run from three starts (merging
-/// by the total, merging by the worst agent, no merging), for the mixed one
+/// by the total, merging by the worst agent, no merging), and the runs that
+/// reach the lowest worst agent end with the merges of step 2 by the total
+/// that lift no agent above it, and a prune; for the mixed one
 /// from two (by the total, none), and the best cover by the objective is
 /// returned (ties: the lower total).
 ///
@@ -117,7 +119,7 @@ impl CoverStrategy for PairMerge {
                 (None, true),
             ],
         };
-        let mut best: Option<((f64, usize), Cover, Vec<crate::MergeRecord>)> = None;
+        let mut done: Vec<(Cover, Vec<crate::MergeRecord>)> = Vec::new();
         for &(merge, relieve_merges) in runs {
             let mut c = cover.clone();
             let mut run_info = SolveInfo::new(self.name());
@@ -126,7 +128,7 @@ impl CoverStrategy for PairMerge {
                     objective: m,
                     ..self.settings.clone()
                 };
-                merge_phase(&mut c, &ms, &mut run_info);
+                merge_phase(&mut c, &ms, usize::MAX, &mut run_info);
                 c.compact();
             }
             prune(problem, &mut c);
@@ -139,12 +141,32 @@ impl CoverStrategy for PairMerge {
             if obj == CoverObjective::Total && value(&c).1 > value(&before).1 {
                 c = before;
             }
+            done.push((c, run_info.merges));
+        }
+        if obj == CoverObjective::Max {
+            // the worst agent is settled: for the runs that reach the lowest,
+            // merges that lower the total without lifting any agent above it
+            // are free
+            let worst = |c: &Cover| c.d_all().iter().copied().max().unwrap_or(0);
+            let cap = done.iter().map(|(c, _)| worst(c)).min().unwrap_or(0);
+            for (c, _) in done.iter_mut().filter(|(c, _)| worst(c) == cap) {
+                let ms = PairMergeSettings {
+                    objective: CoverObjective::Total,
+                    ..self.settings.clone()
+                };
+                merge_phase(c, &ms, cap, &mut SolveInfo::new(self.name()));
+                c.compact();
+                prune(problem, c);
+            }
+        }
+        let mut best: Option<((f64, usize), Cover, Vec<crate::MergeRecord>)> = None;
+        for (c, merges) in done {
             let v = value(&c);
             if best
                 .as_ref()
                 .is_none_or(|(b, _, _)| v.0 < b.0 - 1e-9 || (v.0 <= b.0 + 1e-9 && v.1 < b.1))
             {
-                best = Some((v, c, run_info.merges));
+                best = Some((v, c, merges));
             }
         }
         // every run ends pruned
@@ -167,8 +189,10 @@ fn objective_value(cover: &Cover, objective: CoverObjective) -> f64 {
 /// Greedy merging by objective decrease, in passes over the nodes: at node
 /// `i`, the best merge of two sets of `P_i` is applied while one pays;
 /// passes repeat until one applies nothing (each merge lowers the
-/// objective, so this ends).
-fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
+/// objective, so this ends). With `cap` below `usize::MAX`, a merge that
+/// would raise an agent's `D` to above `cap` is not a candidate (one that
+/// lowers the `D` of an agent already above it is).
+fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: usize, info: &mut SolveInfo) {
     let nodes = cover.nodes();
     let mut union = Vec::new();
     let (mut all, mut inside) = (Vec::new(), Vec::new());
@@ -202,7 +226,14 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, info: &mut SolveInfo) {
                         }
                         let delta =
                             merge_delta(cover, &union, s.objective, (&mut all, &mut inside));
-                        if delta < -1e-9 && best.is_none_or(|(d, _, _)| delta < d) {
+                        if delta < -1e-9
+                            && best.is_none_or(|(d, _, _)| delta < d)
+                            && (cap == usize::MAX
+                                || union.iter().all(|&v| {
+                                    let d = d_after_union(cover, v, union.len(), &inside);
+                                    d <= cap || d <= cover.d(v as usize)
+                                }))
+                        {
                             best = Some((delta, a, b));
                         }
                     }
@@ -630,4 +661,62 @@ fn rebuild_avoiding(
         }
     }
     Some(new_sets)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
+
+    /// Merges under a cap never lift an agent above it, never raise the
+    /// total and keep the cover valid.
+    #[test]
+    fn capped_merges_respect_the_cap() {
+        let mut binding = 0;
+        for seed in 0..12u64 {
+            let nn = 60;
+            let pl = random_grid(nn, 3.0, seed);
+            let cl = rewire_communication(nn, &pl, 0.7, 100 + seed);
+            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
+            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let problem = CoverProblem::new(&p, &c).unwrap();
+            let sets = PairMerge::default()
+                .solve(&problem)
+                .unwrap()
+                .info
+                .phase1_sets
+                .unwrap();
+            let start = Cover::from_sets(nn, sets).unwrap();
+            let max0 = start.d_all().iter().copied().max().unwrap();
+            let mut free = start.clone();
+            merge_phase(
+                &mut free,
+                &PairMergeSettings::default(),
+                usize::MAX,
+                &mut SolveInfo::new("t"),
+            );
+            for cap in [max0 / 2, max0 - 2, max0 + 3] {
+                let mut cover = start.clone();
+                merge_phase(
+                    &mut cover,
+                    &PairMergeSettings::default(),
+                    cap,
+                    &mut SolveInfo::new("t"),
+                );
+                cover.compact();
+                assert!(crate::validate(&problem, &cover).is_empty(), "seed {seed}");
+                assert!(cover.total() <= start.total(), "seed {seed}");
+                let limit = |v: usize| cap.max(start.d(v));
+                assert!(
+                    (0..nn).all(|v| cover.d(v) <= limit(v)),
+                    "seed {seed}, cap {cap}"
+                );
+                if (0..nn).any(|v| free.d(v) > limit(v)) {
+                    binding += 1;
+                }
+            }
+        }
+        // the cap binds: without it some agent ends higher on some networks
+        assert!(binding > 0, "no network exercises the cap");
+    }
 }
