@@ -135,6 +135,8 @@ def main():
     ap.add_argument("design")
     ap.add_argument("--rtol", type=float, default=1e-8)
     ap.add_argument("--atol", type=float, default=1e-10)
+    ap.add_argument("--samples", type=int, default=0,
+                    help="also print the plant state at this many equally spaced times (dense output)")
     ap.add_argument("--method", default="Radau")
     a = ap.parse_args()
     d = json.load(open(a.design))
@@ -179,6 +181,7 @@ def main():
         "I_xr": ix(sol, nx), "I_xc": ix(solc, nx), "observer_error_final": float(np.sqrt(err)),
         "x_end": zT[:nx].tolist(), "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu),
         "steps": int(len(sol.t) - 1),
+        **({"samples": sol.sol(np.linspace(0, T, a.samples))[:nx].T.tolist()} if a.samples > 0 else {}),
     }))
 
 

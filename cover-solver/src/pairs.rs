@@ -61,7 +61,7 @@ impl Default for PairMergeSettings {
 /// Measured on the shipped grids from case118 up (`docs/cover-quality.md`):
 /// with the total objective 22–25 % fewer observer states than the paper's
 /// cover, in 5–8× its run time; with the worst-agent objective a worst
-/// agent 31–50 % below the paper's, in 16–31×; `Mix(0.8)` in between
+/// agent 31–50 % below the paper's, in 17–36×; `Mix(0.8)` in between
 /// (case118: total −21 %, worst agent −25 %) in 10–16×.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs

@@ -10,6 +10,12 @@
 //!   Radau with the exact sparse Jacobian on the same design files, side
 //!   by side (needs python3 with numpy and scipy).
 //!
+//! * `scaling precision [--max N]`: work against accuracy for N = 47 and
+//!   1000 — cbdo's BDF and scipy's Radau each at several tolerances, their
+//!   errors against a tight reference (cbdo's BDF at rtol 1e-12), and the
+//!   time ratio at equal accuracy (cbdo's time interpolated, log-log, at
+//!   each scipy run's error). Needs python3 with numpy and scipy.
+//!
 //! * `scaling dense [--max n] [--scipy]`: dense Lyapunov and Riccati
 //!   solves at n = 200, 500, 1000, side by side with scipy's
 //!   `solve_continuous_lyapunov` / `solve_continuous_are` on the same
@@ -141,9 +147,23 @@ fn child(args: &[String]) -> Option<serde_json::Value> {
 }
 
 fn scipy(design: &str) -> Option<serde_json::Value> {
+    scipy_at(design, 1e-8, 0)
+}
+
+/// scipy's Radau on a design file at `rtol` (atol = rtol / 100), with
+/// `samples` plant states in the answer (none if 0).
+fn scipy_at(design: &str, rtol: f64, samples: usize) -> Option<serde_json::Value> {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/scipy_closed_loop.py");
     let out = Command::new("python3")
-        .args([script, design, "--rtol", "1e-8", "--atol", "1e-10"])
+        .arg(script)
+        .arg(design)
+        .args([
+            "--rtol",
+            &rtol.to_string(),
+            "--atol",
+            &(rtol * 1e-2).to_string(),
+        ])
+        .args(["--samples", &samples.to_string()])
         .output()
         .ok()?;
     if !out.status.success() {
@@ -268,6 +288,192 @@ fn simulate(max: usize, with_scipy: bool) {
                 tc * 1e3,
                 ts / tc,
                 (is - ic).abs() / is
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Child of `precision`: the example of `nodes` nodes at theta = 15 by
+/// cbdo's BDF at `rtol` (atol = rtol / 100), best of `reps`: time, steps,
+/// I_xr and the plant state at `samples` equally spaced times.
+fn simulate_tol(nodes: usize, rtol: f64, samples: usize, reps: usize) {
+    use closed_loop::integrate::Bdf;
+    use closed_loop::scenario::{example, CoverKind};
+    use closed_loop::simulate::{simulate_loop, SimulationSettings};
+    let sc = example(nodes, 0.85, CoverKind::Paper, 1).expect("example builds");
+    let cl = sc.assemble_for_tests(15.0);
+    let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+    let s = SimulationSettings {
+        samples,
+        ..Default::default()
+    };
+    let bdf = Bdf {
+        rtol,
+        atol: rtol * 1e-2,
+        ..Default::default()
+    };
+    let mut last = None;
+    let t = time_best(reps, || {
+        last = Some(simulate_loop(&cl, &z0, &s, &bdf).expect("simulates"));
+    });
+    let r = last.expect("ran");
+    println!(
+        "{}",
+        serde_json::json!({
+            "simulate_s": t,
+            "steps": r.stats.steps,
+            "I_xr": r.i_x,
+            "samples": r.plant,
+        })
+    );
+}
+
+/// Errors of a run against the reference: (max over samples and
+/// components of |x - x_ref| / max |x_ref|, |I - I_ref| / I_ref).
+fn errors(run: &serde_json::Value, reference: &serde_json::Value) -> (f64, f64) {
+    let rows = |v: &serde_json::Value| -> Vec<Vec<f64>> {
+        v["samples"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|r| {
+                        r.as_array()
+                            .map(|x| x.iter().filter_map(|y| y.as_f64()).collect())
+                            .unwrap_or_default()
+                    })
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let (x, xr) = (rows(run), rows(reference));
+    let scale = xr
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(f64::MIN_POSITIVE);
+    let mut ex = if x.len() == xr.len() && !x.is_empty() {
+        0.0f64
+    } else {
+        f64::NAN
+    };
+    for (a, b) in x.iter().zip(&xr) {
+        if a.len() != b.len() {
+            ex = f64::NAN;
+            break;
+        }
+        for (p, q) in a.iter().zip(b) {
+            ex = ex.max((p - q).abs() / scale);
+        }
+    }
+    let (i, ir) = (
+        run["I_xr"].as_f64().unwrap_or(f64::NAN),
+        reference["I_xr"].as_f64().unwrap_or(f64::NAN),
+    );
+    (ex, (i - ir).abs() / ir)
+}
+
+/// cbdo's time at error `e`, interpolated log-log between the two runs
+/// whose errors bracket it (`None` outside their range).
+fn time_at_error(points: &[(f64, f64)], e: f64) -> Option<f64> {
+    let mut p: Vec<(f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|(x, t)| x.is_finite() && *x > 0.0 && t.is_finite())
+        .collect();
+    p.sort_by(|a, b| a.0.total_cmp(&b.0));
+    p.windows(2).find_map(|w| {
+        let ((e0, t0), (e1, t1)) = (w[0], w[1]);
+        (e0 <= e && e <= e1 && e1 > e0).then(|| {
+            let s = (e.ln() - e0.ln()) / (e1.ln() - e0.ln());
+            (t0.ln() + s * (t1.ln() - t0.ln())).exp()
+        })
+    })
+}
+
+fn precision(max: usize) {
+    const SAMPLES: usize = 201;
+    println!("work against accuracy: the example at theta = 15, 10 s; errors against cbdo's BDF at rtol 1e-12 (atol = rtol / 100 throughout)");
+    println!("e_x = max over {SAMPLES} samples and all plant states of |x - x_ref| / max |x_ref|; e_I = |I_xr - I_ref| / I_ref");
+    let dir = std::env::temp_dir().join(format!("cbdo-precision-{}", std::process::id()));
+    let _ = std::fs::create_dir_all(&dir);
+    for &n in [47usize, 1000].iter().filter(|&&n| n <= max) {
+        let design = dir.join(format!("design{n}.json"));
+        let d = design.display().to_string();
+        if child(&[
+            "simulate-one".into(),
+            n.to_string(),
+            "paper".into(),
+            "1".into(),
+            d.clone(),
+        ])
+        .is_none()
+        {
+            continue;
+        }
+        let run = |rtol: f64, reps: usize| {
+            child(&[
+                "simulate-tol".into(),
+                n.to_string(),
+                rtol.to_string(),
+                SAMPLES.to_string(),
+                reps.to_string(),
+            ])
+        };
+        let Some(reference) = run(1e-12, 1) else {
+            continue;
+        };
+        println!();
+        println!("N = {n}:");
+        println!(
+            "{:>8} {:>8} {:>12} {:>7} {:>10} {:>10}",
+            "tool", "rtol", "time [ms]", "steps", "e_x", "e_I"
+        );
+        let reps = if n <= 100 { 5 } else { 2 };
+        let mut ours = Vec::new();
+        for rtol in [1e-7, 1e-8, 1e-9, 1e-10] {
+            let Some(v) = run(rtol, reps) else { continue };
+            let (ex, ei) = errors(&v, &reference);
+            let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}",
+                "cbdo",
+                rtol,
+                t * 1e3,
+                v["steps"],
+                ex,
+                ei
+            );
+            ours.push((rtol, t, ex, ei));
+        }
+        let mut theirs = Vec::new();
+        for rtol in [1e-7, 1e-8, 1e-9] {
+            let Some(v) = scipy_at(&d, rtol, SAMPLES) else {
+                continue;
+            };
+            let (ex, ei) = errors(&v, &reference);
+            let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}",
+                "scipy",
+                rtol,
+                t * 1e3,
+                v["steps"],
+                ex,
+                ei
+            );
+            theirs.push((rtol, t, ex, ei));
+        }
+        let on_x: Vec<(f64, f64)> = ours.iter().map(|o| (o.2, o.1)).collect();
+        let on_i: Vec<(f64, f64)> = ours.iter().map(|o| (o.3, o.1)).collect();
+        for &(rtol, ts, ex, ei) in &theirs {
+            let same_tol = ours.iter().find(|o| o.0 == rtol).map(|o| ts / o.1);
+            let fmt = |r: Option<f64>| r.map_or("   n/a".to_string(), |r| format!("{r:5.1}x"));
+            println!(
+                "  scipy at rtol {rtol:.0e}: cbdo faster by {} at the same rtol, {} at the same e_x, {} at the same e_I",
+                fmt(same_tol),
+                fmt(time_at_error(&on_x, ex).map(|t| ts / t)),
+                fmt(time_at_error(&on_i, ei).map(|t| ts / t)),
             );
         }
     }
@@ -553,6 +759,14 @@ fn main() {
                 .and_then(|k| args.get(k + 1))
                 .map(String::as_str),
         ),
+        Some("precision") => precision(max.unwrap_or(1000)),
+        Some("simulate-tol") => {
+            let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
+            let rtol = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(1e-8);
+            let samples = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(201);
+            let reps = args.get(4).and_then(|v| v.parse().ok()).unwrap_or(1);
+            simulate_tol(n, rtol, samples, reps);
+        }
         Some("simulate-one") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let full = args.get(2).is_some_and(|v| v == "full");
@@ -561,7 +775,7 @@ fn main() {
         }
         Some(other) => {
             eprintln!(
-                "error: unknown harness '{other}' (known: cover, simulate, dense, design, quality)"
+                "error: unknown harness '{other}' (known: cover, simulate, precision, dense, design, quality)"
             );
             std::process::exit(2);
         }
