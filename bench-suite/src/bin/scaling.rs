@@ -467,7 +467,10 @@ fn precision(max: usize) {
         let on_x: Vec<(f64, f64)> = ours.iter().map(|o| (o.2, o.1)).collect();
         let on_i: Vec<(f64, f64)> = ours.iter().map(|o| (o.3, o.1)).collect();
         for &(rtol, ts, ex, ei) in &theirs {
-            let same_tol = ours.iter().find(|o| o.0 == rtol).map(|o| ts / o.1);
+            let same_tol = ours
+                .iter()
+                .find(|o| (o.0 / rtol - 1.0).abs() < 1e-9)
+                .map(|o| ts / o.1);
             let fmt = |r: Option<f64>| r.map_or("   n/a".to_string(), |r| format!("{r:5.1}x"));
             println!(
                 "  scipy at rtol {rtol:.0e}: cbdo faster by {} at the same rtol, {} at the same e_x, {} at the same e_I",
