@@ -4,9 +4,10 @@
 //! worst agent; every search has a 20 s budget. Run with
 //! `cargo run --release -p cover-solver --example exact_gap [-- 8,12,16]`.
 
-use cover_graph::{
-    node_count, random_grid, rewire_communication, CommNetwork, EdgeList, PhysicalNetwork,
-};
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, prune, CoverCost, CoverObjective, CoverProblem, CoverStrategy, Exact,
     ExactSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
@@ -141,15 +142,10 @@ fn main() {
         }
     }
     println!();
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids");
     println!("| grid | objective | optimum | paper | pair-merge | proven | candidates | B&B nodes | time [s] |");
     println!("|---|---|---|---|---|---|---|---|---|");
-    for name in ["case14", "case30", "case39", "case57"] {
-        let pl = EdgeList::read(dir.join(format!("{name}.csv"))).unwrap();
-        let cl = EdgeList::read(dir.join(format!("{name}.comm.csv"))).unwrap();
-        let nn = node_count(&[&pl, &cl], None).unwrap();
-        let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
-        let c = CommNetwork::from_edges(nn, &cl).unwrap();
+    for name in &common::GRIDS[..4] {
+        let (p, c) = common::load_grid(name);
         let problem = CoverProblem::new(&p, &c).unwrap();
         let st = strategies(&problem);
         for (obj, label) in [

@@ -5,9 +5,10 @@
 //! moves `pareto_check` finds. Run with
 //! `cargo run --release -p cover-solver --example pareto_census`.
 
-use cover_graph::{
-    node_count, random_grid, rewire_communication, CommNetwork, EdgeList, PhysicalNetwork,
-};
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 use cover_solver::{
     pareto_check, validate, CoverProblem, CoverStats, CoverStrategy, PaperGreedy, ParetoMove,
 };
@@ -29,23 +30,11 @@ fn census(p: &PhysicalNetwork, c: &CommNetwork) -> (usize, usize, CoverStats) {
 }
 
 fn main() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids");
     println!("| grid | N | sets | n*D max / mean / min | node deletions | set deletions |");
     println!("|---|---|---|---|---|---|");
-    for name in [
-        "case14",
-        "case30",
-        "case39",
-        "case57",
-        "case118",
-        "case300",
-        "case1354pegase",
-    ] {
-        let pl = EdgeList::read(dir.join(format!("{name}.csv"))).unwrap();
-        let cl = EdgeList::read(dir.join(format!("{name}.comm.csv"))).unwrap();
-        let n = node_count(&[&pl, &cl], None).unwrap();
-        let p = PhysicalNetwork::from_edges(n, &pl, false).unwrap();
-        let c = CommNetwork::from_edges(n, &cl).unwrap();
+    for name in common::GRIDS {
+        let (p, c) = common::load_grid(name);
+        let n = p.nodes();
         let (dn, ds, s) = census(&p, &c);
         println!(
             "| {name} | {n} | {} | {} / {:.2} / {} | {dn} | {ds} |",

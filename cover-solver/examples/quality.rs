@@ -5,9 +5,10 @@
 
 use std::time::Instant;
 
-use cover_graph::{
-    node_count, random_grid, rewire_communication, CommNetwork, EdgeList, PhysicalNetwork,
-};
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, prune, validate, CoverCost, CoverObjective, CoverProblem, CoverStrategy, Exact,
     ExactSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
@@ -95,23 +96,10 @@ fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
 }
 
 fn main() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids");
     println!("| grid | strategy | total states | max | mean | messages | time [ms] |");
     println!("|---|---|---|---|---|---|---|");
-    for name in [
-        "case14",
-        "case30",
-        "case39",
-        "case57",
-        "case118",
-        "case300",
-        "case1354pegase",
-    ] {
-        let pl = EdgeList::read(dir.join(format!("{name}.csv"))).unwrap();
-        let cl = EdgeList::read(dir.join(format!("{name}.comm.csv"))).unwrap();
-        let nn = node_count(&[&pl, &cl], None).unwrap();
-        let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
-        let c = CommNetwork::from_edges(nn, &cl).unwrap();
+    for name in common::GRIDS {
+        let (p, c) = common::load_grid(name);
         let problem = CoverProblem::new(&p, &c).unwrap();
         for r in run_all(&problem) {
             println!(
