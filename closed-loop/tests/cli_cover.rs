@@ -90,8 +90,11 @@ fn bad_input_gives_file_line_and_exit_code_2() {
     std::fs::write(&bad, "0,1\n# fine\n1 2 3\n").unwrap();
     let disc = d.join("disc.csv");
     std::fs::write(&disc, "0,1\n2,3\n").unwrap();
-    let cases: [(&Path, &Path, &str); 3] = [
+    let empty = d.join("empty.csv");
+    std::fs::write(&empty, "# no edges\n").unwrap();
+    let cases: [(&Path, &Path, &str); 4] = [
         (&bad, &disc, "bad.csv:3: expected two node ids, found more: '1 2 3'"),
+        (&empty, &empty, "no edges and no --nodes: the networks have no nodes"),
         (&disc, &disc, "not connected: it has 2 components (2 node(s) including node 0; 2 node(s) including node 2)"),
         (&disc, &d.join("missing.csv"), "missing.csv"),
     ];

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
-use cover_graph::{node_count, similarity, CommNetwork, EdgeList, PhysicalNetwork};
+use cover_graph::similarity;
 use cover_solver::{
     pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy, PaperGreedy,
     PaperGreedySettings,
@@ -137,12 +137,8 @@ fn objective_name(o: cover_solver::CoverObjective) -> String {
 
 pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     let t0 = Instant::now();
-    let pl = EdgeList::read(&a.physical).map_err(CliError::input)?;
-    let cl = EdgeList::read(&a.comm).map_err(CliError::input)?;
-    let n_nodes = node_count(&[&pl, &cl], a.nodes).map_err(CliError::input)?;
-    let phys = PhysicalNetwork::from_edges(n_nodes, &pl, a.directed).map_err(CliError::input)?;
-    let comm = CommNetwork::from_edges(n_nodes, &cl)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.comm.display())))?;
+    let (phys, comm) = super::read_networks(&a.physical, &a.comm, a.nodes, a.directed)?;
+    let n_nodes = phys.nodes();
     let problem = CoverProblem::new(&phys, &comm).map_err(CliError::input)?;
     let t_read = t0.elapsed();
 

@@ -5,7 +5,6 @@ use std::process::ExitCode;
 
 use clap::Args;
 use closed_loop::scenario::{example_on, CoverKind};
-use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
 
 use super::CliError;
 
@@ -60,12 +59,8 @@ pub struct DesignArgs {
 }
 
 pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
-    let pl = EdgeList::read(&a.physical).map_err(CliError::input)?;
-    let cl = EdgeList::read(&a.comm).map_err(CliError::input)?;
-    let n = node_count(&[&pl, &cl], a.nodes).map_err(CliError::input)?;
-    let phys = PhysicalNetwork::from_edges(n, &pl, false).map_err(CliError::input)?;
-    let comm = CommNetwork::from_edges(n, &cl)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.comm.display())))?;
+    let (phys, comm) = super::read_networks(&a.physical, &a.comm, a.nodes, false)?;
+    let n = phys.nodes();
     if a.theta.is_nan() || a.theta < 1.0 {
         return Err(CliError::input(format!(
             "--theta must be at least 1, got {}",

@@ -6,9 +6,11 @@ mod design;
 mod generate;
 mod simulate;
 
+use std::path::Path;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
 
 /// The cover-based distributed observer for large-scale linear systems.
 ///
@@ -84,4 +86,30 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         Command::Design(a) => design::run(a),
         Command::Simulate(a) => simulate::run(a),
     }
+}
+
+/// The (physical, communication) networks of two edge-list files, over
+/// `nodes` nodes if given (else the largest id + 1). Errors name the file
+/// (and line); two empty lists are an error, not an empty network.
+fn read_networks(
+    physical: &Path,
+    comm: &Path,
+    nodes: Option<usize>,
+    directed: bool,
+) -> Result<(PhysicalNetwork, CommNetwork), CliError> {
+    let pl = EdgeList::read(physical).map_err(CliError::input)?;
+    let cl = EdgeList::read(comm).map_err(CliError::input)?;
+    let n = node_count(&[&pl, &cl], nodes).map_err(CliError::input)?;
+    if n == 0 {
+        return Err(CliError::input(format!(
+            "{} and {}: no edges and no --nodes: the networks have no nodes",
+            physical.display(),
+            comm.display()
+        )));
+    }
+    let phys = PhysicalNetwork::from_edges(n, &pl, directed)
+        .map_err(|e| CliError::input(format!("{}: {e}", physical.display())))?;
+    let comm_net = CommNetwork::from_edges(n, &cl)
+        .map_err(|e| CliError::input(format!("{}: {e}", comm.display())))?;
+    Ok((phys, comm_net))
 }
