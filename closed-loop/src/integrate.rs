@@ -166,6 +166,53 @@ pub trait Integrator: Sync {
     ) -> Result<IntegrationStats, IntegrationError>;
 }
 
+/// Another integrator that also reports the time reached after every
+/// accepted step, e.g. to a progress bar; results and statistics are the
+/// wrapped integrator's.
+///
+/// ```
+/// use closed_loop::integrate::{Bdf, Reporting};
+/// let bdf = Bdf::default();
+/// let report = |t: f64| eprint!("\r{t:.3} s");
+/// let integrator = Reporting { inner: &bdf, report: &report };
+/// # let _ = integrator;
+/// ```
+pub struct Reporting<'a> {
+    /// The integrator that does the work.
+    pub inner: &'a dyn Integrator,
+    /// Called with the time reached after every accepted step.
+    pub report: &'a (dyn Fn(f64) + Sync),
+}
+
+struct ReportingObserver<'a, 'b> {
+    inner: &'a mut dyn StepObserver,
+    report: &'b (dyn Fn(f64) + Sync),
+}
+
+impl StepObserver for ReportingObserver<'_, '_> {
+    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
+        (self.report)(t_new);
+        self.inner.step(t_old, t_new, y, dense)
+    }
+}
+
+impl Integrator for Reporting<'_> {
+    fn integrate(
+        &self,
+        sys: &dyn OdeSystem,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+        observer: &mut dyn StepObserver,
+    ) -> Result<IntegrationStats, IntegrationError> {
+        let mut obs = ReportingObserver {
+            inner: observer,
+            report: self.report,
+        };
+        self.inner.integrate(sys, t0, y0, t_end, &mut obs)
+    }
+}
+
 fn rms(v: impl Iterator<Item = f64>, n: usize) -> f64 {
     (v.map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()
 }

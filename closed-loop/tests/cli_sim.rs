@@ -239,3 +239,26 @@ fn the_pair_merge_cover_simulates_with_fewer_states_and_the_same_result() {
     );
     assert!((a - b).abs() <= 1e-9 * b.abs());
 }
+
+/// `cbdo simulate ... | head -1`: a reader that closes the pipe early ends
+/// the program quietly instead of in a panic (exit code 101).
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let d = tmp("pipe");
+    let des = design(&d, "7");
+    let mut child = cbdo()
+        .arg("simulate")
+        .arg(&des)
+        .arg("--out")
+        .arg(d.join("run"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // close the read end before the program writes its summary
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.code(), Some(0), "{err}");
+}

@@ -2,7 +2,7 @@
 //! implicit against explicit on a small closed loop.
 
 use closed_loop::assembly::Csr;
-use closed_loop::integrate::{Bdf, NewtonSolver, Rk4};
+use closed_loop::integrate::{Bdf, NewtonSolver, Reporting, Rk4};
 use closed_loop::scenario::{example, CoverKind};
 use closed_loop::simulate::{simulate_linear, simulate_loop, SimulationSettings, Status};
 
@@ -204,4 +204,30 @@ fn default_bdf_is_accurate_on_the_stiff_example() {
         "{:?}",
         fast.stats
     );
+}
+
+/// The reporting wrapper changes nothing but reports every step's time:
+/// increasing, one per accepted step, the last at t_end.
+#[test]
+fn reporting_wraps_an_integrator_without_changing_it() {
+    let (a, x0) = stiff_pair();
+    let s = SimulationSettings {
+        t_end: 2.0,
+        samples: 5,
+        blowup: 1e6,
+    };
+    let bdf = Bdf::default();
+    let plain = simulate_linear(a.clone(), 0, &x0, &s, &bdf).unwrap();
+    let times = std::sync::Mutex::new(Vec::new());
+    let report = |t: f64| times.lock().unwrap().push(t);
+    let wrapped = Reporting {
+        inner: &bdf,
+        report: &report,
+    };
+    let r = simulate_linear(a, 0, &x0, &s, &wrapped).unwrap();
+    assert_eq!(r, plain);
+    let times = times.into_inner().unwrap();
+    assert_eq!(times.len(), r.stats.steps);
+    assert!(times.windows(2).all(|w| w[0] < w[1]));
+    assert_eq!(times.last().copied(), Some(2.0));
 }

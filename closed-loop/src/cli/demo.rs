@@ -113,30 +113,34 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         .solve(&problem)
         .map_err(CliError::other)?;
     let s3 = CoverStats::new(&problem, &pm.cover, n);
-    println!(
+    say!(
         "network: {} microgrids, {} physical and {} communication edges, S_pc = {:.4}",
         a.nodes,
         phys.edge_count(),
         comm.edge_count(),
         spc
     );
-    println!(
+    say!(
         "observer dimension per agent   max    mean    min   (traditional {})",
         n * a.nodes
     );
-    println!(
+    say!(
         "  after phase 1              {:>5} {:>7.2} {:>6}",
-        s1.max_dim, s1.mean_dim, s1.min_dim
+        s1.max_dim,
+        s1.mean_dim,
+        s1.min_dim
     );
-    println!(
+    say!(
         "  after merging              {:>5} {:>7.2} {:>6}",
-        s2.max_dim, s2.mean_dim, s2.min_dim
+        s2.max_dim,
+        s2.mean_dim,
+        s2.min_dim
     );
-    println!(
+    say!(
         "  pair-merge (this library)   {:>5} {:>7.2} {:>6}   (cbdo cover --strategy pair-merge; the sweep uses the paper's)",
         s3.max_dim, s3.mean_dim, s3.min_dim
     );
-    println!(
+    say!(
         "  paper (its 47-node network) {:>4} {:>7.2} {:>6}   (our network differs: the paper's graph is only in a figure)",
         PAPER.0, PAPER.1, PAPER.2
     );
@@ -346,10 +350,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             .map(|r| (&r.2, r.3));
         Some((rf, tf, rc.map(|(r, t)| (r.dim, t, r.gap()))))
     };
-    println!();
-    println!("theta  runs  diverged   I_xr-I_xc mean [min, max]          max observer error at 10 s   max |x_r - x_c| at 10 s");
+    say!();
+    say!("theta  runs  diverged   I_xr-I_xc mean [min, max]          max observer error at 10 s   max |x_r - x_c| at 10 s");
     for row in &table {
-        println!(
+        say!(
             "{:>5}  {:>4}  {:>8}   {:>11.4e} [{:>11.4e}, {:>11.4e}]   {:>12.3e}                 {:>10.3e}",
             row["theta"].as_f64().unwrap_or(f64::NAN),
             row["runs"],
@@ -363,7 +367,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     }
     let mut base_json = json!(null);
     if let Some((rf, tf, Some((dim_c, tc, gap_c)))) = &baseline {
-        println!(
+        say!(
             "traditional observer (theta = 15): {} states, {:.1} ms, I_xr - I_xc = {:.4e}; cover-based: {} states ({:.1}x fewer), {:.1} ms ({:.1}x faster), I_xr - I_xc = {:.4e}",
             rf.dim,
             tf * 1e3,
@@ -391,7 +395,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
     )
     .map_err(CliError::other)?;
-    println!(
+    say!(
         "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, sweep.csv, trajectory_theta*.csv, centralized.csv, closed_loop.svg, performance.svg, dimensions.svg}}",
         runs.len(),
         sweep_s,

@@ -75,7 +75,7 @@ pub fn run(a: GenerateArgs) -> Result<ExitCode, CliError> {
         ],
     )
     .map_err(CliError::input)?;
-    println!(
+    say!(
         "wrote {} ({} edges) and {} ({} edges), S_pc = {s:.4}",
         pp.display(),
         phys.edges.len(),

@@ -1,5 +1,14 @@
 //! Command-line interface.
 
+/// `println!` that ignores a closed stdout (`cbdo ... | head`) instead of
+/// panicking on the broken pipe.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 mod cover;
 mod demo;
 mod design;

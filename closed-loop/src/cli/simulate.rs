@@ -6,10 +6,11 @@ use std::time::Instant;
 
 use clap::Args;
 use closed_loop::design_file::Design;
-use closed_loop::integrate::{Bdf, Integrator, Rk4};
+use closed_loop::integrate::{Bdf, Integrator, Reporting, Rk4};
 use closed_loop::output::{summary_json, write_trajectory_csv};
 use closed_loop::scenario::run_design;
 use closed_loop::simulate::Status;
+use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliError;
 
@@ -22,7 +23,8 @@ use super::CliError;
 /// --samples equally spaced times) and DIR/summary.json (status, t_stop,
 /// I_xr, I_xc, observer_error_final, integrator statistics). A run whose
 /// state exceeds 1e6 in magnitude is stopped there: outputs are written up
-/// to t_stop and the program exits with code 3.
+/// to t_stop and the program exits with code 3. On a terminal a progress
+/// bar shows the simulated time reached.
 ///
 /// Example:
 ///
@@ -73,8 +75,29 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     };
     let rk4 = Rk4 { step: a.rk4_step };
     let integ: &dyn Integrator = if a.method == "rk4" { &rk4 } else { &bdf };
+    // progress in simulated milliseconds (drawn only on a terminal); the
+    // centralized reference that follows is short and leaves the bar full
+    let pb = ProgressBar::new((design.t_end * 1e3).ceil() as u64);
+    pb.set_style(
+        ProgressStyle::with_template("simulating [{bar:30}] {msg} {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let report = |t: f64| {
+        let p = (t * 1e3) as u64;
+        if p > pb.position() {
+            pb.set_position(p);
+            pb.set_message(format!("t = {t:.3} s"));
+        }
+    };
+    let reporting = Reporting {
+        inner: integ,
+        report: &report,
+    };
     let t0 = Instant::now();
-    let run = run_design(&design, integ, a.samples).map_err(CliError::other)?;
+    let run = run_design(&design, &reporting, a.samples);
+    pb.finish_and_clear();
+    let run = run.map_err(CliError::other)?;
     let el = t0.elapsed().as_secs_f64();
     let d = &run.distributed;
     let csv = a.out.join("trajectory.csv");
@@ -87,7 +110,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
     )
     .map_err(|e| CliError::other(format!("{}: {e}", sp.display())))?;
-    println!(
+    say!(
         "{} closed-loop states; {} steps ({} rejected), {} factorizations; {:.1} ms",
         run.dim,
         d.stats.steps,
@@ -95,14 +118,14 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         d.stats.factorizations,
         el * 1e3
     );
-    println!(
+    say!(
         "I_xr = {:.9}, I_xc = {:.9}, I_xr - I_xc = {:.4e}; observer error at t_stop = {:.3e}",
         d.i_x,
         run.centralized.i_x,
         run.gap(),
         d.observer_error.last().copied().unwrap_or(f64::NAN)
     );
-    println!("wrote {} and {}", csv.display(), sp.display());
+    say!("wrote {} and {}", csv.display(), sp.display());
     if let Status::Diverged { t, index, value } = d.status {
         eprintln!("error: the closed loop diverged at t = {t:.6} s: state #{index} reached {value:.3e} (blow-up level 1e6)");
         return Ok(ExitCode::from(3));
