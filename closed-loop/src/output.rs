@@ -37,6 +37,20 @@ pub fn write_trajectory_csv(
     w.flush()
 }
 
+/// Writes `t,observer_error`: the 2-norm of all estimate errors
+/// `x^_li^(p) - x_i` together at each sample.
+///
+/// # Errors
+/// I/O errors.
+pub fn write_observer_error_csv(path: &Path, times: &[f64], error: &[f64]) -> std::io::Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "t,observer_error")?;
+    for (t, e) in times.iter().zip(error) {
+        writeln!(w, "{t},{e:e}")?;
+    }
+    w.flush()
+}
+
 /// The summary of a run as JSON: `status`, `t_stop`, `I_xr`, `I_xc`,
 /// `observer_error_final` (MODEL.md §8), plus `gap`, `states`, the
 /// divergence details and the integrator statistics.

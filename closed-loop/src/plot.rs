@@ -185,7 +185,7 @@ pub fn trajectories(
     t_end: f64,
 ) -> Result<(), PlotError> {
     let h = 300 * panels.len() as u32;
-    render(path, (1000, h.max(300)), &Traj(panels, components, t_end))
+    render(path, (1000, h.max(450)), &Traj(panels, components, t_end))
 }
 
 fn performance_draw<DB: DrawingBackend>(
@@ -443,6 +443,105 @@ pub fn lines(
     render(path, (900, 560), &Lines(curves, title, x_desc, y_desc))
 }
 
+struct LogLines<'a>(&'a [Curve], &'a str, &'a str, &'a str);
+impl Figure for LogLines<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        log_lines_draw(root, self.0, self.1, self.2, self.3)
+    }
+}
+
+/// Values below this are drawn at it (a log axis has no zero).
+const LOG_FLOOR: f64 = 1e-20;
+
+fn log_lines_draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    curves: &[Curve],
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<(), String> {
+    let pts = || {
+        curves
+            .iter()
+            .flat_map(|c| c.points.iter().copied())
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+    };
+    let (x0, x1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| {
+        (a.min(x), b.max(x))
+    });
+    let (y0, y1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, y)| {
+        let y = y.max(LOG_FLOOR);
+        (a.min(y), b.max(y))
+    });
+    if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
+        return Err("no finite points to plot".into());
+    }
+    let (y0, y1) = (y0 / 3.0, (y1 * 3.0).max(y0 * 10.0));
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0..y1).log_scale())
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (k, c) in curves.iter().enumerate() {
+        let col = PALETTE[k % PALETTE.len()];
+        let style = col.stroke_width(2);
+        let points = c
+            .points
+            .iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .map(|&(x, y)| (x, y.max(LOG_FLOOR)));
+        let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 18, y)], col);
+        if c.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(points, 8, 5, style))
+                .map_err(|e| e.to_string())?
+                .label(c.label.as_str())
+                .legend(legend);
+        } else {
+            chart
+                .draw_series(LineSeries::new(points, style))
+                .map_err(|e| e.to_string())?
+                .label(c.label.as_str())
+                .legend(legend);
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// Curves on a logarithmic y axis, e.g. an error decaying over orders of
+/// magnitude; values below 1e-20 (and exact zeros) are drawn at 1e-20.
+///
+/// # Errors
+/// [`PlotError`] if the file cannot be written or there is nothing finite
+/// to plot.
+pub fn log_lines(
+    path: &Path,
+    curves: &[Curve],
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<(), PlotError> {
+    render(path, (900, 560), &LogLines(curves, title, x_desc, y_desc))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -470,5 +569,32 @@ mod tests {
             assert!(svg.contains(text), "{text} missing");
         }
         assert!(lines(&dir.join("e.svg"), &[], "t", "x", "y").is_err());
+    }
+
+    #[test]
+    fn log_plot_spans_orders_of_magnitude_and_keeps_its_labels() {
+        let dir = std::env::temp_dir().join(format!("cbdo-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("log.svg");
+        let curves = vec![Curve {
+            label: "theta = 15".into(),
+            points: (0..=10)
+                .map(|k| (k as f64, 10f64.powi(-2 * k)))
+                .chain([(11.0, 0.0)])
+                .collect(),
+            dashed: false,
+        }];
+        log_lines(&path, &curves, "observer error", "time t [s]", "error norm").unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        for text in [
+            "observer error",
+            "time t [s]",
+            "error norm",
+            "theta = 15",
+            "1e-10",
+        ] {
+            assert!(svg.contains(text), "{text} missing");
+        }
+        assert!(log_lines(&dir.join("e.svg"), &[], "t", "x", "y").is_err());
     }
 }

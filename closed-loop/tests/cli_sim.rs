@@ -67,6 +67,27 @@ fn design_then_simulate_writes_the_model_outputs() {
         assert!(s[k].as_f64().unwrap().is_finite(), "{k}");
     }
     assert!(s["observer_error_final"].as_f64().unwrap() < 1e-6);
+    // the observer error over time: decaying, its last value the summary's
+    let err = std::fs::read_to_string(d.join("run/observer_error.csv")).unwrap();
+    let rows: Vec<(f64, f64)> = err
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let (t, e) = l.split_once(',').unwrap();
+            (t.parse().unwrap(), e.parse().unwrap())
+        })
+        .collect();
+    assert!(err.starts_with("t,observer_error\n"));
+    assert_eq!(rows.len(), 11);
+    assert!(rows[10].1 < 1e-6 * rows[0].1, "{rows:?}");
+    assert!((rows[10].1 - s["observer_error_final"].as_f64().unwrap()).abs() < 1e-12 * rows[0].1);
+    for (plot, text) in [
+        ("trajectory.svg", "distributed x_r"),
+        ("observer_error.svg", "time t [s]"),
+    ] {
+        let svg = std::fs::read_to_string(d.join("run").join(plot)).unwrap();
+        assert!(svg.contains(text), "{plot}: {text} missing");
+    }
 }
 
 #[test]
@@ -163,6 +184,8 @@ fn demo_runs_end_to_end_on_a_small_network() {
         "summary.json",
         "sweep.csv",
         "closed_loop.svg",
+        "observer_error.svg",
+        "observer_error_theta15.csv",
         "performance.svg",
         "dimensions.svg",
         "trajectory_theta15.csv",

@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use clap::Args;
 use closed_loop::integrate::Bdf;
-use closed_loop::output::write_trajectory_csv;
-use closed_loop::plot::{dimensions, performance, trajectories, TrajectoryPanel};
+use closed_loop::output::{write_observer_error_csv, write_trajectory_csv};
+use closed_loop::plot::{dimensions, log_lines, performance, trajectories, Curve, TrajectoryPanel};
 use closed_loop::scenario::{example_on, random_x0, CoverKind, Run, Scenario};
 use closed_loop::simulate::Status;
 use cover_graph::{random_grid, rewire_communication, similarity, CommNetwork, PhysicalNetwork};
@@ -31,10 +31,11 @@ const PAPER: (usize, f64, usize) = (20, 10.81, 4);
 /// paper's figures, designs the observers and the decoupling controller,
 /// runs the theta sweep 2, 3, 5, 7, 9, 12, 15 over 6 random initial states
 /// (in parallel, with a progress bar), runs the traditional full-order
-/// observer as baseline, and writes into --out: CSV trajectories, a JSON
-/// summary and three SVG plots (closed_loop.svg: x_c and x_r for theta = 2,
-/// 7, 15; performance.svg: I_xr - I_xc against theta; dimensions.svg:
-/// per-agent observer dimension).
+/// observer as baseline, and writes into --out: CSV trajectories and
+/// observer errors, a JSON summary and four SVG plots (closed_loop.svg:
+/// x_c and x_r for theta = 2, 7, 15; observer_error.svg: the observer error
+/// norm over time for the same runs, log scale; performance.svg: I_xr -
+/// I_xc against theta; dimensions.svg: per-agent observer dimension).
 ///
 /// Example:
 ///
@@ -260,11 +261,26 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             .map(|r| &r.2)
     };
     let mut panels = Vec::new();
+    let mut error_curves = Vec::new();
     for th in [2.0, 7.0, 15.0] {
         if let Some(r) = pick(th) {
             let path = a.out.join(format!("trajectory_theta{th}.csv"));
             write_trajectory_csv(&path, n, &r.distributed.times, &r.distributed.plant)
                 .map_err(CliError::other)?;
+            let d = &r.distributed;
+            let path = a.out.join(format!("observer_error_theta{th}.csv"));
+            write_observer_error_csv(&path, &d.times, &d.observer_error)
+                .map_err(CliError::other)?;
+            error_curves.push(Curve {
+                label: format!("theta = {th}"),
+                points: d
+                    .times
+                    .iter()
+                    .copied()
+                    .zip(d.observer_error.iter().copied())
+                    .collect(),
+                dashed: false,
+            });
             if th.to_bits() == 15f64.to_bits() {
                 // the centralized run is the same for every theta (same x(0))
                 let pc = a.out.join("centralized.csv");
@@ -324,6 +340,17 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
                 "I_xr - I_xc against theta ({} initial states, {} microgrids)",
                 a.initial_states, a.nodes
             ),
+        )
+        .map_err(CliError::other)?;
+        log_lines(
+            &a.out.join(format!("observer_error.{ext}")),
+            &error_curves,
+            &format!(
+                "Observer error ||x^ - x|| (all estimates), {} microgrids, first initial state",
+                a.nodes
+            ),
+            "time t [s]",
+            "error norm (2-norm)",
         )
         .map_err(CliError::other)?;
         dimensions(
@@ -396,7 +423,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     )
     .map_err(CliError::other)?;
     say!(
-        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, sweep.csv, trajectory_theta*.csv, centralized.csv, closed_loop.svg, performance.svg, dimensions.svg}}",
+        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, observer_error.svg, performance.svg, dimensions.svg}}",
         runs.len(),
         sweep_s,
         t_all.elapsed().as_secs_f64(),

@@ -1,14 +1,15 @@
 //! `cbdo simulate`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
 use closed_loop::design_file::Design;
 use closed_loop::integrate::{Bdf, Integrator, Reporting, Rk4};
-use closed_loop::output::{summary_json, write_trajectory_csv};
-use closed_loop::scenario::run_design;
+use closed_loop::output::{summary_json, write_observer_error_csv, write_trajectory_csv};
+use closed_loop::plot::{log_lines, trajectories, Curve, TrajectoryPanel};
+use closed_loop::scenario::{run_design, Run};
 use closed_loop::simulate::Status;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -20,8 +21,11 @@ use super::CliError;
 /// truncated control) and the centralized reference u = K x from the same
 /// x(0), with a variable-order BDF (error control, sparse Newton solves).
 /// Writes DIR/trajectory.csv (the plant under the distributed law at
-/// --samples equally spaced times) and DIR/summary.json (status, t_stop,
-/// I_xr, I_xc, observer_error_final, integrator statistics). A run whose
+/// --samples equally spaced times), DIR/observer_error.csv (the norm of all
+/// estimate errors at the same times), DIR/summary.json (status, t_stop,
+/// I_xr, I_xc, observer_error_final, integrator statistics) and two plots:
+/// DIR/trajectory.svg (x_r against x_c where they differ most) and
+/// DIR/observer_error.svg (log scale). A run whose
 /// state exceeds 1e6 in magnitude is stopped there: outputs are written up
 /// to t_stop and the program exits with code 3. On a terminal a progress
 /// bar shows the simulated time reached.
@@ -110,6 +114,10 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
     )
     .map_err(|e| CliError::other(format!("{}: {e}", sp.display())))?;
+    let ep = a.out.join("observer_error.csv");
+    write_observer_error_csv(&ep, &d.times, &d.observer_error)
+        .map_err(|e| CliError::other(format!("{}: {e}", ep.display())))?;
+    plots(&a.out, &run, design.sys.n(), design.t_end)?;
     say!(
         "{} closed-loop states; {} steps ({} rejected), {} factorizations; {:.1} ms",
         run.dim,
@@ -125,10 +133,84 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         run.gap(),
         d.observer_error.last().copied().unwrap_or(f64::NAN)
     );
-    say!("wrote {} and {}", csv.display(), sp.display());
+    say!(
+        "wrote {}, {}, {} and trajectory.svg, observer_error.svg",
+        csv.display(),
+        ep.display(),
+        sp.display()
+    );
     if let Status::Diverged { t, index, value } = d.status {
         eprintln!("error: the closed loop diverged at t = {t:.6} s: state #{index} reached {value:.3e} (blow-up level 1e6)");
         return Ok(ExitCode::from(3));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `DIR/trajectory.svg`: `x_r` (dashed) and `x_c` (solid) for the (up to)
+/// two nodes where they differ most, first two components each;
+/// `DIR/observer_error.svg`: the observer error norm over time, log scale.
+fn plots(dir: &Path, run: &Run, n: usize, t_end: f64) -> Result<(), CliError> {
+    let (d, c) = (&run.distributed, &run.centralized);
+    let nodes = d.plant.first().map_or(0, Vec::len) / n.max(1);
+    // largest deviation per node over the samples both runs share
+    let mut dev = vec![0.0f64; nodes];
+    for ((tr, xr), (tc, xc)) in d
+        .times
+        .iter()
+        .zip(&d.plant)
+        .zip(c.times.iter().zip(&c.plant))
+    {
+        if tr.to_bits() != tc.to_bits() {
+            break;
+        }
+        for (k, (a, b)) in xr.iter().zip(xc).enumerate() {
+            let e = (a - b).abs();
+            if e > dev[k / n] || e.is_nan() {
+                dev[k / n] = if e.is_nan() { f64::INFINITY } else { e };
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..nodes).collect();
+    order.sort_by(|&a, &b| dev[b].total_cmp(&dev[a]).then(a.cmp(&b)));
+    let comps: Vec<(usize, String)> = order
+        .iter()
+        .take(2)
+        .flat_map(|&i| (0..n.min(2)).map(move |k| (i * n + k, format!("x{i}_{k}"))))
+        .collect();
+    let panel = TrajectoryPanel {
+        title: format!(
+            "plant state of the {} node(s) where the laws differ most (solid: centralized x_c, dashed: distributed x_r)",
+            order.len().min(2)
+        ),
+        t_r: &d.times,
+        x_r: &d.plant,
+        t_c: &c.times,
+        x_c: &c.plant,
+    };
+    let tp = dir.join("trajectory.svg");
+    trajectories(
+        &tp,
+        &[panel],
+        &comps,
+        t_end.min(d.t_stop.max(f64::MIN_POSITIVE)),
+    )
+    .map_err(CliError::other)?;
+    let curve = Curve {
+        label: "distributed observers".into(),
+        points: d
+            .times
+            .iter()
+            .copied()
+            .zip(d.observer_error.iter().copied())
+            .collect(),
+        dashed: false,
+    };
+    log_lines(
+        &dir.join("observer_error.svg"),
+        &[curve],
+        "Observer error ||x^ - x|| (all estimates together)",
+        "time t [s]",
+        "error norm (2-norm)",
+    )
+    .map_err(CliError::other)
 }
