@@ -250,3 +250,81 @@ fn mixed_objective_trades_total_for_the_worst_agent() {
         assert!(err.contains("--objective"), "{bad}: {err}");
     }
 }
+
+#[test]
+fn a_budget_per_agent_is_kept_or_reported() {
+    let run = |objective: &str| -> (u64, u64, String) {
+        let out = tmp(&format!("budget-{}", objective.replace(':', "-"))).join("c.json");
+        let st = cbdo()
+            .args([
+                "cover",
+                "--strategy",
+                "pair-merge",
+                "--objective",
+                objective,
+            ])
+            .arg("--physical")
+            .arg(grids().join("case118.csv"))
+            .arg("--comm")
+            .arg(grids().join("case118.comm.csv"))
+            .arg("--json")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(j["valid"], true);
+        (
+            j["stats"]["total_states"].as_u64().unwrap(),
+            j["stats"]["max_dim"].as_u64().unwrap(),
+            String::from_utf8_lossy(&st.stdout).into_owned() + &String::from_utf8_lossy(&st.stderr),
+        )
+    };
+    let (max_total, max_worst, _) = run("max");
+    // the worst-agent objective's own worst agent as the budget: kept, at no
+    // more states than that objective spends
+    let (total, worst, out) = run(&format!("budget:{max_worst}"));
+    assert!(worst <= max_worst, "{out}");
+    assert!(total <= max_total, "{total} > {max_total}");
+    assert!(
+        out.contains(&format!("budget {max_worst} states per agent: kept")),
+        "{out}"
+    );
+    // below the proven lower bound: reported as impossible
+    let (_, _, out) = run("budget:10");
+    assert!(
+        out.contains("NOT kept") && out.contains("no cover can keep it"),
+        "{out}"
+    );
+    // budgets are for pair-merge, and whole positive numbers
+    for (strategy, objective) in [
+        ("paper", "budget:44"),
+        ("pair-merge", "budget:0"),
+        ("pair-merge", "budget:4.5"),
+    ] {
+        let st = cbdo()
+            .args([
+                "cover",
+                "--strategy",
+                strategy,
+                "--objective",
+                objective,
+                "--physical",
+            ])
+            .arg(grids().join("case14.csv"))
+            .arg("--comm")
+            .arg(grids().join("case14.comm.csv"))
+            .output()
+            .unwrap();
+        assert_eq!(st.status.code(), Some(2), "{strategy} {objective}");
+        assert!(
+            String::from_utf8_lossy(&st.stderr).contains("budget"),
+            "{strategy} {objective}"
+        );
+    }
+}

@@ -38,4 +38,7 @@ pub enum CoverError {
         /// Branch-and-bound nodes explored.
         nodes_explored: u64,
     },
+    /// The strategy does not offer what was asked.
+    #[error("{0}")]
+    Unsupported(String),
 }

@@ -128,6 +128,13 @@ fn objective_value(objective: CoverObjective, total: f64, max: f64, nodes: usize
         CoverObjective::Total => total,
         CoverObjective::Max => max,
         CoverObjective::Mix(w) => w * total / nodes.max(1) as f64 + (1.0 - w) * max,
+        CoverObjective::Budget(k) => {
+            if max <= k as f64 {
+                total
+            } else {
+                f64::INFINITY
+            }
+        }
     }
 }
 
@@ -146,12 +153,18 @@ impl Exact {
     /// proven optimal.
     ///
     /// # Errors
-    /// [`CoverError::TooLarge`] beyond 64 nodes or 128 requirements.
+    /// [`CoverError::TooLarge`] beyond 64 nodes or 128 requirements;
+    /// [`CoverError::Unsupported`] for the budget objective.
     pub fn search(&self, problem: &CoverProblem<'_>) -> Result<ExactSolution, CoverError> {
         let start = Instant::now();
         let comm = problem.communication();
         let nn = problem.nodes();
         let obj = self.settings.objective;
+        if let CoverObjective::Budget(_) = obj {
+            return Err(CoverError::Unsupported(
+                "the exact solver minimises the total, the worst agent or a mix of them; a budget is not one of its objectives".into(),
+            ));
+        }
         // requirements: pairs, then nodes without any pair
         let pairs = problem.requirement_pairs();
         let mut has_pair = vec![false; nn];

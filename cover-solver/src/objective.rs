@@ -15,6 +15,11 @@ pub enum CoverObjective {
     /// `w * total / N + (1 - w) * max` (both per agent, in states), `w` in
     /// `[0, 1]`.
     Mix(f64),
+    /// The total, with no agent above a budget of `k` observer nodes
+    /// (`D(P_i) <= k`, i.e. `n k` states): a cover over budget costs
+    /// infinity. What an engineer asks for when each agent's computer has
+    /// room for so many states.
+    Budget(usize),
 }
 
 /// The costs of a cover.
@@ -27,6 +32,8 @@ pub struct CoverCost {
     /// Messages per observer step: for every set, the communication edges
     /// inside it, counted per set (each carries the estimates of that set).
     pub messages: usize,
+    /// The state dimension `n` the costs are counted with.
+    pub n: usize,
 }
 
 impl CoverCost {
@@ -48,6 +55,7 @@ impl CoverCost {
             total,
             max,
             messages,
+            n,
         }
     }
 
@@ -58,6 +66,13 @@ impl CoverCost {
             CoverObjective::Max => self.max as f64,
             CoverObjective::Mix(w) => {
                 w * self.total as f64 / nodes.max(1) as f64 + (1.0 - w) * self.max as f64
+            }
+            CoverObjective::Budget(k) => {
+                if self.max <= self.n * k {
+                    self.total as f64
+                } else {
+                    f64::INFINITY
+                }
             }
         }
     }

@@ -56,13 +56,21 @@ impl Default for PairMergeSettings {
 /// reach the lowest worst agent end with the merges of step 2 by the total
 /// that lift no agent above it, and a prune; for the mixed one
 /// from two (by the total, none), and the best cover by the objective is
-/// returned (ties: the lower total).
+/// returned (ties: the lower total). For a budget
+/// ([`CoverObjective::Budget`]) the candidates are the total's and the
+/// worst agent's covers and five starts whose phase-1 paths avoid the
+/// agents they would lift over a routing budget near the given one; each
+/// candidate within the budget then takes the merges that keep it there,
+/// and the one with the lowest total wins (none within it: the lowest
+/// worst agent).
 ///
 /// Measured on the shipped grids from case118 up (`docs/cover-quality.md`):
 /// with the total objective 22–25 % fewer observer states than the paper's
 /// cover, in 5–8× its run time; with the worst-agent objective a worst
 /// agent 31–50 % below the paper's, in 17–36×; `Mix(0.8)` in between
-/// (case118: total −21 %, worst agent −25 %) in 10–16×.
+/// (case118: total −21 %, worst agent −25 %) in 10–16×; a budget of 70 %
+/// of the paper's worst agent is kept on all three, with 18–25 % fewer
+/// states than the paper's (case118 1708 / 44 states), in 50–110×.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs
 /// `s^2` states, paid by each of its members. Deterministic (no
@@ -105,11 +113,31 @@ impl CoverStrategy for PairMerge {
             }
         }
         info.phase1_sets = Some(cover.sets().to_vec());
-        let obj = self.settings.objective;
+        let (cover, merges) = match self.settings.objective {
+            CoverObjective::Budget(cap) => self.within_budget(problem, &cover, cap),
+            obj => self.pipeline(problem, &cover, obj),
+        };
+        info.merges = merges;
+        Ok(CoverSolution { cover, info })
+    }
+}
+
+impl PairMerge {
+    /// Steps 2–4 from the phase-1 cover for `obj` (not the budget): every
+    /// start, the capped merges of the worst-agent objective, the best by
+    /// the objective (ties: the lower total). Every run ends pruned.
+    fn pipeline(
+        &self,
+        problem: &CoverProblem<'_>,
+        cover: &Cover,
+        obj: CoverObjective,
+    ) -> (Cover, Vec<crate::MergeRecord>) {
         let value = |c: &Cover| (objective_value(c, obj), c.total());
         // (merge criterion or none, whether the worst-agent step may merge)
         let runs: &[(Option<CoverObjective>, bool)] = match obj {
-            CoverObjective::Total => &[(Some(CoverObjective::Total), false)],
+            CoverObjective::Total | CoverObjective::Budget(_) => {
+                &[(Some(CoverObjective::Total), false)]
+            }
             // merging by the mixed objective never won on the grids or the
             // random networks measured: two starts
             CoverObjective::Mix(_) => &[(Some(CoverObjective::Total), true), (None, true)],
@@ -128,7 +156,7 @@ impl CoverStrategy for PairMerge {
                     objective: m,
                     ..self.settings.clone()
                 };
-                merge_phase(&mut c, &ms, usize::MAX, &mut run_info);
+                merge_phase(&mut c, &ms, Cap::None, &mut run_info);
                 c.compact();
             }
             prune(problem, &mut c);
@@ -147,16 +175,9 @@ impl CoverStrategy for PairMerge {
             // the worst agent is settled: for the runs that reach the lowest,
             // merges that lower the total without lifting any agent above it
             // are free
-            let worst = |c: &Cover| c.d_all().iter().copied().max().unwrap_or(0);
             let cap = done.iter().map(|(c, _)| worst(c)).min().unwrap_or(0);
             for (c, _) in done.iter_mut().filter(|(c, _)| worst(c) == cap) {
-                let ms = PairMergeSettings {
-                    objective: CoverObjective::Total,
-                    ..self.settings.clone()
-                };
-                merge_phase(c, &ms, cap, &mut SolveInfo::new(self.name()));
-                c.compact();
-                prune(problem, c);
+                self.capped_merges(problem, c, Cap::Lift(cap));
             }
         }
         let mut best: Option<((f64, usize), Cover, Vec<crate::MergeRecord>)> = None;
@@ -169,11 +190,182 @@ impl CoverStrategy for PairMerge {
                 best = Some((v, c, merges));
             }
         }
-        // every run ends pruned
         let (_, cover, merges) = best.expect("at least one run");
-        info.merges = merges;
-        Ok(CoverSolution { cover, info })
+        (cover, merges)
     }
+
+    /// The merges of step 2 by the total that `cap` allows, then a prune.
+    fn capped_merges(&self, problem: &CoverProblem<'_>, cover: &mut Cover, cap: Cap) {
+        let ms = PairMergeSettings {
+            objective: CoverObjective::Total,
+            ..self.settings.clone()
+        };
+        merge_phase(cover, &ms, cap, &mut SolveInfo::new(self.name()));
+        cover.compact();
+        prune(problem, cover);
+    }
+
+    /// The fewest total states with every `D(P_i) <= cap`: candidates from
+    /// the total's pipeline, the worst agent's pipeline and five
+    /// budget-aware starts (phase-1 paths routed around agents the path
+    /// would lift above a routing budget from `cap - 1` to `cap + 2`, then
+    /// capped merges, and the worst agent relieved as far as it goes when
+    /// it is over `cap`);
+    /// every candidate within the budget then takes the merges that keep
+    /// it there. The feasible candidate with the lowest total wins; if
+    /// none is within the budget, the one with the lowest worst agent.
+    fn within_budget(
+        &self,
+        problem: &CoverProblem<'_>,
+        phase1: &Cover,
+        cap: usize,
+    ) -> (Cover, Vec<crate::MergeRecord>) {
+        let mut cands = vec![
+            self.pipeline(problem, phase1, CoverObjective::Total),
+            self.pipeline(problem, phase1, CoverObjective::Max),
+        ];
+        // the budget-aware start, routed for budgets from one tighter to two
+        // looser (the worst agent relieved down to the budget after) and
+        // with either cap rule for the budget itself: no single choice wins
+        // everywhere (case118 at 44 states: routed for 48, 1708 states;
+        // routed for 44, 1748)
+        let tighter = cap.saturating_sub(1);
+        for (route, rule) in [
+            (tighter, Cap::Hard(tighter)),
+            (cap, Cap::Hard(cap)),
+            (cap, Cap::Lift(cap)),
+            (cap + 1, Cap::Lift(cap + 1)),
+            (cap + 2, Cap::Lift(cap + 2)),
+        ] {
+            let mut routed = budget_phase1(problem, route);
+            prune(problem, &mut routed);
+            self.capped_merges(problem, &mut routed, rule);
+            if worst(&routed) > cap {
+                relieve_worst(problem, &mut routed, true, CoverObjective::Max);
+                routed.compact();
+                prune(problem, &mut routed);
+                let reached = worst(&routed).max(cap);
+                self.capped_merges(problem, &mut routed, Cap::Lift(reached));
+            }
+            cands.push((routed, Vec::new()));
+        }
+        for (c, _) in cands.iter_mut().filter(|(c, _)| worst(c) <= cap) {
+            self.capped_merges(problem, c, Cap::Lift(cap));
+        }
+        // feasible first, then the lower total (over budget: the lower worst
+        // agent), then the lower worst agent
+        let key = |c: &Cover| {
+            let w = worst(c);
+            if w <= cap {
+                (0, c.total(), w)
+            } else {
+                (1, w, c.total())
+            }
+        };
+        cands
+            .into_iter()
+            .min_by_key(|(c, _)| key(c))
+            .expect("seven candidates")
+    }
+}
+
+/// The largest `D(P_i)`.
+fn worst(cover: &Cover) -> usize {
+    cover.d_all().iter().copied().max().unwrap_or(0)
+}
+
+/// Phase 1 for a budget: each uncovered pair's shortest path, or, if that
+/// would lift an agent above `cap`, the shortest path whose interior avoids
+/// the agents it would lift (re-tried with the longer path's length, up to
+/// three times; the plain shortest path if none fits); singletons for nodes
+/// without a requirement.
+fn budget_phase1(problem: &CoverProblem<'_>, cap: usize) -> Cover {
+    let comm = problem.communication();
+    let n = problem.nodes();
+    let mut cover = Cover::empty(n);
+    let mut scratch = BfsScratch::new(n);
+    let mut path = Vec::new();
+    let (mut mark, mut parent, mut stamp) = (vec![0u32; n], vec![u32::MAX; n], 0u32);
+    let over = |p: &[u32], c: &Cover| p.iter().any(|&v| c.d(v as usize) + p.len() > cap);
+    for (i, j) in problem.requirement_pairs() {
+        if cover.shared_sets(i as usize, j as usize) > 0 {
+            continue;
+        }
+        path_union(comm, i, &[j], &mut scratch, &mut path);
+        if over(&path, &cover) {
+            let mut len = path.len();
+            for _ in 0..3 {
+                let c = &cover;
+                let Some(q) = path_avoiding(
+                    comm,
+                    i,
+                    j,
+                    |v| c.d(v as usize) + len > cap,
+                    (&mut mark, &mut parent, &mut stamp),
+                ) else {
+                    break;
+                };
+                if !over(&q, &cover) {
+                    path = q;
+                    break;
+                }
+                if q.len() <= len {
+                    break;
+                }
+                len = q.len();
+            }
+        }
+        cover.push_set(path.clone());
+    }
+    for i in 0..n {
+        if cover.memberships(i).is_empty() {
+            cover.push_set(vec![i as u32]);
+        }
+    }
+    cover
+}
+
+/// The shortest communication path from `a` to `b` (sorted nodes) whose
+/// interior avoids the nodes `blocked` rejects; `None` if there is none.
+fn path_avoiding(
+    comm: &cover_graph::CommNetwork,
+    a: u32,
+    b: u32,
+    blocked: impl Fn(u32) -> bool,
+    (mark, parent, stamp): (&mut [u32], &mut [u32], &mut u32),
+) -> Option<Vec<u32>> {
+    *stamp += 1;
+    let g = *stamp;
+    let mut queue = vec![a];
+    mark[a as usize] = g;
+    let mut head = 0;
+    while head < queue.len() {
+        let u = queue[head];
+        head += 1;
+        for &v in comm.neighbors(u as usize) {
+            if mark[v as usize] == g {
+                continue;
+            }
+            if v == b {
+                let mut path = vec![b, u];
+                let mut x = u;
+                while x != a {
+                    x = parent[x as usize];
+                    path.push(x);
+                }
+                path.sort_unstable();
+                path.dedup();
+                return Some(path);
+            }
+            if blocked(v) {
+                continue;
+            }
+            mark[v as usize] = g;
+            parent[v as usize] = u;
+            queue.push(v);
+        }
+    }
+    None
 }
 
 /// The objective's value of `cover` for `n = 1` (no messages counted).
@@ -182,17 +374,48 @@ fn objective_value(cover: &Cover, objective: CoverObjective) -> f64 {
         total: cover.total(),
         max: cover.d_all().iter().copied().max().unwrap_or(0),
         messages: 0,
+        n: 1,
     }
     .value(objective, cover.nodes())
+}
+
+/// Which merges a cap on `D(P_i)` allows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Cap {
+    /// Every merge.
+    None,
+    /// A merge that raises no agent's `D` to above the cap (one that lowers
+    /// the `D` of an agent already above it is allowed).
+    Lift(usize),
+    /// A merge after which every member of the union is within the cap.
+    Hard(usize),
+}
+
+impl Cap {
+    /// Whether a merge whose members `union` end at `after(v)` (now
+    /// `now(v)`) is allowed.
+    fn allows(
+        self,
+        after: impl Fn(u32) -> usize,
+        now: impl Fn(u32) -> usize,
+        union: &[u32],
+    ) -> bool {
+        match self {
+            Cap::None => true,
+            Cap::Lift(c) => union.iter().all(|&v| {
+                let d = after(v);
+                d <= c || d <= now(v)
+            }),
+            Cap::Hard(c) => union.iter().all(|&v| after(v) <= c),
+        }
+    }
 }
 
 /// Greedy merging by objective decrease, in passes over the nodes: at node
 /// `i`, the best merge of two sets of `P_i` is applied while one pays;
 /// passes repeat until one applies nothing (each merge lowers the
-/// objective, so this ends). With `cap` below `usize::MAX`, a merge that
-/// would raise an agent's `D` to above `cap` is not a candidate (one that
-/// lowers the `D` of an agent already above it is).
-fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: usize, info: &mut SolveInfo) {
+/// objective, so this ends). `cap` restricts the candidates (see [`Cap`]).
+fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut SolveInfo) {
     let nodes = cover.nodes();
     let mut union = Vec::new();
     let (mut all, mut inside) = (Vec::new(), Vec::new());
@@ -228,11 +451,11 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: usize, info: &mut 
                             merge_delta(cover, &union, s.objective, (&mut all, &mut inside));
                         if delta < -1e-9
                             && best.is_none_or(|(d, _, _)| delta < d)
-                            && (cap == usize::MAX
-                                || union.iter().all(|&v| {
-                                    let d = d_after_union(cover, v, union.len(), &inside);
-                                    d <= cap || d <= cover.d(v as usize)
-                                }))
+                            && cap.allows(
+                                |v| d_after_union(cover, v, union.len(), &inside),
+                                |v| cover.d(v as usize),
+                                &union,
+                            )
                         {
                             best = Some((delta, a, b));
                         }
@@ -339,7 +562,8 @@ fn merge_delta(
         .sum();
     let total_delta = (u.len() * u.len()) as f64 - removed;
     match objective {
-        CoverObjective::Total => total_delta,
+        // the budget's merges are by the total, under a cap
+        CoverObjective::Total | CoverObjective::Budget(_) => total_delta,
         CoverObjective::Max | CoverObjective::Mix(_) => {
             // new D of the members of U; others unchanged
             let new_max_u = u
@@ -354,7 +578,9 @@ fn merge_delta(
                 CoverObjective::Mix(w) => {
                     w * total_delta / cover.nodes().max(1) as f64 + (1.0 - w) * max_delta
                 }
-                CoverObjective::Total => unreachable!("handled above"),
+                CoverObjective::Total | CoverObjective::Budget(_) => {
+                    unreachable!("handled above")
+                }
             }
         }
     }
@@ -692,7 +918,7 @@ mod tests {
             merge_phase(
                 &mut free,
                 &PairMergeSettings::default(),
-                usize::MAX,
+                Cap::None,
                 &mut SolveInfo::new("t"),
             );
             for cap in [max0 / 2, max0 - 2, max0 + 3] {
@@ -700,7 +926,7 @@ mod tests {
                 merge_phase(
                     &mut cover,
                     &PairMergeSettings::default(),
-                    cap,
+                    Cap::Lift(cap),
                     &mut SolveInfo::new("t"),
                 );
                 cover.compact();

@@ -87,6 +87,35 @@ proptest! {
 
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn a_budget_is_kept_whenever_the_worst_agent_objective_keeps_it((n, comm, phys, directed) in networks(80)) {
+        let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
+        let c = CommNetwork::from_edges(n, &comm).unwrap();
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        // a budget: valid, deterministic, pruned; within it whenever the
+        // worst-agent objective is, and no worse than the total objective
+        // when that one fits the budget
+        let run = |objective| PairMerge { settings: PairMergeSettings { objective, ..Default::default() } }.solve(&problem).unwrap().cover;
+        let (tot, mx) = (run(CoverObjective::Total), run(CoverObjective::Max));
+        let worst = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap_or(0);
+        for cap in [worst(&mx), worst(&tot)] {
+            let a = run(CoverObjective::Budget(cap));
+            let again = run(CoverObjective::Budget(cap));
+            prop_assert_eq!(a.sets(), again.sets());
+            let v = validate(&problem, &a);
+            prop_assert!(v.is_empty(), "budget {}: invalid: {:?}", cap, v);
+            prop_assert!(pareto_check(&problem, &a).is_empty());
+            prop_assert!(worst(&a) <= cap, "budget {}: worst agent {}", cap, worst(&a));
+            if worst(&tot) <= cap {
+                prop_assert!(a.total() <= tot.total(), "budget {}: {} > {}", cap, a.total(), tot.total());
+            }
+        }
+    }
+}
+
 /// `L` sets `{0, 1, k}` all sharing the pair `{0, 1}`: every subset of the
 /// hub's sets qualifies for `M_0` (`2^L - L - 1` of them).
 fn adversarial_hub(leaves: u32) -> (PhysicalNetwork, CommNetwork) {

@@ -60,9 +60,11 @@ pub struct CoverArgs {
     #[arg(long, value_name = "NAME", default_value = "paper", value_parser = ["paper", "pair-merge", "exact"])]
     strategy: String,
     /// What pair-merge and exact minimise: total (observer states of all
-    /// agents), max (the worst agent's observer states) or mix:W, the
+    /// agents), max (the worst agent's observer states), mix:W, the
     /// weighted `W * total / N + (1 - W) * max` with W in [0, 1] (e.g.
-    /// mix:0.8 trades a little of the total for a lower worst agent).
+    /// mix:0.8 trades a little of the total for a lower worst agent), or
+    /// budget:S, the total with no agent above S observer states (counted
+    /// with --n; pair-merge only), e.g. budget:44.
     #[arg(long, value_name = "OBJ", default_value = "total", value_parser = parse_objective)]
     objective: cover_solver::CoverObjective,
     /// Wall-time budget of the exact search, in seconds; when it runs out
@@ -106,16 +108,25 @@ struct PruneJson {
     nodes_deleted: usize,
 }
 
-/// `total`, `max` or `mix:W` with `W` in `[0, 1]`.
+/// `total`, `max`, `mix:W` with `W` in `[0, 1]` or `budget:S` with `S` a
+/// positive number of states (returned as `Budget(S)`, in states: `run`
+/// turns it into observer nodes with `--n`).
 fn parse_objective(s: &str) -> Result<cover_solver::CoverObjective, String> {
     use cover_solver::CoverObjective;
     match s {
         "total" => Ok(CoverObjective::Total),
         "max" => Ok(CoverObjective::Max),
+        _ if s.starts_with("budget:") => match s["budget:".len()..].parse::<usize>() {
+            Ok(b) if b > 0 => Ok(CoverObjective::Budget(b)),
+            _ => Err(format!(
+                "the budget of budget:S must be a positive whole number of states, got '{}'",
+                &s["budget:".len()..]
+            )),
+        },
         _ => {
             let w = s
                 .strip_prefix("mix:")
-                .ok_or_else(|| format!("expected total, max or mix:W, got '{s}'"))?;
+                .ok_or_else(|| format!("expected total, max, mix:W or budget:S, got '{s}'"))?;
             match w.parse::<f64>() {
                 Ok(w) if (0.0..=1.0).contains(&w) => Ok(CoverObjective::Mix(w)),
                 _ => Err(format!(
@@ -132,6 +143,7 @@ fn objective_name(o: cover_solver::CoverObjective) -> String {
         cover_solver::CoverObjective::Total => "total".into(),
         cover_solver::CoverObjective::Max => "max".into(),
         cover_solver::CoverObjective::Mix(w) => format!("mix:{w}"),
+        cover_solver::CoverObjective::Budget(b) => format!("budget:{b}"),
     }
 }
 
@@ -146,7 +158,21 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         merge_limit: a.merge_limit,
         phase1_only: a.phase1_only,
     });
-    let objective = a.objective;
+    // a budget is given in states: the solvers count observer nodes
+    if a.n == 0 {
+        return Err(CliError::input("--n must be at least 1"));
+    }
+    let objective = match a.objective {
+        cover_solver::CoverObjective::Budget(states) => {
+            if a.strategy != "pair-merge" {
+                return Err(CliError::input(format!(
+                    "--objective budget:{states} needs --strategy pair-merge"
+                )));
+            }
+            cover_solver::CoverObjective::Budget(states / a.n)
+        }
+        o => o,
+    };
     let pair = cover_solver::PairMerge {
         settings: cover_solver::PairMergeSettings {
             objective,
@@ -273,6 +299,28 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         "observer dimension per agent (n = {}): max {} / mean {:.2} / min {}; traditional {}",
         a.n, stats.max_dim, stats.mean_dim, stats.min_dim, stats.traditional_dim
     );
+    if let cover_solver::CoverObjective::Budget(states) = a.objective {
+        if stats.max_dim <= states {
+            let _ = writeln!(
+                o,
+                "budget {states} states per agent: kept (worst agent {})",
+                stats.max_dim
+            );
+        } else {
+            let why = if a.n * lb.improved_max > states {
+                format!(
+                    "no cover can keep it: the lower bound of the worst agent is {}",
+                    a.n * lb.improved_max
+                )
+            } else {
+                "none found; the bounds do not say whether one exists".to_string()
+            };
+            eprintln!(
+                "warning: budget {states} states per agent NOT kept: the worst agent of the best cover found needs {} ({why})",
+                stats.max_dim
+            );
+        }
+    }
     let _ = writeln!(
         o,
         "reduction against traditional: max {}, mean {}",
