@@ -220,10 +220,13 @@ impl PairMerge {
         phase1: &Cover,
         cap: usize,
     ) -> (Cover, Vec<crate::MergeRecord>) {
-        let mut cands = vec![
-            self.pipeline(problem, phase1, CoverObjective::Total),
-            self.pipeline(problem, phase1, CoverObjective::Max),
-        ];
+        // (cover, merges, whether its last merge pass ran at `cap`: on a
+        // cover within the budget another pass there would find nothing)
+        let (total, merges) = self.pipeline(problem, phase1, CoverObjective::Total);
+        let (max, max_merges) = self.pipeline(problem, phase1, CoverObjective::Max);
+        // the worst-agent pipeline ends with merges capped at its own worst
+        let max_settled = worst(&max) == cap;
+        let mut cands = vec![(total, merges, false), (max, max_merges, max_settled)];
         // the budget-aware start, routed for budgets from one tighter to two
         // looser (the worst agent relieved down to the budget after) and
         // with either cap rule for the budget itself: no single choice wins
@@ -240,16 +243,21 @@ impl PairMerge {
             let mut routed = budget_phase1(problem, route);
             prune(problem, &mut routed);
             self.capped_merges(problem, &mut routed, rule);
+            let mut settled = route == cap;
             if worst(&routed) > cap {
                 relieve_worst(problem, &mut routed, true, CoverObjective::Max);
                 routed.compact();
                 prune(problem, &mut routed);
                 let reached = worst(&routed).max(cap);
                 self.capped_merges(problem, &mut routed, Cap::Lift(reached));
+                settled = reached == cap;
             }
-            cands.push((routed, Vec::new()));
+            cands.push((routed, Vec::new(), settled));
         }
-        for (c, _) in cands.iter_mut().filter(|(c, _)| worst(c) <= cap) {
+        for (c, _, _) in cands
+            .iter_mut()
+            .filter(|(c, _, settled)| !settled && worst(c) <= cap)
+        {
             self.capped_merges(problem, c, Cap::Lift(cap));
         }
         // feasible first, then the lower total (over budget: the lower worst
@@ -262,10 +270,11 @@ impl PairMerge {
                 (1, w, c.total())
             }
         };
-        cands
+        let (cover, merges, _) = cands
             .into_iter()
-            .min_by_key(|(c, _)| key(c))
-            .expect("seven candidates")
+            .min_by_key(|(c, _, _)| key(c))
+            .expect("seven candidates");
+        (cover, merges)
     }
 }
 
