@@ -100,6 +100,22 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
+/// The legend box of every plot: white, framed, at `position`.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    font_size: u32,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", font_size))
+        .position(position)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 fn trajectories_draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     panels: &[TrajectoryPanel<'_>],
@@ -161,14 +177,7 @@ fn trajectories_draw<DB: DrawingBackend>(
                     PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        legend(&mut chart, 12, SeriesLabelPosition::UpperRight)?;
     }
     Ok(())
 }
@@ -257,13 +266,7 @@ fn performance_draw<DB: DrawingBackend>(
     chart
         .draw_series(LineSeries::new([(0.0, 0.0), (x_hi, 0.0)], BLACK.mix(0.4)))
         .map_err(|e| e.to_string())?;
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    legend(&mut chart, 14, SeriesLabelPosition::MiddleRight)?;
     Ok(())
 }
 
@@ -325,14 +328,7 @@ fn dimensions_draw<DB: DrawingBackend>(
             .label(name.as_str())
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], col.filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| e.to_string())?;
+    legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }
 
@@ -358,6 +354,17 @@ pub struct Curve {
     pub points: Vec<(f64, f64)>,
     /// Drawn dashed (e.g. a bound rather than a measurement).
     pub dashed: bool,
+}
+
+impl Curve {
+    /// A solid curve through `(x_k, y_k)`, e.g. a series sampled in time.
+    pub fn solid(label: impl Into<String>, x: &[f64], y: &[f64]) -> Self {
+        Curve {
+            label: label.into(),
+            points: x.iter().copied().zip(y.iter().copied()).collect(),
+            dashed: false,
+        }
+    }
 }
 
 struct Lines<'a>(&'a [Curve], &'a str, &'a str, &'a str);
@@ -417,14 +424,7 @@ fn lines_draw<DB: DrawingBackend>(
                 .map_err(|e| e.to_string())?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| e.to_string())?;
+    legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }
 
@@ -515,14 +515,7 @@ fn log_lines_draw<DB: DrawingBackend>(
                 .legend(legend);
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| e.to_string())?;
+    legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }
 

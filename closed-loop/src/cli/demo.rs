@@ -271,16 +271,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             let path = a.out.join(format!("observer_error_theta{th}.csv"));
             write_observer_error_csv(&path, &d.times, &d.observer_error)
                 .map_err(CliError::other)?;
-            error_curves.push(Curve {
-                label: format!("theta = {th}"),
-                points: d
-                    .times
-                    .iter()
-                    .copied()
-                    .zip(d.observer_error.iter().copied())
-                    .collect(),
-                dashed: false,
-            });
+            error_curves.push(Curve::solid(
+                format!("theta = {th}"),
+                &d.times,
+                &d.observer_error,
+            ));
             if th.to_bits() == 15f64.to_bits() {
                 // the centralized run is the same for every theta (same x(0))
                 let pc = a.out.join("centralized.csv");

@@ -195,16 +195,7 @@ fn plots(dir: &Path, run: &Run, n: usize, t_end: f64) -> Result<(), CliError> {
         t_end.min(d.t_stop.max(f64::MIN_POSITIVE)),
     )
     .map_err(CliError::other)?;
-    let curve = Curve {
-        label: "distributed observers".into(),
-        points: d
-            .times
-            .iter()
-            .copied()
-            .zip(d.observer_error.iter().copied())
-            .collect(),
-        dashed: false,
-    };
+    let curve = Curve::solid("distributed observers", &d.times, &d.observer_error);
     log_lines(
         &dir.join("observer_error.svg"),
         &[curve],
