@@ -17,8 +17,9 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// `cbdo cover ARGS` on a shipped grid, which must succeed: its standard
-/// output and its JSON (written under a scratch folder named `tag`).
+/// `cbdo cover ARGS` on a shipped grid, which must succeed: its output
+/// (standard output, then standard error) and its JSON (written under a
+/// scratch folder named `tag`).
 fn cover_on(grid: &str, args: &[&str], tag: &str) -> (String, serde_json::Value) {
     let out = tmp(tag).join("cover.json");
     let st = cbdo()
@@ -38,7 +39,27 @@ fn cover_on(grid: &str, args: &[&str], tag: &str) -> (String, serde_json::Value)
         String::from_utf8_lossy(&st.stderr)
     );
     let json = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    (String::from_utf8_lossy(&st.stdout).into_owned(), json)
+    let text =
+        String::from_utf8_lossy(&st.stdout).into_owned() + &String::from_utf8_lossy(&st.stderr);
+    (text, json)
+}
+
+/// `cbdo cover ARGS` on case14, which must be refused as bad input (exit
+/// code 2, no panic): its standard error.
+fn cover_refused(args: &[&str]) -> String {
+    let st = cbdo()
+        .arg("cover")
+        .args(args)
+        .arg("--physical")
+        .arg(grids().join("case14.csv"))
+        .arg("--comm")
+        .arg(grids().join("case14.comm.csv"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr).into_owned();
+    assert_eq!(st.status.code(), Some(2), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    err
 }
 
 #[test]
@@ -188,22 +209,7 @@ fn exact_refuses_networks_beyond_its_reach() {
 #[test]
 fn bad_time_limits_are_input_errors_not_panics() {
     for bad in ["0", "-1", "nan", "inf", "1e300"] {
-        let st = cbdo()
-            .args([
-                "cover",
-                "--strategy",
-                "exact",
-                "--time-limit",
-                bad,
-                "--physical",
-            ])
-            .arg(grids().join("case14.csv"))
-            .arg("--comm")
-            .arg(grids().join("case14.comm.csv"))
-            .output()
-            .unwrap();
-        assert_eq!(st.status.code(), Some(2), "--time-limit {bad}");
-        let err = String::from_utf8_lossy(&st.stderr);
+        let err = cover_refused(&["--strategy", "exact", "--time-limit", bad]);
         assert!(
             err.contains("--time-limit must be a positive number"),
             "{bad}: {err}"
@@ -238,15 +244,7 @@ fn mixed_objective_trades_total_for_the_worst_agent() {
     );
     assert!(mix != total && mix != max, "{total:?} {mix:?} {max:?}");
     for bad in ["mix:2", "mix:x", "mix:", "median"] {
-        let st = cbdo()
-            .args(["cover", "--objective", bad, "--physical"])
-            .arg(grids().join("case14.csv"))
-            .arg("--comm")
-            .arg(grids().join("case14.comm.csv"))
-            .output()
-            .unwrap();
-        assert_eq!(st.status.code(), Some(2), "--objective {bad}");
-        let err = String::from_utf8_lossy(&st.stderr);
+        let err = cover_refused(&["--objective", bad]);
         assert!(err.contains("--objective"), "{bad}: {err}");
     }
 }
@@ -254,35 +252,16 @@ fn mixed_objective_trades_total_for_the_worst_agent() {
 #[test]
 fn a_budget_per_agent_is_kept_or_reported() {
     let run = |objective: &str| -> (u64, u64, String) {
-        let out = tmp(&format!("budget-{}", objective.replace(':', "-"))).join("c.json");
-        let st = cbdo()
-            .args([
-                "cover",
-                "--strategy",
-                "pair-merge",
-                "--objective",
-                objective,
-            ])
-            .arg("--physical")
-            .arg(grids().join("case118.csv"))
-            .arg("--comm")
-            .arg(grids().join("case118.comm.csv"))
-            .arg("--json")
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
+        let (out, j) = cover_on(
+            "case118",
+            &["--strategy", "pair-merge", "--objective", objective],
+            &format!("budget-{}", objective.replace(':', "-")),
         );
-        let j: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(j["valid"], true);
         (
             j["stats"]["total_states"].as_u64().unwrap(),
             j["stats"]["max_dim"].as_u64().unwrap(),
-            String::from_utf8_lossy(&st.stdout).into_owned() + &String::from_utf8_lossy(&st.stderr),
+            out,
         )
     };
     let (max_total, max_worst, _) = run("max");
@@ -307,24 +286,7 @@ fn a_budget_per_agent_is_kept_or_reported() {
         ("pair-merge", "budget:0"),
         ("pair-merge", "budget:4.5"),
     ] {
-        let st = cbdo()
-            .args([
-                "cover",
-                "--strategy",
-                strategy,
-                "--objective",
-                objective,
-                "--physical",
-            ])
-            .arg(grids().join("case14.csv"))
-            .arg("--comm")
-            .arg(grids().join("case14.comm.csv"))
-            .output()
-            .unwrap();
-        assert_eq!(st.status.code(), Some(2), "{strategy} {objective}");
-        assert!(
-            String::from_utf8_lossy(&st.stderr).contains("budget"),
-            "{strategy} {objective}"
-        );
+        let err = cover_refused(&["--strategy", strategy, "--objective", objective]);
+        assert!(err.contains("budget"), "{strategy} {objective}: {err}");
     }
 }
