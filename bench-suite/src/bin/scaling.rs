@@ -59,6 +59,21 @@ fn time_best(reps: usize, mut f: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// The loop simulated `reps` times: the best time and the last result.
+fn simulate_best(
+    cl: &closed_loop::assembly::ClosedLoop,
+    z0: &[f64],
+    s: &closed_loop::simulate::SimulationSettings,
+    bdf: &closed_loop::integrate::Bdf,
+    reps: usize,
+) -> (f64, closed_loop::simulate::SimulationResult) {
+    let mut last = None;
+    let t = time_best(reps, || {
+        last = Some(closed_loop::simulate::simulate_loop(cl, z0, s, bdf).expect("simulates"));
+    });
+    (t, last.expect("ran"))
+}
+
 fn cover(max: usize) {
     println!("cover pipeline (parse, solve, validate, Pareto check, stats, JSON), S_pc = 0.85, mean degree 3");
     println!("{:>9} {:>12}", "N", "best [ms]");
@@ -96,7 +111,6 @@ fn peak_mib() -> f64 {
 fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>) {
     use closed_loop::integrate::Bdf;
     use closed_loop::scenario::{example, CoverKind};
-    use closed_loop::simulate::simulate_loop;
     let kind = if full {
         CoverKind::Full
     } else {
@@ -113,11 +127,7 @@ fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>)
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = closed_loop::simulate::SimulationSettings::default();
     let bdf = Bdf::default();
-    let mut last = None;
-    let t = time_best(reps, || {
-        last = Some(simulate_loop(&cl, &z0, &s, &bdf).expect("simulates"));
-    });
-    let r = last.expect("ran");
+    let (t, r) = simulate_best(&cl, &z0, &s, &bdf, reps);
     println!(
         "{{\"nodes\": {nodes}, \"full\": {full}, \"states\": {}, \"nnz\": {}, \"build_s\": {t_build}, \"simulate_s\": {t}, \"steps\": {}, \"rejected\": {}, \"rhs\": {}, \"jacobians\": {}, \"factorizations\": {}, \"solves\": {}, \"I_xr\": {}, \"peak_mib\": {}}}",
         cl.dim(),
@@ -300,7 +310,7 @@ fn simulate(max: usize, with_scipy: bool) {
 fn simulate_tol(nodes: usize, rtol: f64, samples: usize, reps: usize) {
     use closed_loop::integrate::Bdf;
     use closed_loop::scenario::{example, CoverKind};
-    use closed_loop::simulate::{simulate_loop, SimulationSettings};
+    use closed_loop::simulate::SimulationSettings;
     let sc = example(nodes, 0.85, CoverKind::Paper, 1).expect("example builds");
     let cl = sc.assemble_for_tests(15.0);
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
@@ -313,11 +323,7 @@ fn simulate_tol(nodes: usize, rtol: f64, samples: usize, reps: usize) {
         atol: rtol * 1e-2,
         ..Default::default()
     };
-    let mut last = None;
-    let t = time_best(reps, || {
-        last = Some(simulate_loop(&cl, &z0, &s, &bdf).expect("simulates"));
-    });
-    let r = last.expect("ran");
+    let (t, r) = simulate_best(&cl, &z0, &s, &bdf, reps);
     println!(
         "{}",
         serde_json::json!({
