@@ -70,7 +70,7 @@ impl Default for PairMergeSettings {
 /// agent 31–50 % below the paper's, in 17–36×; `Mix(0.8)` in between
 /// (case118: total −21 %, worst agent −25 %) in 10–16×; a budget of 70 %
 /// of the paper's worst agent is kept on all three, with 18–25 % fewer
-/// states than the paper's (case118 1708 / 44 states), in 50–110×.
+/// states than the paper's (case118 1708 / 44 states), in 50–100×.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs
 /// `s^2` states, paid by each of its members. Deterministic (no
