@@ -42,6 +42,7 @@ mod check;
 mod cover;
 mod error;
 mod exact;
+mod multistart;
 mod objective;
 mod pairs;
 mod paper;
@@ -53,6 +54,7 @@ pub use check::{pareto_check, prune, validate, ParetoMove, PruneReport, Violatio
 pub use cover::Cover;
 pub use error::CoverError;
 pub use exact::{Exact, ExactSettings, ExactSolution};
+pub use multistart::{MultiStart, MultiStartSettings};
 pub use objective::{CoverCost, CoverObjective};
 pub use pairs::{PairMerge, PairMergeSettings};
 pub use paper::{MergeRecord, PaperGreedy, PaperGreedySettings};

@@ -59,6 +59,18 @@ impl CoverCost {
         }
     }
 
+    /// The costs of `cover` counted in observer nodes (`n = 1`), without
+    /// the messages (which need the network): what the strategies rank
+    /// covers by.
+    pub(crate) fn in_nodes(cover: &Cover) -> Self {
+        CoverCost {
+            total: cover.total(),
+            max: cover.d_all().iter().copied().max().unwrap_or(0),
+            messages: 0,
+            n: 1,
+        }
+    }
+
     /// The scalar value of an objective (lower is better).
     pub fn value(&self, objective: CoverObjective, nodes: usize) -> f64 {
         match objective {

@@ -379,13 +379,7 @@ fn path_avoiding(
 
 /// The objective's value of `cover` for `n = 1` (no messages counted).
 fn objective_value(cover: &Cover, objective: CoverObjective) -> f64 {
-    CoverCost {
-        total: cover.total(),
-        max: cover.d_all().iter().copied().max().unwrap_or(0),
-        messages: 0,
-        n: 1,
-    }
-    .value(objective, cover.nodes())
+    CoverCost::in_nodes(cover).value(objective, cover.nodes())
 }
 
 /// Which merges a cap on `D(P_i)` allows.

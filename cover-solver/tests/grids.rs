@@ -7,7 +7,7 @@ use common::{data_dir, load_grid, GRIDS};
 use cover_graph::similarity;
 use cover_solver::{
     lower_bounds, pareto_check, prune, validate, CoverObjective, CoverProblem, CoverStats,
-    CoverStrategy, PairMerge, PairMergeSettings, PaperGreedy,
+    CoverStrategy, MultiStart, MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy,
 };
 use serde_json::Value;
 
@@ -160,6 +160,46 @@ fn pair_merge_beats_the_paper_on_the_larger_grids() {
             100.0 * (mo as f64 / mp as f64 - 1.0),
             lb.improved_sum,
             lb.improved_max
+        );
+    }
+}
+
+#[test]
+fn one_cover_meets_both_targets_on_every_larger_grid() {
+    // one cover with total states at least 20 % and the worst agent at
+    // least 30 % below the paper's: pair-merge with a budget of 70 % of the
+    // paper's worst agent, from 33 starts (seed 0)
+    for name in ["case118", "case300", "case1354pegase"] {
+        let (p, c) = load_grid(name);
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
+        let max = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap();
+        let budget = CoverObjective::Budget(max(&paper) * 7 / 10);
+        let inner = PairMerge {
+            settings: PairMergeSettings {
+                objective: budget,
+                ..Default::default()
+            },
+        };
+        let settings = MultiStartSettings {
+            restarts: 32,
+            seed: 0,
+            objective: budget,
+        };
+        let ours = MultiStart::new(inner, settings)
+            .solve(&problem)
+            .unwrap()
+            .cover;
+        assert!(validate(&problem, &ours).is_empty());
+        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(&paper), max(&ours));
+        assert!(
+            (to as f64) <= 0.8 * tp as f64 && (mo as f64) <= 0.7 * mp as f64,
+            "{name}: {to} / {mo} against the paper's {tp} / {mp}"
+        );
+        println!(
+            "{name}: {to} / {mo} against the paper's {tp} / {mp} ({:+.1} % / {:+.1} %)",
+            100.0 * (to as f64 / tp as f64 - 1.0),
+            100.0 * (mo as f64 / mp as f64 - 1.0),
         );
     }
 }

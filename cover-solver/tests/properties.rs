@@ -4,7 +4,7 @@
 use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, pareto_check, prune, validate, CoverObjective, CoverProblem, CoverStrategy,
-    PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
+    MultiStart, MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
 };
 use proptest::prelude::*;
 
@@ -112,6 +112,46 @@ proptest! {
             if worst(&tot) <= cap {
                 prop_assert!(a.total() <= tot.total(), "budget {}: {} > {}", cap, a.total(), tot.total());
             }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn multi_start_is_valid_deterministic_and_never_worse_than_one_start((n, comm, phys, directed) in networks(90), seed in any::<u64>()) {
+        let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
+        let c = CommNetwork::from_edges(n, &comm).unwrap();
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let worst = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap_or(0);
+        let one = PairMerge::default().solve(&problem).unwrap().cover;
+        for objective in [CoverObjective::Total, CoverObjective::Max, CoverObjective::Budget(worst(&one))] {
+            let inner = PairMerge { settings: PairMergeSettings { objective, ..Default::default() } };
+            let single = inner.solve(&problem).unwrap().cover;
+            let settings = MultiStartSettings { restarts: 4, seed, objective };
+            let m = MultiStart::new(inner.clone(), settings.clone());
+            let a = m.solve(&problem).unwrap();
+            let b = m.solve(&problem).unwrap();
+            prop_assert_eq!(a.cover.sets(), b.cover.sets());
+            prop_assert_eq!(a.info.strategy.as_str(), "multi-start(pair-merge)");
+            let v = validate(&problem, &a.cover);
+            prop_assert!(v.is_empty(), "{:?}: invalid: {:?}", objective, v);
+            // the phase-1 sets come back in the original labels too
+            let phase1 = cover_solver::Cover::from_sets(n, a.info.phase1_sets.clone().unwrap()).unwrap();
+            prop_assert!(validate(&problem, &phase1).is_empty());
+            match objective {
+                CoverObjective::Total => prop_assert!(a.cover.total() <= single.total()),
+                CoverObjective::Max => prop_assert!(worst(&a.cover) <= worst(&single)),
+                _ => {
+                    prop_assert!(worst(&a.cover) <= worst(&one));
+                    prop_assert!(a.cover.total() <= single.total());
+                }
+            }
+            // no restarts: the inner strategy's own cover
+            let zero = MultiStart::new(inner, MultiStartSettings { restarts: 0, ..settings });
+            let z = zero.solve(&problem).unwrap().cover;
+            prop_assert_eq!(z.sets(), single.sets());
         }
     }
 }

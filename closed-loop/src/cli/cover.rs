@@ -67,6 +67,20 @@ pub struct CoverArgs {
     /// with --n; pair-merge only), e.g. budget:44.
     #[arg(long, value_name = "OBJ", default_value = "total", value_parser = parse_objective)]
     objective: cover_solver::CoverObjective,
+    /// Extra starts of the paper's or pair-merge's solver on random
+    /// relabellings of the nodes (which change every tie-break: the order
+    /// of the pairs, which shortest path, which of two equal merges); the
+    /// best cover by --objective is kept (ties: the lower worst agent,
+    /// then the lower total). Never worse than no restarts, and about
+    /// R + 1 times the work, shared among the threads. E.g. case118 with
+    /// pair-merge and budget:44 gives 1708 states alone and 1648 with
+    /// --restarts 32.
+    #[arg(long, value_name = "R", default_value_t = 0)]
+    restarts: usize,
+    /// Seed of the relabellings of --restarts (the same seed, the same
+    /// cover).
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    seed: u64,
     /// Wall-time budget of the exact search, in seconds; when it runs out
     /// the best cover found is reported as not proven optimal.
     #[arg(
@@ -196,23 +210,50 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
             ..Default::default()
         },
     };
+    if a.restarts > 0 && a.strategy == "exact" {
+        return Err(CliError::input(
+            "--restarts does not apply to --strategy exact (its cover is optimal from any start)",
+        ));
+    }
+    let starts = cover_solver::MultiStartSettings {
+        restarts: a.restarts,
+        seed: a.seed,
+        objective,
+    };
     let t1 = Instant::now();
     let mut proven: Option<bool> = None;
     let (strategy_name, mut sol) = match a.strategy.as_str() {
-        "pair-merge" => (pair.name(), pair.solve(&problem).map_err(CliError::other)?),
+        "pair-merge" if a.restarts > 0 => {
+            let m = cover_solver::MultiStart::new(pair, starts);
+            (
+                m.name().to_string(),
+                m.solve(&problem).map_err(CliError::other)?,
+            )
+        }
+        "pair-merge" => (
+            pair.name().to_string(),
+            pair.solve(&problem).map_err(CliError::other)?,
+        ),
         "exact" => {
             let s = exact.search(&problem).map_err(CliError::input)?;
             proven = Some(s.optimal);
             (
-                exact.name(),
+                exact.name().to_string(),
                 cover_solver::CoverSolution {
                     cover: s.cover,
                     info: cover_solver::SolveInfo::new(exact.name()),
                 },
             )
         }
+        _ if a.restarts > 0 => {
+            let m = cover_solver::MultiStart::new(paper, starts);
+            (
+                m.name().to_string(),
+                m.solve(&problem).map_err(CliError::other)?,
+            )
+        }
         _ => (
-            paper.name(),
+            paper.name().to_string(),
             paper.solve(&problem).map_err(CliError::other)?,
         ),
     };
@@ -230,7 +271,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     if let Some(path) = &a.json {
         let j = CoverJson {
             nodes: n_nodes,
-            strategy: strategy_name,
+            strategy: &strategy_name,
             proven_optimal: proven,
             sets: sol.cover.sets(),
             d: sol.cover.d_all(),

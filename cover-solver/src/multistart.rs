@@ -1,0 +1,212 @@
+//! Multi-start by relabelling: any strategy, run on random relabellings of
+//! the nodes, the best cover kept.
+
+use std::cmp::Ordering;
+
+use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rayon::prelude::*;
+
+use crate::{
+    Cover, CoverCost, CoverError, CoverObjective, CoverProblem, CoverSolution, CoverStrategy,
+};
+
+/// Settings of [`MultiStart`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultiStartSettings {
+    /// Extra starts on relabelled copies of the problem (default 0: the
+    /// inner strategy alone, on the problem as given).
+    pub restarts: usize,
+    /// Seed of the relabellings (default 0).
+    pub seed: u64,
+    /// How the covers are ranked (default: total observer states). Set it
+    /// to the objective the inner strategy minimises.
+    pub objective: CoverObjective,
+}
+
+impl Default for MultiStartSettings {
+    fn default() -> Self {
+        MultiStartSettings {
+            restarts: 0,
+            seed: 0,
+            objective: CoverObjective::Total,
+        }
+    }
+}
+
+/// **Multi-start**: runs the inner strategy on the problem as given and on
+/// `restarts` copies of it with the nodes relabelled by random
+/// permutations, maps every cover back to the original labels and returns
+/// the best by the objective (ties: the lower worst agent, then the lower
+/// total, then the earlier start).
+///
+/// A greedy strategy breaks ties by node label (the order it visits the
+/// pairs, the shortest path a BFS finds first, which of two equal merges it
+/// takes), so a relabelled copy is the same problem explored along another
+/// path. A relabelled problem is isomorphic to the original, so every
+/// cover mapped back is valid whenever the inner strategy's are, and the
+/// result is never worse than the inner strategy's own cover (start 0).
+///
+/// Deterministic for a given seed: start `r` uses the permutation drawn
+/// by ChaCha8 from `seed` on stream `r`, and the starts run in parallel on
+/// the rayon pool but are ranked in start order. The cost is `restarts + 1`
+/// solves (divided among the threads) and one relabelled copy of the
+/// networks per start.
+///
+/// Measured on case118 (`docs/cover-quality.md`): pair-merge with a budget
+/// of 44 states gives 1708 states alone; 10 % of the relabelled starts give
+/// 1665 or fewer (the 20 % target), and 32 restarts reach it.
+///
+/// # Example
+/// ```
+/// use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
+/// use cover_solver::{
+///     validate, CoverObjective, CoverProblem, CoverStrategy, MultiStart, MultiStartSettings,
+///     PairMerge,
+/// };
+/// let ring = EdgeList { edges: (0..8).map(|i| (i, (i + 1) % 8)).collect() };
+/// let line = EdgeList { edges: (0..7).map(|i| (i, i + 1)).collect() };
+/// let phys = PhysicalNetwork::from_edges(8, &ring, false).unwrap();
+/// let comm = CommNetwork::from_edges(8, &line).unwrap();
+/// let problem = CoverProblem::new(&phys, &comm).unwrap();
+/// let one = PairMerge::default().solve(&problem).unwrap();
+/// let many = MultiStart::new(
+///     PairMerge::default(),
+///     MultiStartSettings { restarts: 8, seed: 1, objective: CoverObjective::Total },
+/// )
+/// .solve(&problem)
+/// .unwrap();
+/// assert!(validate(&problem, &many.cover).is_empty());
+/// assert!(many.cover.total() <= one.cover.total());
+/// ```
+#[derive(Debug, Clone)]
+pub struct MultiStart<S> {
+    /// The strategy run at every start.
+    pub inner: S,
+    /// The settings.
+    pub settings: MultiStartSettings,
+    name: String,
+}
+
+impl<S: CoverStrategy> MultiStart<S> {
+    /// `inner` from several starts.
+    pub fn new(inner: S, settings: MultiStartSettings) -> Self {
+        let name = format!("multi-start({})", inner.name());
+        MultiStart {
+            inner,
+            settings,
+            name,
+        }
+    }
+}
+
+/// The permutation of start `r` (`perm[old] = new`; start 0: the identity).
+fn permutation(nodes: usize, seed: u64, r: usize) -> Vec<u32> {
+    let mut perm: Vec<u32> = (0..nodes as u32).collect();
+    if r > 0 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(r as u64);
+        perm.shuffle(&mut rng);
+    }
+    perm
+}
+
+/// The networks of `problem` with node `u` renamed `perm[u]`.
+fn relabel(problem: &CoverProblem<'_>, perm: &[u32]) -> (PhysicalNetwork, CommNetwork) {
+    let n = problem.nodes();
+    let (phys, comm) = (problem.physical(), problem.communication());
+    // `(s, t)`: s enters t's dynamics (given both ways when undirected)
+    let p = EdgeList {
+        edges: (0..n)
+            .flat_map(|t| {
+                phys.neighbors(t)
+                    .iter()
+                    .map(move |&s| (perm[s as usize], perm[t]))
+            })
+            .collect(),
+    };
+    let c = EdgeList {
+        edges: (0..n)
+            .flat_map(|u| {
+                comm.neighbors(u)
+                    .iter()
+                    .filter(move |&&v| v as usize > u)
+                    .map(move |&v| (perm[u], perm[v as usize]))
+            })
+            .collect(),
+    };
+    // an isomorphic copy of networks that were valid: cannot fail
+    (
+        PhysicalNetwork::from_edges(n, &p, phys.is_directed()).expect("a relabelled valid network"),
+        CommNetwork::from_edges(n, &c).expect("a relabelled connected network"),
+    )
+}
+
+/// `solution` of the relabelled problem in the original labels.
+fn map_back(solution: CoverSolution, perm: &[u32]) -> Result<CoverSolution, CoverError> {
+    let mut inv = vec![0u32; perm.len()];
+    for (old, &new) in perm.iter().enumerate() {
+        inv[new as usize] = old as u32;
+    }
+    let back = |sets: &[Vec<u32>]| -> Vec<Vec<u32>> {
+        sets.iter()
+            .map(|s| {
+                let mut s: Vec<u32> = s.iter().map(|&v| inv[v as usize]).collect();
+                s.sort_unstable();
+                s
+            })
+            .collect()
+    };
+    let cover = Cover::from_sets(perm.len(), back(solution.cover.sets()))?;
+    let mut info = solution.info;
+    info.phase1_sets = info.phase1_sets.as_deref().map(back);
+    for m in &mut info.merges {
+        m.node = inv[m.node as usize];
+    }
+    for v in &mut info.merge_limit_hit {
+        *v = inv[*v as usize];
+    }
+    Ok(CoverSolution { cover, info })
+}
+
+impl<S: CoverStrategy + Sync> CoverStrategy for MultiStart<S> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn solve(&self, problem: &CoverProblem<'_>) -> Result<CoverSolution, CoverError> {
+        let s = &self.settings;
+        let n = problem.nodes();
+        let runs: Vec<Result<CoverSolution, CoverError>> = (0..=s.restarts)
+            .into_par_iter()
+            .map(|r| {
+                if r == 0 {
+                    return self.inner.solve(problem);
+                }
+                let perm = permutation(n, s.seed, r);
+                let (phys, comm) = relabel(problem, &perm);
+                let relabelled = CoverProblem::new(&phys, &comm)?;
+                map_back(self.inner.solve(&relabelled)?, &perm)
+            })
+            .collect();
+        let key = |c: &Cover| {
+            let cost = CoverCost::in_nodes(c);
+            (cost.value(s.objective, n), cost.max, cost.total)
+        };
+        let mut best: Option<((f64, usize, usize), CoverSolution)> = None;
+        for run in runs {
+            let run = run?;
+            let k = key(&run.cover);
+            let better = |b: &(f64, usize, usize)| {
+                k.0.total_cmp(&b.0).then((k.1, k.2).cmp(&(b.1, b.2))) == Ordering::Less
+            };
+            if best.as_ref().is_none_or(|(b, _)| better(b)) {
+                best = Some((k, run));
+            }
+        }
+        let (_, mut best) = best.expect("start 0 always runs");
+        best.info.strategy = self.name.clone();
+        Ok(best)
+    }
+}
