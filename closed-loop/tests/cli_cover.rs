@@ -290,3 +290,28 @@ fn a_budget_per_agent_is_kept_or_reported() {
         assert!(err.contains("budget"), "{strategy} {objective}: {err}");
     }
 }
+
+#[test]
+fn restarts_keep_the_budget_at_fewer_states_and_repeat_with_the_seed() {
+    let run = |extra: &[&str], tag: &str| -> (u64, u64, serde_json::Value) {
+        let mut args = vec!["--strategy", "pair-merge", "--objective", "budget:44"];
+        args.extend_from_slice(extra);
+        let (out, j) = cover_on("case118", &args, tag);
+        assert_eq!(j["valid"], true, "{out}");
+        assert!(out.contains("budget 44 states per agent: kept"), "{out}");
+        (
+            j["stats"]["total_states"].as_u64().unwrap(),
+            j["stats"]["max_dim"].as_u64().unwrap(),
+            j,
+        )
+    };
+    let (one, _, j1) = run(&[], "restarts-0");
+    assert_eq!(j1["strategy"], "pair-merge");
+    let (many, worst, j) = run(&["--restarts", "8", "--seed", "3"], "restarts-8");
+    assert_eq!(j["strategy"], "multi-start(pair-merge)");
+    assert!(many <= one && worst <= 44, "{many} / {worst} against {one}");
+    let (_, _, again) = run(&["--restarts", "8", "--seed", "3"], "restarts-8-again");
+    assert_eq!(j["sets"], again["sets"]);
+    let err = cover_refused(&["--strategy", "exact", "--restarts", "2"]);
+    assert!(err.contains("--restarts"), "{err}");
+}

@@ -14,6 +14,11 @@
 //!   with BFS paths, singleton fill-in, phase 2 merging with the `|M_i|`
 //!   limit); `PaperGreedySettings { phase1_only: true, .. }` stops before
 //!   merging;
+//! * [`PairMerge`], a better strategy (about 20–25 % fewer observer states
+//!   on the grids) for the objectives of [`CoverObjective`], [`Exact`], the
+//!   optimum on small networks, and [`MultiStart`], any strategy from
+//!   several starts on random relabellings of the nodes (seeded), the best
+//!   cover kept;
 //! * [`validate`] (every violation, structured), [`pareto_check`] (every
 //!   improving move of kinds (a) delete a node from a set and (b) delete a
 //!   set contained in another) and [`prune`] (apply them until none is left);

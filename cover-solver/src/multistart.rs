@@ -99,6 +99,22 @@ impl<S: CoverStrategy> MultiStart<S> {
             name,
         }
     }
+
+    /// Start `r` alone, in the original labels: the inner strategy's own
+    /// solution for `r = 0`, else its solution of the problem relabelled by
+    /// the permutation of start `r` (which does not depend on `restarts`).
+    ///
+    /// # Errors
+    /// The inner strategy's.
+    pub fn start(&self, problem: &CoverProblem<'_>, r: usize) -> Result<CoverSolution, CoverError> {
+        if r == 0 {
+            return self.inner.solve(problem);
+        }
+        let perm = permutation(problem.nodes(), self.settings.seed, r);
+        let (phys, comm) = relabel(problem, &perm);
+        let relabelled = CoverProblem::new(&phys, &comm)?;
+        map_back(self.inner.solve(&relabelled)?, &perm)
+    }
 }
 
 /// The permutation of start `r` (`perm[old] = new`; start 0: the identity).
@@ -180,15 +196,7 @@ impl<S: CoverStrategy + Sync> CoverStrategy for MultiStart<S> {
         let n = problem.nodes();
         let runs: Vec<Result<CoverSolution, CoverError>> = (0..=s.restarts)
             .into_par_iter()
-            .map(|r| {
-                if r == 0 {
-                    return self.inner.solve(problem);
-                }
-                let perm = permutation(n, s.seed, r);
-                let (phys, comm) = relabel(problem, &perm);
-                let relabelled = CoverProblem::new(&phys, &comm)?;
-                map_back(self.inner.solve(&relabelled)?, &perm)
-            })
+            .map(|r| self.start(problem, r))
             .collect();
         let key = |c: &Cover| {
             let cost = CoverCost::in_nodes(c);
