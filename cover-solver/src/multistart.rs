@@ -2,6 +2,7 @@
 //! the nodes, the best cover kept.
 
 use std::cmp::Ordering;
+use std::sync::atomic::{AtomicUsize, Ordering as AtomicOrdering};
 
 use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 use rand::seq::SliceRandom;
@@ -192,11 +193,32 @@ impl<S: CoverStrategy + Sync> CoverStrategy for MultiStart<S> {
     }
 
     fn solve(&self, problem: &CoverProblem<'_>) -> Result<CoverSolution, CoverError> {
+        self.solve_reporting(problem, &|_| {})
+    }
+}
+
+impl<S: CoverStrategy + Sync> MultiStart<S> {
+    /// [`CoverStrategy::solve`], calling `progress(k)` each time a start
+    /// finishes, with `k` the starts finished so far (from the thread that
+    /// ran it; starts finish in any order).
+    ///
+    /// # Errors
+    /// The inner strategy's.
+    pub fn solve_reporting(
+        &self,
+        problem: &CoverProblem<'_>,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Result<CoverSolution, CoverError> {
         let s = &self.settings;
         let n = problem.nodes();
+        let finished = AtomicUsize::new(0);
         let runs: Vec<Result<CoverSolution, CoverError>> = (0..=s.restarts)
             .into_par_iter()
-            .map(|r| self.start(problem, r))
+            .map(|r| {
+                let run = self.start(problem, r);
+                progress(finished.fetch_add(1, AtomicOrdering::Relaxed) + 1);
+                run
+            })
             .collect();
         let key = |c: &Cover| {
             let cost = CoverCost::in_nodes(c);
@@ -216,5 +238,67 @@ impl<S: CoverStrategy + Sync> CoverStrategy for MultiStart<S> {
         let (_, mut best) = best.expect("start 0 always runs");
         best.info.strategy = self.name.clone();
         Ok(best)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PairMerge;
+    use std::sync::Mutex;
+
+    /// A ring of 12 physical couplings over a line of communication links.
+    fn ring() -> (PhysicalNetwork, CommNetwork) {
+        let ring = EdgeList {
+            edges: (0..12).map(|i| (i, (i + 1) % 12)).collect(),
+        };
+        let line = EdgeList {
+            edges: (0..11).map(|i| (i, i + 1)).collect(),
+        };
+        (
+            PhysicalNetwork::from_edges(12, &ring, false).unwrap(),
+            CommNetwork::from_edges(12, &line).unwrap(),
+        )
+    }
+
+    #[test]
+    fn permutations_are_permutations_and_start_zero_is_the_identity() {
+        assert_eq!(permutation(7, 3, 0), (0..7).collect::<Vec<u32>>());
+        for r in 1..20 {
+            let mut p = permutation(50, 3, r);
+            assert_ne!(
+                p,
+                permutation(50, 3, r + 1),
+                "streams {r} and {} agree",
+                r + 1
+            );
+            p.sort_unstable();
+            assert_eq!(p, (0..50).collect::<Vec<u32>>());
+        }
+    }
+
+    #[test]
+    fn progress_counts_every_start_once_and_changes_nothing() {
+        let (p, c) = ring();
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let m = MultiStart::new(
+            PairMerge::default(),
+            MultiStartSettings {
+                restarts: 5,
+                seed: 9,
+                objective: CoverObjective::Total,
+            },
+        );
+        let seen = Mutex::new(Vec::new());
+        let reported = m
+            .solve_reporting(&problem, &|k| seen.lock().unwrap().push(k))
+            .unwrap();
+        let mut seen = seen.into_inner().unwrap();
+        seen.sort_unstable();
+        assert_eq!(seen, (1..=6).collect::<Vec<usize>>());
+        assert_eq!(
+            reported.cover.sets(),
+            m.solve(&problem).unwrap().cover.sets()
+        );
     }
 }

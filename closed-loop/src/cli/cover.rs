@@ -161,6 +161,23 @@ fn objective_name(o: cover_solver::CoverObjective) -> String {
     }
 }
 
+/// A multi-start solve with a progress bar of the starts on a terminal.
+fn with_progress<S: CoverStrategy + Sync>(
+    m: &cover_solver::MultiStart<S>,
+    problem: &CoverProblem<'_>,
+) -> Result<cover_solver::CoverSolution, CliError> {
+    let pb = indicatif::ProgressBar::new(m.settings.restarts as u64 + 1);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} starts {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(m.name().to_string());
+    let sol = m.solve_reporting(problem, &|k| pb.set_position(k as u64));
+    pb.finish_and_clear();
+    sol.map_err(CliError::other)
+}
+
 pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     let t0 = Instant::now();
     let (phys, comm) = super::read_networks(&a.physical, &a.comm, a.nodes, a.directed)?;
@@ -225,10 +242,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     let (strategy_name, mut sol) = match a.strategy.as_str() {
         "pair-merge" if a.restarts > 0 => {
             let m = cover_solver::MultiStart::new(pair, starts);
-            (
-                m.name().to_string(),
-                m.solve(&problem).map_err(CliError::other)?,
-            )
+            (m.name().to_string(), with_progress(&m, &problem)?)
         }
         "pair-merge" => (
             pair.name().to_string(),
@@ -247,10 +261,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         }
         _ if a.restarts > 0 => {
             let m = cover_solver::MultiStart::new(paper, starts);
-            (
-                m.name().to_string(),
-                m.solve(&problem).map_err(CliError::other)?,
-            )
+            (m.name().to_string(), with_progress(&m, &problem)?)
         }
         _ => (
             paper.name().to_string(),
