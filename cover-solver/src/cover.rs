@@ -172,14 +172,26 @@ impl Cover {
         let kept: Vec<usize> = (0..self.sets.len())
             .filter(|&p| !self.sets[p].is_empty())
             .collect();
-        let sets: Vec<Vec<u32>> = kept
-            .iter()
-            .map(|&p| std::mem::take(&mut self.sets[p]))
-            .collect();
-        *self = Cover::empty(self.nodes);
-        for s in sets {
-            self.push_set(s);
+        if kept.len() == self.sets.len() {
+            return kept;
         }
+        // new id of every kept set; the renumbering keeps the order, so
+        // every membership list stays sorted (`D` does not change)
+        let mut new_id = vec![u32::MAX; self.sets.len()];
+        for (new, &old) in kept.iter().enumerate() {
+            new_id[old] = new as u32;
+        }
+        for m in &mut self.member {
+            for q in m.iter_mut() {
+                *q = new_id[*q as usize];
+            }
+        }
+        let mut k = 0;
+        self.sets.retain(|_| {
+            let keep = new_id[k] != u32::MAX;
+            k += 1;
+            keep
+        });
         kept
     }
 }

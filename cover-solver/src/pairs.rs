@@ -421,7 +421,7 @@ impl Cap {
 fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut SolveInfo) {
     let nodes = cover.nodes();
     let mut union = Vec::new();
-    let (mut all, mut inside) = (Vec::new(), Vec::new());
+    let (mut counts, mut inside) = (SetCounts::default(), Vec::new());
     let mut ps: Vec<u32> = Vec::new();
     // a node is re-examined only if a merge touched a set it shares with the
     // merged union: otherwise its candidates are unchanged and none pays
@@ -442,16 +442,12 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
                         if sa.len() + sb.len() > s.max_set.saturating_add(1) {
                             continue;
                         }
-                        union.clear();
-                        union.extend_from_slice(sa);
-                        union.extend_from_slice(sb);
-                        union.sort_unstable();
-                        union.dedup();
+                        union_into(sa, sb, &mut union);
                         if union.len() > s.max_set {
                             continue;
                         }
                         let delta =
-                            merge_delta(cover, &union, s.objective, (&mut all, &mut inside));
+                            merge_delta(cover, &union, s.objective, (&mut counts, &mut inside));
                         if delta < -1e-9
                             && best.is_none_or(|(d, _, _)| delta < d)
                             && cap.allows(
@@ -468,11 +464,7 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
                     dirty[i] = false;
                     break;
                 };
-                union.clear();
-                union.extend_from_slice(cover.set(a as usize));
-                union.extend_from_slice(cover.set(b as usize));
-                union.sort_unstable();
-                union.dedup();
+                union_into(cover.set(a as usize), cover.set(b as usize), &mut union);
                 let size = union.len();
                 let inside = sets_inside(cover, &union);
                 apply_union(cover, union.clone(), &inside, a);
@@ -499,29 +491,74 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
 }
 
 /// The ids (ascending) of the non-empty sets contained in the sorted node
-/// set `u`: listing, for every node of `u`, the sets that hold it, a set
-/// appears `|q ∩ u|` times, so it lies inside `u` exactly when that count
-/// is its size.
+/// set `u`: counting, over the nodes of `u`, the sets that hold them, a
+/// set is counted `|q ∩ u|` times, so it lies inside `u` exactly when that
+/// count is its size.
 fn sets_inside(cover: &Cover, u: &[u32]) -> Vec<u32> {
     let mut out = Vec::new();
-    sets_inside_into(cover, u, &mut Vec::new(), &mut out);
+    sets_inside_into(cover, u, &mut SetCounts::default(), &mut out);
     out
 }
 
-/// [`sets_inside`] into `out`, with `all` as scratch (no allocation once
-/// both have grown).
-fn sets_inside_into(cover: &Cover, u: &[u32], all: &mut Vec<u32>, out: &mut Vec<u32>) {
-    all.clear();
-    for &v in u {
-        all.extend_from_slice(cover.memberships(v as usize));
+/// Scratch of [`sets_inside_into`]: a count per set id (all zero between
+/// uses) and the ids counted.
+#[derive(Default)]
+struct SetCounts {
+    count: Vec<u32>,
+    touched: Vec<u32>,
+}
+
+/// [`sets_inside`] into `out`, with `counts` as scratch (no allocation
+/// once both have grown).
+fn sets_inside_into(cover: &Cover, u: &[u32], counts: &mut SetCounts, out: &mut Vec<u32>) {
+    let SetCounts { count, touched } = counts;
+    if count.len() < cover.sets().len() {
+        count.resize(cover.sets().len(), 0);
     }
-    all.sort_unstable();
+    touched.clear();
+    for &v in u {
+        for &q in cover.memberships(v as usize) {
+            let c = &mut count[q as usize];
+            if *c == 0 {
+                touched.push(q);
+            }
+            *c += 1;
+        }
+    }
     out.clear();
-    out.extend(
-        all.chunk_by(|a, b| a == b)
-            .filter(|run| run.len() == cover.set(run[0] as usize).len())
-            .map(|run| run[0]),
-    );
+    for &q in touched.iter() {
+        if count[q as usize] as usize == cover.set(q as usize).len() {
+            out.push(q);
+        }
+        count[q as usize] = 0;
+    }
+    out.sort_unstable();
+}
+
+/// The union of the sorted, distinct `a` and `b` into `out` (sorted,
+/// distinct).
+fn union_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
+    out.clear();
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            std::cmp::Ordering::Less => {
+                out.push(a[i]);
+                i += 1;
+            }
+            std::cmp::Ordering::Greater => {
+                out.push(b[j]);
+                j += 1;
+            }
+            std::cmp::Ordering::Equal => {
+                out.push(a[i]);
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    out.extend_from_slice(&a[i..]);
+    out.extend_from_slice(&b[j..]);
 }
 
 /// `D(P_v)` after the sets `inside` (ascending ids) are replaced by one
@@ -548,14 +585,14 @@ fn apply_union(cover: &mut Cover, u: Vec<u32>, inside: &[u32], keep: u32) {
 }
 
 /// Change of the objective if `u` replaces every set contained in it
-/// (`all`, `inside`: scratch).
+/// (`counts`, `inside`: scratch).
 fn merge_delta(
     cover: &Cover,
     u: &[u32],
     objective: CoverObjective,
-    (all, inside): (&mut Vec<u32>, &mut Vec<u32>),
+    (counts, inside): (&mut SetCounts, &mut Vec<u32>),
 ) -> f64 {
-    sets_inside_into(cover, u, all, inside);
+    sets_inside_into(cover, u, counts, inside);
     let removed: f64 = inside
         .iter()
         .map(|&q| {
@@ -597,10 +634,8 @@ fn merge_at_worst(cover: &mut Cover, w: usize, dmax: usize) -> bool {
     let mut best: Option<(usize, Vec<u32>, Vec<u32>)> = None;
     for (x, &a) in ps.iter().enumerate() {
         for &b in &ps[x + 1..] {
-            let mut u: Vec<u32> = cover.set(a as usize).to_vec();
-            u.extend_from_slice(cover.set(b as usize));
-            u.sort_unstable();
-            u.dedup();
+            let mut u = Vec::new();
+            union_into(cover.set(a as usize), cover.set(b as usize), &mut u);
             let inside = sets_inside(cover, &u);
             let dw = d_after_union(cover, w as u32, u.len(), &inside);
             if dw < dmax
