@@ -234,3 +234,27 @@ pub(crate) fn intersect_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
 pub(crate) fn is_subset(a: &[u32], b: &[u32]) -> bool {
     a.len() <= b.len() && intersect_count(a, b) == a.len()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Cover;
+
+    #[test]
+    fn compact_renumbers_like_a_fresh_cover_of_the_kept_sets() {
+        let sets = vec![vec![0, 1], vec![1, 2, 3], vec![3, 4], vec![0, 4], vec![2]];
+        let mut c = Cover::from_sets(5, sets.clone()).unwrap();
+        c.replace_set(1, Vec::new());
+        c.replace_set(3, Vec::new());
+        assert_eq!(c.compact(), vec![0, 2, 4]);
+        let fresh =
+            Cover::from_sets(5, vec![sets[0].clone(), sets[2].clone(), sets[4].clone()]).unwrap();
+        assert_eq!(c.sets(), fresh.sets());
+        for v in 0..5 {
+            assert_eq!(c.memberships(v), fresh.memberships(v), "node {v}");
+            assert_eq!(c.d(v), fresh.d(v), "node {v}");
+        }
+        // nothing to drop: unchanged
+        assert_eq!(c.compact(), vec![0, 1, 2]);
+        assert_eq!(c.sets(), fresh.sets());
+    }
+}
