@@ -227,6 +227,7 @@ pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
     let (phys, comm) = (problem.physical(), problem.communication());
     let mut scratch = BfsScratch::new(problem.nodes());
     let mut report = PruneReport::default();
+    let mut nodes: Vec<u32> = Vec::new();
     loop {
         report.passes += 1;
         let mut changed = false;
@@ -241,9 +242,10 @@ pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
             if cover.set(p).len() < 2 {
                 continue;
             }
-            let mut nodes: Vec<u32> = cover.set(p).to_vec();
+            nodes.clear();
+            nodes.extend_from_slice(cover.set(p));
             nodes.sort_by_key(|&v| (std::cmp::Reverse(cover.d(v as usize)), v));
-            for v in nodes {
+            for &v in &nodes {
                 if cover.set(p).len() >= 2 && can_delete_node(phys, comm, cover, p, v, &mut scratch)
                 {
                     cover.remove_node(p, v);

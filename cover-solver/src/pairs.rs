@@ -628,30 +628,68 @@ fn merge_delta(
 
 /// At the worst agent `w` (dimension `dmax`), the merge of two of its
 /// sets (deleting every set inside the union) that lowers `D(P_w)` most
-/// while keeping every agent below `dmax`; applied if there is one.
-fn merge_at_worst(cover: &mut Cover, w: usize, dmax: usize) -> bool {
-    let ps = cover.memberships(w).to_vec();
-    let mut best: Option<(usize, Vec<u32>, Vec<u32>)> = None;
+/// while keeping every agent below `dmax`: the two sets, their union, the
+/// sets inside it (ascending) and the new `D` of the union's members.
+fn merge_at_worst(cover: &Cover, w: usize, dmax: usize) -> Option<WorstMerge> {
+    let ps = cover.memberships(w);
+    let (mut u, mut inside, mut counts) = (Vec::new(), Vec::new(), SetCounts::default());
+    let mut best: Option<(usize, u32, u32)> = None;
     for (x, &a) in ps.iter().enumerate() {
         for &b in &ps[x + 1..] {
-            let mut u = Vec::new();
             union_into(cover.set(a as usize), cover.set(b as usize), &mut u);
-            let inside = sets_inside(cover, &u);
+            sets_inside_into(cover, &u, &mut counts, &mut inside);
             let dw = d_after_union(cover, w as u32, u.len(), &inside);
             if dw < dmax
                 && u.iter()
                     .all(|&v| d_after_union(cover, v, u.len(), &inside) < dmax)
                 && best.as_ref().is_none_or(|(b, _, _)| dw < *b)
             {
-                best = Some((dw, u, inside));
+                best = Some((dw, a, b));
             }
         }
     }
-    let Some((_, u, inside)) = best else {
-        return false;
-    };
-    apply_union(cover, u, &inside, inside[0]);
-    true
+    let (_, a, b) = best?;
+    union_into(cover.set(a as usize), cover.set(b as usize), &mut u);
+    sets_inside_into(cover, &u, &mut counts, &mut inside);
+    let new_d = u
+        .iter()
+        .map(|&v| (v, d_after_union(cover, v, u.len(), &inside)))
+        .collect();
+    Some(WorstMerge {
+        union: u,
+        inside,
+        new_d,
+    })
+}
+
+/// A merge found by [`merge_at_worst`].
+struct WorstMerge {
+    union: Vec<u32>,
+    inside: Vec<u32>,
+    /// `(v, D(P_v) after)` for the union's members
+    new_d: Vec<(u32, usize)>,
+}
+
+/// The objective's value (as [`objective_value`]) after a change that
+/// moves the total by `total_delta` and sets `D(P_v)` to the given values
+/// for the nodes listed (every other node unchanged).
+fn value_after(
+    cover: &Cover,
+    objective: CoverObjective,
+    total_delta: i64,
+    new_d: impl Iterator<Item = (u32, usize)>,
+) -> f64 {
+    let mut d: Vec<usize> = cover.d_all().to_vec();
+    for (v, dv) in new_d {
+        d[v as usize] = dv;
+    }
+    CoverCost {
+        total: (cover.total() as i64 + total_delta) as usize,
+        max: d.iter().copied().max().unwrap_or(0),
+        messages: 0,
+        n: 1,
+    }
+    .value(objective, cover.nodes())
 }
 
 /// Undirected requirement adjacency: `b` in `req[a]` when `a ∈ N_b` or
@@ -768,8 +806,10 @@ fn relieve_worst(
         let Some(w) = (0..n).find(|&v| cover.d(v) == dmax && !stuck[v]) else {
             break;
         };
-        // (added states, set to replace, its replacement)
-        let mut best: Option<(i64, u32, Vec<Vec<u32>>)> = None;
+        // (added states, set to replace, (its replacement, the new D of the
+        // nodes it changes))
+        #[allow(clippy::type_complexity)]
+        let mut best: Option<(i64, u32, (Vec<Vec<u32>>, Vec<(u32, usize)>))> = None;
         for &p in cover.memberships(w) {
             let Some(new_sets) = rebuild_avoiding(
                 comm,
@@ -802,29 +842,45 @@ fn relieve_worst(
                 .sum::<i64>()
                 - (set.len() * set.len()) as i64;
             if gains && safe && best.as_ref().is_none_or(|(b, _, _)| added < *b) {
-                best = Some((added, p, new_sets));
+                let new_d: Vec<(u32, usize)> =
+                    change.keys().map(|&v| (v, new_d(v) as usize)).collect();
+                best = Some((added, p, (new_sets, new_d)));
             }
         }
+        // the mixed objective takes a change only if it lowers the objective
+        let mix = matches!(objective, CoverObjective::Mix(_));
+        let before = if mix {
+            objective_value(cover, objective)
+        } else {
+            0.0
+        };
+        let pays = |after: f64| !mix || after < before - 1e-9;
         let mut improved = false;
-        // the mixed objective may refuse the change: keep what to go back to
-        // (only when there is a change to try)
-        let before = (matches!(objective, CoverObjective::Mix(_))
-            && (best.is_some() || allow_merges))
-            .then(|| (objective_value(cover, objective), cover.clone()));
-        if let Some((_, p, new_sets)) = best {
-            cover.replace_set(p as usize, Vec::new());
-            for s in new_sets {
-                cover.push_set(s);
+        if let Some((added, p, (new_sets, new_d))) = best {
+            if pays(value_after(cover, objective, added, new_d.iter().copied())) {
+                cover.replace_set(p as usize, Vec::new());
+                for s in new_sets {
+                    cover.push_set(s);
+                }
+                improved = true;
             }
-            improved = true;
-        }
-        if !improved && allow_merges {
-            improved = merge_at_worst(cover, w, dmax);
-        }
-        if let (true, Some((v, old))) = (improved, before) {
-            if objective_value(cover, objective) >= v - 1e-9 {
-                *cover = old;
-                improved = false;
+        } else if allow_merges {
+            if let Some(m) = merge_at_worst(cover, w, dmax) {
+                let removed: usize = m
+                    .inside
+                    .iter()
+                    .map(|&q| cover.set(q as usize).len().pow(2))
+                    .sum();
+                let delta = (m.union.len().pow(2)) as i64 - removed as i64;
+                if pays(value_after(
+                    cover,
+                    objective,
+                    delta,
+                    m.new_d.iter().copied(),
+                )) {
+                    apply_union(cover, m.union, &m.inside, m.inside[0]);
+                    improved = true;
+                }
             }
         }
         if improved {
