@@ -466,7 +466,7 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
                 };
                 union_into(cover.set(a as usize), cover.set(b as usize), &mut union);
                 let size = union.len();
-                let inside = sets_inside(cover, &union);
+                sets_inside_into(cover, &union, &mut counts, &mut inside);
                 apply_union(cover, union.clone(), &inside, a);
                 for &v in cover.set(a as usize) {
                     for &q in cover.memberships(v as usize) {
@@ -490,16 +490,6 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
     }
 }
 
-/// The ids (ascending) of the non-empty sets contained in the sorted node
-/// set `u`: counting, over the nodes of `u`, the sets that hold them, a
-/// set is counted `|q ∩ u|` times, so it lies inside `u` exactly when that
-/// count is its size.
-fn sets_inside(cover: &Cover, u: &[u32]) -> Vec<u32> {
-    let mut out = Vec::new();
-    sets_inside_into(cover, u, &mut SetCounts::default(), &mut out);
-    out
-}
-
 /// Scratch of [`sets_inside_into`]: a count per set id (all zero between
 /// uses) and the ids counted.
 #[derive(Default)]
@@ -508,8 +498,11 @@ struct SetCounts {
     touched: Vec<u32>,
 }
 
-/// [`sets_inside`] into `out`, with `counts` as scratch (no allocation
-/// once both have grown).
+/// The ids (ascending) of the non-empty sets contained in the sorted node
+/// set `u`, into `out`: counting, over the nodes of `u`, the sets that hold
+/// them, a set is counted `|q ∩ u|` times, so it lies inside `u` exactly
+/// when that count is its size. `counts` is scratch (no allocation once it
+/// has grown: keep one per solve, its size is the number of sets).
 fn sets_inside_into(cover: &Cover, u: &[u32], counts: &mut SetCounts, out: &mut Vec<u32>) {
     let SetCounts { count, touched } = counts;
     if count.len() < cover.sets().len() {
@@ -630,14 +623,19 @@ fn merge_delta(
 /// sets (deleting every set inside the union) that lowers `D(P_w)` most
 /// while keeping every agent below `dmax`: the two sets, their union, the
 /// sets inside it (ascending) and the new `D` of the union's members.
-fn merge_at_worst(cover: &Cover, w: usize, dmax: usize) -> Option<WorstMerge> {
+fn merge_at_worst(
+    cover: &Cover,
+    w: usize,
+    dmax: usize,
+    counts: &mut SetCounts,
+) -> Option<WorstMerge> {
     let ps = cover.memberships(w);
-    let (mut u, mut inside, mut counts) = (Vec::new(), Vec::new(), SetCounts::default());
+    let (mut u, mut inside) = (Vec::new(), Vec::new());
     let mut best: Option<(usize, u32, u32)> = None;
     for (x, &a) in ps.iter().enumerate() {
         for &b in &ps[x + 1..] {
             union_into(cover.set(a as usize), cover.set(b as usize), &mut u);
-            sets_inside_into(cover, &u, &mut counts, &mut inside);
+            sets_inside_into(cover, &u, counts, &mut inside);
             let dw = d_after_union(cover, w as u32, u.len(), &inside);
             if dw < dmax
                 && u.iter()
@@ -650,7 +648,7 @@ fn merge_at_worst(cover: &Cover, w: usize, dmax: usize) -> Option<WorstMerge> {
     }
     let (_, a, b) = best?;
     union_into(cover.set(a as usize), cover.set(b as usize), &mut u);
-    sets_inside_into(cover, &u, &mut counts, &mut inside);
+    sets_inside_into(cover, &u, counts, &mut inside);
     let new_d = u
         .iter()
         .map(|&v| (v, d_after_union(cover, v, u.len(), &inside)))
@@ -800,6 +798,7 @@ fn relieve_worst(
     let mut parent = vec![u32::MAX; n];
     let mut stamp = 0u32;
     let mut stuck = vec![false; n];
+    let mut counts = SetCounts::default();
     loop {
         let dmax = cover.d_all().iter().copied().max().unwrap_or(0);
         // the worst agent not known to be stuck at this maximum
@@ -854,10 +853,11 @@ fn relieve_worst(
         } else {
             0.0
         };
-        let pays = |after: f64| !mix || after < before - 1e-9;
+        // (the value after is only worked out for the mixed objective)
+        let pays = |after: &dyn Fn() -> f64| !mix || after() < before - 1e-9;
         let mut improved = false;
         if let Some((added, p, (new_sets, new_d))) = best {
-            if pays(value_after(cover, objective, added, new_d.iter().copied())) {
+            if pays(&|| value_after(cover, objective, added, new_d.iter().copied())) {
                 cover.replace_set(p as usize, Vec::new());
                 for s in new_sets {
                     cover.push_set(s);
@@ -865,19 +865,14 @@ fn relieve_worst(
                 improved = true;
             }
         } else if allow_merges {
-            if let Some(m) = merge_at_worst(cover, w, dmax) {
+            if let Some(m) = merge_at_worst(cover, w, dmax, &mut counts) {
                 let removed: usize = m
                     .inside
                     .iter()
                     .map(|&q| cover.set(q as usize).len().pow(2))
                     .sum();
                 let delta = (m.union.len().pow(2)) as i64 - removed as i64;
-                if pays(value_after(
-                    cover,
-                    objective,
-                    delta,
-                    m.new_d.iter().copied(),
-                )) {
+                if pays(&|| value_after(cover, objective, delta, m.new_d.iter().copied())) {
                     apply_union(cover, m.union, &m.inside, m.inside[0]);
                     improved = true;
                 }
