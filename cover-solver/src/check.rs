@@ -228,18 +228,35 @@ pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
     let mut scratch = BfsScratch::new(problem.nodes());
     let mut report = PruneReport::default();
     let mut nodes: Vec<u32> = Vec::new();
+    // Both checks of a set read only the sets that share a node with it, so
+    // a set is checked again only if one of those changed since its last
+    // check (of that kind): the other checks would find what they found
+    // before, nothing. `(superset check due, node check due)` per set.
+    let mut due = vec![(true, true); cover.sets().len()];
+    let touch = |cover: &Cover, due: &mut [(bool, bool)], set: &[u32]| {
+        for &v in set {
+            for &q in cover.memberships(v as usize) {
+                due[q as usize] = (true, true);
+            }
+        }
+    };
     loop {
         report.passes += 1;
         let mut changed = false;
         for p in 0..cover.sets().len() {
+            if !std::mem::replace(&mut due[p].0, false) {
+                continue;
+            }
             if superset_of(cover, p).is_some() {
+                let old = cover.set(p).to_vec();
+                touch(cover, &mut due, &old);
                 cover.replace_set(p, Vec::new());
                 report.sets_deleted += 1;
                 changed = true;
             }
         }
         for p in 0..cover.sets().len() {
-            if cover.set(p).len() < 2 {
+            if !std::mem::replace(&mut due[p].1, false) || cover.set(p).len() < 2 {
                 continue;
             }
             nodes.clear();
@@ -248,6 +265,7 @@ pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
             for &v in &nodes {
                 if cover.set(p).len() >= 2 && can_delete_node(phys, comm, cover, p, v, &mut scratch)
                 {
+                    touch(cover, &mut due, cover.set(p));
                     cover.remove_node(p, v);
                     report.nodes_deleted += 1;
                     changed = true;

@@ -99,13 +99,15 @@ impl CoverStrategy for PairMerge {
         let mut cover = Cover::empty(n);
         let mut scratch = BfsScratch::new(n);
         let mut path = Vec::new();
-        for (i, j) in problem.requirement_pairs() {
+        let pairs = problem.requirement_pairs();
+        for &(i, j) in &pairs {
             if cover.shared_sets(i as usize, j as usize) > 0 {
                 continue;
             }
             path_union(comm, i, &[j], &mut scratch, &mut path);
             cover.push_set(path.clone());
         }
+        let req = requirement_adjacency(n, &pairs);
         for i in 0..n {
             if cover.memberships(i).is_empty() {
                 cover.push_set(vec![i as u32]);
@@ -114,8 +116,8 @@ impl CoverStrategy for PairMerge {
         }
         info.phase1_sets = Some(cover.sets().to_vec());
         let (cover, merges) = match self.settings.objective {
-            CoverObjective::Budget(cap) => self.within_budget(problem, &cover, cap),
-            obj => self.pipeline(problem, &cover, obj),
+            CoverObjective::Budget(cap) => self.within_budget(problem, &req, &cover, cap),
+            obj => self.pipeline(problem, &req, &cover, obj),
         };
         info.merges = merges;
         Ok(CoverSolution { cover, info })
@@ -129,6 +131,7 @@ impl PairMerge {
     fn pipeline(
         &self,
         problem: &CoverProblem<'_>,
+        req: &[Vec<u32>],
         cover: &Cover,
         obj: CoverObjective,
     ) -> (Cover, Vec<crate::MergeRecord>) {
@@ -160,14 +163,16 @@ impl PairMerge {
                 c.compact();
             }
             prune(problem, &mut c);
-            let before = c.clone();
-            relieve_worst(problem, &mut c, relieve_merges, obj);
-            c.compact();
-            prune(problem, &mut c);
             // for the total, the worst-agent step (whose rebuilds may pay
             // for each other once pruned) is kept only if it costs nothing
-            if obj == CoverObjective::Total && value(&c).1 > value(&before).1 {
-                c = before;
+            let before = (obj == CoverObjective::Total).then(|| c.clone());
+            relieve_worst(problem, req, &mut c, relieve_merges, obj);
+            c.compact();
+            prune(problem, &mut c);
+            if let Some(before) = before {
+                if value(&c).1 > value(&before).1 {
+                    c = before;
+                }
             }
             done.push((c, run_info.merges));
         }
@@ -217,13 +222,14 @@ impl PairMerge {
     fn within_budget(
         &self,
         problem: &CoverProblem<'_>,
+        req: &[Vec<u32>],
         phase1: &Cover,
         cap: usize,
     ) -> (Cover, Vec<crate::MergeRecord>) {
         // (cover, merges, whether its last merge pass ran at `cap`: on a
         // cover within the budget another pass there would find nothing)
-        let (total, merges) = self.pipeline(problem, phase1, CoverObjective::Total);
-        let (max, max_merges) = self.pipeline(problem, phase1, CoverObjective::Max);
+        let (total, merges) = self.pipeline(problem, req, phase1, CoverObjective::Total);
+        let (max, max_merges) = self.pipeline(problem, req, phase1, CoverObjective::Max);
         // the worst-agent pipeline ends with merges capped at its own worst
         let max_settled = worst(&max) == cap;
         let mut cands = vec![(total, merges, false), (max, max_merges, max_settled)];
@@ -245,7 +251,7 @@ impl PairMerge {
             self.capped_merges(problem, &mut routed, rule);
             let mut settled = route == cap;
             if worst(&routed) > cap {
-                relieve_worst(problem, &mut routed, true, CoverObjective::Max);
+                relieve_worst(problem, req, &mut routed, true, CoverObjective::Max);
                 routed.compact();
                 prune(problem, &mut routed);
                 let reached = worst(&routed).max(cap);
@@ -692,10 +698,10 @@ fn value_after(
 
 /// Undirected requirement adjacency: `b` in `req[a]` when `a ∈ N_b` or
 /// `b ∈ N_a`.
-fn requirement_adjacency(problem: &CoverProblem<'_>) -> Vec<Vec<u32>> {
-    let mut req: Vec<Vec<u32>> = vec![Vec::new(); problem.nodes()];
+fn requirement_adjacency(nodes: usize, pairs: &[(u32, u32)]) -> Vec<Vec<u32>> {
+    let mut req: Vec<Vec<u32>> = vec![Vec::new(); nodes];
     // distinct, as the pairs are; sorted below
-    for (a, b) in problem.requirement_pairs() {
+    for &(a, b) in pairs {
         req[a as usize].push(b);
         req[b as usize].push(a);
     }
@@ -784,6 +790,7 @@ fn steiner_avoiding(
 /// number of agents at it, so this ends.
 fn relieve_worst(
     problem: &CoverProblem<'_>,
+    req: &[Vec<u32>],
     cover: &mut Cover,
     allow_merges: bool,
     objective: CoverObjective,
@@ -793,7 +800,6 @@ fn relieve_worst(
     if n == 0 {
         return;
     }
-    let req = requirement_adjacency(problem);
     let mut mark = vec![0u32; n];
     let mut parent = vec![u32::MAX; n];
     let mut stamp = 0u32;
@@ -812,7 +818,7 @@ fn relieve_worst(
         for &p in cover.memberships(w) {
             let Some(new_sets) = rebuild_avoiding(
                 comm,
-                &req,
+                req,
                 cover,
                 p,
                 w as u32,
