@@ -66,11 +66,12 @@ impl Default for PairMergeSettings {
 ///
 /// Measured on the shipped grids from case118 up (`docs/cover-quality.md`):
 /// with the total objective 22–25 % fewer observer states than the paper's
-/// cover, in 5–8× its run time; with the worst-agent objective a worst
-/// agent 31–50 % below the paper's, in 17–36×; `Mix(0.8)` in between
-/// (case118: total −21 %, worst agent −25 %) in 10–16×; a budget of 70 %
+/// cover, in 4–6× its run time; with the worst-agent objective a worst
+/// agent 31–50 % below the paper's, in 13–28×; `Mix(0.8)` in between
+/// (case118: total −21 %, worst agent −25 %) in 6–10×; a budget of 70 %
 /// of the paper's worst agent is kept on all three, with 18–25 % fewer
-/// states than the paper's (case118 1708 / 44 states), in 50–100×.
+/// states than the paper's (case118 1708 / 44 states), in 33–91×. From
+/// several starts ([`crate::MultiStart`]) the budget gives case118 1654 / 44.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs
 /// `s^2` states, paid by each of its members. Deterministic (no
