@@ -309,6 +309,11 @@ fn restarts_keep_the_budget_at_fewer_states_and_repeat_with_the_seed() {
     assert_eq!(j1["strategy"], "pair-merge");
     let (many, worst, j) = run(&["--restarts", "8", "--seed", "3"], "restarts-8");
     assert_eq!(j["strategy"], "multi-start(pair-merge)");
+    assert_eq!(
+        (j["restarts"].as_u64(), j["seed"].as_u64()),
+        (Some(8), Some(3))
+    );
+    assert!(j1.get("restarts").is_none() && j1.get("seed").is_none());
     assert!(many <= one && worst <= 44, "{many} / {worst} against {one}");
     let (_, _, again) = run(&["--restarts", "8", "--seed", "3"], "restarts-8-again");
     assert_eq!(j["sets"], again["sets"]);

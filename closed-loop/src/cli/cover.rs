@@ -102,6 +102,11 @@ struct CoverJson<'a> {
     /// `exact` only: whether the search proved the cover optimal.
     #[serde(skip_serializing_if = "Option::is_none")]
     proven_optimal: Option<bool>,
+    /// `--restarts` only: the extra starts and their seed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    restarts: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    seed: Option<u64>,
     sets: &'a [Vec<u32>],
     d: &'a [usize],
     valid: bool,
@@ -284,6 +289,8 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
             nodes: n_nodes,
             strategy: &strategy_name,
             proven_optimal: proven,
+            restarts: (a.restarts > 0).then_some(a.restarts),
+            seed: (a.restarts > 0).then_some(a.seed),
             sets: sol.cover.sets(),
             d: sol.cover.d_all(),
             valid: violations.is_empty(),
