@@ -118,6 +118,33 @@ impl<S: CoverStrategy> MultiStart<S> {
     }
 }
 
+/// A start's index and its result, ranked by `(objective, worst agent,
+/// total)`.
+type Ranked = (
+    usize,
+    Result<((f64, usize, usize), CoverSolution), CoverError>,
+);
+
+/// The better of two starts under a total order: a failure before a
+/// success, failures by start, successes by the lower key, then by start.
+/// Being the minimum of a total order, a parallel reduction with it picks
+/// the same start whatever the shape of its tree.
+fn better(x: Ranked, y: Ranked) -> Ranked {
+    let (first, second) = if x.0 <= y.0 { (x, y) } else { (y, x) };
+    match (&first.1, &second.1) {
+        (Err(_), _) => first,
+        (_, Err(_)) => second,
+        (Ok((kf, _)), Ok((ks, _))) => {
+            let order = ks.0.total_cmp(&kf.0).then((ks.1, ks.2).cmp(&(kf.1, kf.2)));
+            if order == Ordering::Less {
+                second
+            } else {
+                first
+            }
+        }
+    }
+}
+
 /// The permutation of start `r` (`perm[old] = new`; start 0: the identity).
 fn permutation(nodes: usize, seed: u64, r: usize) -> Vec<u32> {
     let mut perm: Vec<u32> = (0..nodes as u32).collect();
@@ -212,30 +239,20 @@ impl<S: CoverStrategy + Sync> MultiStart<S> {
         let s = &self.settings;
         let n = problem.nodes();
         let finished = AtomicUsize::new(0);
-        let runs: Vec<Result<CoverSolution, CoverError>> = (0..=s.restarts)
+        let best = (0..=s.restarts)
             .into_par_iter()
             .map(|r| {
-                let run = self.start(problem, r);
+                let run = self.start(problem, r).map(|sol| {
+                    let cost = CoverCost::in_nodes(&sol.cover);
+                    ((cost.value(s.objective, n), cost.max, cost.total), sol)
+                });
                 progress(finished.fetch_add(1, AtomicOrdering::Relaxed) + 1);
-                run
+                (r, run)
             })
-            .collect();
-        let key = |c: &Cover| {
-            let cost = CoverCost::in_nodes(c);
-            (cost.value(s.objective, n), cost.max, cost.total)
-        };
-        let mut best: Option<((f64, usize, usize), CoverSolution)> = None;
-        for run in runs {
-            let run = run?;
-            let k = key(&run.cover);
-            let better = |b: &(f64, usize, usize)| {
-                k.0.total_cmp(&b.0).then((k.1, k.2).cmp(&(b.1, b.2))) == Ordering::Less
-            };
-            if best.as_ref().is_none_or(|(b, _)| better(b)) {
-                best = Some((k, run));
-            }
-        }
-        let (_, mut best) = best.expect("start 0 always runs");
+            // only the best so far is kept on each thread, not every cover
+            .reduce_with(better)
+            .expect("start 0 always runs");
+        let (_, mut best) = best.1?;
         best.info.strategy = self.name.clone();
         Ok(best)
     }
@@ -274,6 +291,52 @@ mod tests {
             );
             p.sort_unstable();
             assert_eq!(p, (0..50).collect::<Vec<u32>>());
+        }
+    }
+
+    #[test]
+    fn the_best_start_does_not_depend_on_the_order_of_reduction() {
+        let sol = || CoverSolution {
+            cover: Cover::empty(1),
+            info: crate::SolveInfo::new("test"),
+        };
+        let keys = [
+            (3.0, 2, 9),
+            (1.0, 4, 9),
+            (1.0, 2, 9),
+            (f64::INFINITY, 1, 1),
+            (1.0, 2, 9),
+            (1.0, 2, 8),
+            (2.0, 1, 1),
+        ];
+        let ranked = |errors: &[usize]| -> Vec<Ranked> {
+            keys.iter()
+                .enumerate()
+                .map(|(r, &k)| {
+                    let run = if errors.contains(&r) {
+                        Err(CoverError::Unsupported(format!("start {r}")))
+                    } else {
+                        Ok((k, sol()))
+                    };
+                    (r, run)
+                })
+                .collect()
+        };
+        for (errors, want) in [(vec![], 5), (vec![4, 2], 2), (vec![6], 6)] {
+            let forward = ranked(&errors).into_iter().reduce(better).unwrap().0;
+            let backward = ranked(&errors).into_iter().rev().reduce(better).unwrap().0;
+            let mut v = ranked(&errors);
+            let tail = v.split_off(3);
+            let halves = better(
+                v.into_iter().reduce(better).unwrap(),
+                tail.into_iter().rev().reduce(better).unwrap(),
+            )
+            .0;
+            assert_eq!(
+                (forward, backward, halves),
+                (want, want, want),
+                "errors {errors:?}"
+            );
         }
     }
 
