@@ -73,7 +73,7 @@ pub struct CoverArgs {
     /// best cover by --objective is kept (ties: the lower worst agent,
     /// then the lower total). Never worse than no restarts, and about
     /// R + 1 times the work, shared among the threads. E.g. case118 with
-    /// pair-merge and budget:44 gives 1708 states alone and 1648 with
+    /// pair-merge and budget:44 gives 1708 states alone and 1654 with
     /// --restarts 32.
     #[arg(long, value_name = "R", default_value_t = 0)]
     restarts: usize,
