@@ -153,6 +153,13 @@ proptest! {
             let z = zero.solve(&problem).unwrap().cover;
             prop_assert_eq!(z.sets(), single.sets());
         }
+        // any strategy: the paper's too
+        let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
+        let m = MultiStart::new(PaperGreedy::default(), MultiStartSettings { restarts: 4, seed, objective: CoverObjective::Total });
+        let a = m.solve(&problem).unwrap();
+        prop_assert_eq!(a.info.strategy.as_str(), "multi-start(paper)");
+        prop_assert!(validate(&problem, &a.cover).is_empty());
+        prop_assert!(a.cover.total() <= paper.total());
     }
 }
 
