@@ -248,8 +248,7 @@ pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
                 continue;
             }
             if superset_of(cover, p).is_some() {
-                let old = cover.set(p).to_vec();
-                touch(cover, &mut due, &old);
+                touch(cover, &mut due, cover.set(p));
                 cover.replace_set(p, Vec::new());
                 report.sets_deleted += 1;
                 changed = true;

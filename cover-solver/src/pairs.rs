@@ -684,13 +684,22 @@ fn value_after(
     total_delta: i64,
     new_d: impl Iterator<Item = (u32, usize)>,
 ) -> f64 {
-    let mut d: Vec<usize> = cover.d_all().to_vec();
+    // the largest new D, and the largest D of the nodes the change leaves
+    let mut changed: Vec<u32> = Vec::new();
+    let mut max = 0;
     for (v, dv) in new_d {
-        d[v as usize] = dv;
+        changed.push(v);
+        max = max.max(dv);
+    }
+    changed.sort_unstable();
+    for (v, &d) in cover.d_all().iter().enumerate() {
+        if d > max && changed.binary_search(&(v as u32)).is_err() {
+            max = d;
+        }
     }
     CoverCost {
         total: (cover.total() as i64 + total_delta) as usize,
-        max: d.iter().copied().max().unwrap_or(0),
+        max,
         messages: 0,
         n: 1,
     }

@@ -166,12 +166,15 @@ fn objective_name(o: cover_solver::CoverObjective) -> String {
     }
 }
 
-/// A multi-start solve with a progress bar of the starts on a terminal.
-fn with_progress<S: CoverStrategy + Sync>(
-    m: &cover_solver::MultiStart<S>,
+/// `inner` from several starts, with a progress bar of the starts on a
+/// terminal: the strategy's name and its solution.
+fn multi_start<S: CoverStrategy + Sync>(
+    inner: S,
+    starts: cover_solver::MultiStartSettings,
     problem: &CoverProblem<'_>,
-) -> Result<cover_solver::CoverSolution, CliError> {
-    let pb = indicatif::ProgressBar::new(m.settings.restarts as u64 + 1);
+) -> Result<(String, cover_solver::CoverSolution), CliError> {
+    let m = cover_solver::MultiStart::new(inner, starts);
+    let pb = indicatif::ProgressBar::new((m.settings.restarts as u64).saturating_add(1));
     pb.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} starts {elapsed}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
@@ -180,7 +183,7 @@ fn with_progress<S: CoverStrategy + Sync>(
     pb.set_prefix(m.name().to_string());
     let sol = m.solve_reporting(problem, &|k| pb.set_position(k as u64));
     pb.finish_and_clear();
-    sol.map_err(CliError::other)
+    Ok((m.name().to_string(), sol.map_err(CliError::other)?))
 }
 
 pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
@@ -245,10 +248,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     let t1 = Instant::now();
     let mut proven: Option<bool> = None;
     let (strategy_name, mut sol) = match a.strategy.as_str() {
-        "pair-merge" if a.restarts > 0 => {
-            let m = cover_solver::MultiStart::new(pair, starts);
-            (m.name().to_string(), with_progress(&m, &problem)?)
-        }
+        "pair-merge" if a.restarts > 0 => multi_start(pair, starts, &problem)?,
         "pair-merge" => (
             pair.name().to_string(),
             pair.solve(&problem).map_err(CliError::other)?,
@@ -264,10 +264,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
                 },
             )
         }
-        _ if a.restarts > 0 => {
-            let m = cover_solver::MultiStart::new(paper, starts);
-            (m.name().to_string(), with_progress(&m, &problem)?)
-        }
+        _ if a.restarts > 0 => multi_start(paper, starts, &problem)?,
         _ => (
             paper.name().to_string(),
             paper.solve(&problem).map_err(CliError::other)?,
