@@ -41,22 +41,24 @@ impl Default for PairMergeSettings {
 ///    `|U|^2 - sum_{S ⊆ U} |S|^2 < 0`, e.g. three edges of a triangle
 ///    become one set — until a pass applies nothing;
 /// 3. applies the Pareto moves ([`prune`]);
-/// 4. relieves the worst agent `w` while it can: of the sets `S ∋ w`, the
-///    one whose rebuild adds the fewest states is rebuilt from the pairs
-///    only it covers — those not at `w` grouped by shared nodes, each group
-///    in a connected set that avoids `w`, each pair at `w` in a
-///    shortest-path set of its own — or (for the worst-agent and mixed
-///    objectives) two sets of `P_w` are merged, whenever `D(P_w)` drops and
-///    no agent reaches the old maximum; for the mixed objective a change is
-///    kept only if it lowers the objective. Then prunes again. For the total
-///    this step is kept only if, pruned, it does not raise the total.
+/// 4. relieves the worst agent `w` while it can: of the sets `S ∋ w` and
+///    the nodes `u ∈ S`, the rebuild of `S` without `u` that adds the
+///    fewest states — the pairs only `S` covers, those not at `u` grouped by
+///    shared nodes, each group in a connected set that avoids `u`, each
+///    pair at `u` in a shortest-path set of its own; `u = w` takes `w` out
+///    of `S`, another `u` shrinks a set of `w` — or (for the worst-agent
+///    and mixed objectives) two sets of `P_w` are merged, whenever `D(P_w)`
+///    drops and no agent reaches the old maximum. For the mixed objective
+///    the changes go in rounds, each until the maximum drops, and a round
+///    is kept only if it lowers the objective. Then prunes again. For the
+///    total this step (with `u = w` only) is kept only if, pruned, it does
+///    not raise the total.
 ///
 /// For the worst-agent objective, steps 2–4 run from three starts (merging
 /// by the total, merging by the worst agent, no merging), and the runs that
 /// reach the lowest worst agent end with the merges of step 2 by the total
-/// that lift no agent above it, and a prune; for the mixed one
-/// from two (by the total, none), and the best cover by the objective is
-/// returned (ties: the lower total). For a budget
+/// that lift no agent above it, and a prune; the mixed objective runs once
+/// (merging by the total) and ends the same way. For a budget
 /// ([`CoverObjective::Budget`]) the candidates are the total's and the
 /// worst agent's covers and five starts whose phase-1 paths avoid the
 /// agents they would lift over a routing budget near the given one; each
@@ -66,12 +68,11 @@ impl Default for PairMergeSettings {
 ///
 /// Measured on the shipped grids from case118 up (`docs/cover-quality.md`):
 /// with the total objective 22–25 % fewer observer states than the paper's
-/// cover, in 4–6× its run time; with the worst-agent objective a worst
-/// agent 31–50 % below the paper's, in 13–28×; `Mix(0.8)` in between
-/// (case118: total −21 %, worst agent −25 %) in 6–10×; a budget of 70 %
-/// of the paper's worst agent is kept on all three, with 18–25 % fewer
-/// states than the paper's (case118 1708 / 44 states), in 33–91×. From
-/// several starts ([`crate::MultiStart`]) the budget gives case118 1654 / 44.
+/// cover; with `Mix(0.8)` one cover both 20–25 % below the paper's total
+/// and 31–50 % below its worst agent (case118 1652 / 44 against 2082 / 64);
+/// with the worst-agent objective a worst agent 34–50 % below the paper's;
+/// a budget of 70 % of the paper's worst agent is kept on all three. Run
+/// times against the paper's solver are in the same document.
 ///
 /// Small sets are what the quadratic cost rewards: a set of `s` nodes costs
 /// `s^2` states, paid by each of its members. Deterministic (no
@@ -144,7 +145,9 @@ impl PairMerge {
             }
             // merging by the mixed objective never won on the grids or the
             // random networks measured: two starts
-            CoverObjective::Mix(_) => &[(Some(CoverObjective::Total), true), (None, true)],
+            // merging by the mixed objective, or not merging, never won on
+            // the grids once the relief shrinks sets: one start
+            CoverObjective::Mix(_) => &[(Some(CoverObjective::Total), true)],
             CoverObjective::Max => &[
                 (Some(CoverObjective::Total), true),
                 (Some(obj), true),
@@ -176,6 +179,12 @@ impl PairMerge {
                 }
             }
             done.push((c, run_info.merges));
+        }
+        if matches!(obj, CoverObjective::Mix(_)) {
+            for (c, _) in done.iter_mut() {
+                let cap = worst(c);
+                self.capped_merges(problem, c, Cap::Lift(cap));
+            }
         }
         if obj == CoverObjective::Max {
             // the worst agent is settled: for the runs that reach the lowest,
@@ -628,8 +637,8 @@ fn merge_delta(
 
 /// At the worst agent `w` (dimension `dmax`), the merge of two of its
 /// sets (deleting every set inside the union) that lowers `D(P_w)` most
-/// while keeping every agent below `dmax`: the two sets, their union, the
-/// sets inside it (ascending) and the new `D` of the union's members.
+/// while keeping every agent below `dmax`: the union and the sets inside it
+/// (ascending).
 fn merge_at_worst(
     cover: &Cover,
     w: usize,
@@ -656,54 +665,13 @@ fn merge_at_worst(
     let (_, a, b) = best?;
     union_into(cover.set(a as usize), cover.set(b as usize), &mut u);
     sets_inside_into(cover, &u, counts, &mut inside);
-    let new_d = u
-        .iter()
-        .map(|&v| (v, d_after_union(cover, v, u.len(), &inside)))
-        .collect();
-    Some(WorstMerge {
-        union: u,
-        inside,
-        new_d,
-    })
+    Some(WorstMerge { union: u, inside })
 }
 
 /// A merge found by [`merge_at_worst`].
 struct WorstMerge {
     union: Vec<u32>,
     inside: Vec<u32>,
-    /// `(v, D(P_v) after)` for the union's members
-    new_d: Vec<(u32, usize)>,
-}
-
-/// The objective's value (as [`objective_value`]) after a change that
-/// moves the total by `total_delta` and sets `D(P_v)` to the given values
-/// for the nodes listed (every other node unchanged).
-fn value_after(
-    cover: &Cover,
-    objective: CoverObjective,
-    total_delta: i64,
-    new_d: impl Iterator<Item = (u32, usize)>,
-) -> f64 {
-    // the largest new D, and the largest D of the nodes the change leaves
-    let mut changed: Vec<u32> = Vec::new();
-    let mut max = 0;
-    for (v, dv) in new_d {
-        changed.push(v);
-        max = max.max(dv);
-    }
-    changed.sort_unstable();
-    for (v, &d) in cover.d_all().iter().enumerate() {
-        if d > max && changed.binary_search(&(v as u32)).is_err() {
-            max = d;
-        }
-    }
-    CoverCost {
-        total: (cover.total() as i64 + total_delta) as usize,
-        max,
-        messages: 0,
-        n: 1,
-    }
-    .value(objective, cover.nodes())
 }
 
 /// Undirected requirement adjacency: `b` in `req[a]` when `a ∈ N_b` or
@@ -721,6 +689,31 @@ fn requirement_adjacency(nodes: usize, pairs: &[(u32, u32)]) -> Vec<Vec<u32>> {
     req
 }
 
+/// Scratch of [`steiner_avoiding`]: BFS marks and parents (`stamp`
+/// marks the current search), tree membership (`tree_stamp`), and the
+/// queue; sized for the network once, reused by every search.
+struct SteinerScratch {
+    mark: Vec<u32>,
+    parent: Vec<u32>,
+    stamp: u32,
+    in_tree: Vec<u32>,
+    tree_stamp: u32,
+    queue: Vec<(u32, usize)>,
+}
+
+impl SteinerScratch {
+    fn new(nodes: usize) -> Self {
+        SteinerScratch {
+            mark: vec![0; nodes],
+            parent: vec![u32::MAX; nodes],
+            stamp: 0,
+            in_tree: vec![0; nodes],
+            tree_stamp: 0,
+            queue: Vec::new(),
+        }
+    }
+}
+
 /// A connected set containing `terminals` (sorted, non-empty) and not
 /// `avoid`, of at most `max_size` nodes: grown from the first terminal by
 /// shortest communication paths to the nearest terminal not yet reached.
@@ -731,31 +724,30 @@ fn steiner_avoiding(
     terminals: &[u32],
     avoid: Option<u32>,
     max_size: usize,
-    mark: &mut [u32],
-    parent: &mut [u32],
-    stamp: &mut u32,
+    sc: &mut SteinerScratch,
 ) -> Option<Vec<u32>> {
     if terminals.len() > max_size {
         return None;
     }
+    sc.tree_stamp += 1;
+    let t = sc.tree_stamp;
     let mut tree: Vec<u32> = vec![terminals[0]];
-    let mut in_tree = std::collections::HashSet::from([terminals[0]]);
+    sc.in_tree[terminals[0] as usize] = t;
     let is_terminal = |v: u32| terminals.binary_search(&v).is_ok();
     let mut left = terminals.len() - 1;
-    let mut queue = Vec::new();
     while left > 0 {
-        *stamp += 1;
-        let g = *stamp;
-        queue.clear();
-        for &t in &tree {
-            mark[t as usize] = g;
-            parent[t as usize] = u32::MAX;
-            queue.push((t, 0usize));
+        sc.stamp += 1;
+        let g = sc.stamp;
+        sc.queue.clear();
+        for &v in &tree {
+            sc.mark[v as usize] = g;
+            sc.parent[v as usize] = u32::MAX;
+            sc.queue.push((v, 0usize));
         }
         let mut head = 0;
         let mut found = None;
-        'bfs: while head < queue.len() {
-            let (u, depth) = queue[head];
+        'bfs: while head < sc.queue.len() {
+            let (u, depth) = sc.queue[head];
             head += 1;
             // a path through a new node at depth + 1, plus one node for each
             // terminal still to join, must fit in max_size
@@ -763,23 +755,23 @@ fn steiner_avoiding(
                 continue;
             }
             for &v in comm.neighbors(u as usize) {
-                if Some(v) == avoid || mark[v as usize] == g {
+                if Some(v) == avoid || sc.mark[v as usize] == g {
                     continue;
                 }
-                mark[v as usize] = g;
-                parent[v as usize] = u;
+                sc.mark[v as usize] = g;
+                sc.parent[v as usize] = u;
                 if is_terminal(v) {
                     found = Some(v);
                     break 'bfs;
                 }
-                queue.push((v, depth + 1));
+                sc.queue.push((v, depth + 1));
             }
         }
         let mut v = found?;
-        while v != u32::MAX && !in_tree.contains(&v) {
-            in_tree.insert(v);
+        while v != u32::MAX && sc.in_tree[v as usize] != t {
+            sc.in_tree[v as usize] = t;
             tree.push(v);
-            v = parent[v as usize];
+            v = sc.parent[v as usize];
         }
         // the search stops at the first terminal it meets, so the path's
         // interior holds none: one terminal joins per round
@@ -789,15 +781,24 @@ fn steiner_avoiding(
     Some(tree)
 }
 
-/// Lowers the worst agent's dimension while it can: for the agent `w`
-/// with the largest `D(P_w)`, each set `S ∋ w` is a candidate for a
-/// rebuild from the pairs only it covers — those not involving `w` in
-/// connected sets that avoid `w`, one per group of pairs sharing nodes,
-/// those involving `w` in a set of their own. Of the rebuilds under which
-/// `w` gains and no agent reaches the old maximum, the one that adds the
-/// fewest observer states is applied — for the mixed objective only if it
-/// lowers the objective. Each applied change lowers the maximum or the
-/// number of agents at it, so this ends.
+/// Lowers the worst agent's dimension while it can: for an agent `w` with
+/// the largest `D(P_w)`, every set `S ∋ w` and every node `u ∈ S` give a
+/// candidate rebuild of `S` without `u` from the pairs only `S` covers —
+/// those not at `u` in connected sets that avoid `u`, one per group of
+/// pairs sharing nodes, those at `u` in a set of their own (with `u = w`
+/// this takes `w` out of `S`; with another `u` it shrinks a set of `w`;
+/// the total takes only `u = w`, the mixed objective both, the worst agent
+/// and the budget first `u = w` until stuck, then both, so that they end
+/// no higher than with `u = w` alone). Of the rebuilds under which `w` gains and no agent reaches the old
+/// maximum, the one that adds the fewest observer states is applied; with
+/// none, two sets of `P_w` may be merged (`allow_merges`). Each applied
+/// change lowers the maximum or the number of agents at it, so this ends.
+///
+/// For the mixed objective the changes go in rounds: a round runs until the
+/// maximum drops (every agent at it relieved) and is kept only if the
+/// objective is then lower than before the round; otherwise the cover is
+/// left as the round found it and the relief ends. (Judged change by
+/// change, relieving one of two agents at the maximum only costs states.)
 fn relieve_worst(
     problem: &CoverProblem<'_>,
     req: &[Vec<u32>],
@@ -805,101 +806,172 @@ fn relieve_worst(
     allow_merges: bool,
     objective: CoverObjective,
 ) {
-    let comm = problem.communication();
     let n = problem.nodes();
     if n == 0 {
         return;
     }
-    let mut mark = vec![0u32; n];
-    let mut parent = vec![u32::MAX; n];
-    let mut stamp = 0u32;
-    let mut stuck = vec![false; n];
-    let mut counts = SetCounts::default();
-    loop {
-        let dmax = cover.d_all().iter().copied().max().unwrap_or(0);
-        // the worst agent not known to be stuck at this maximum
-        let Some(w) = (0..n).find(|&v| cover.d(v) == dmax && !stuck[v]) else {
-            break;
+    let mut scratch = ReliefScratch {
+        steiner: SteinerScratch::new(n),
+        change: vec![0; n],
+        touched: Vec::new(),
+        counts: SetCounts::default(),
+    };
+    // the total keeps only changes that cost nothing: moves at `w` alone
+    // (shrinking sets never paid there); the worst agent first takes those,
+    // then shrinks, so it ends no higher than with moves at `w` alone
+    let phases: &[bool] = match objective {
+        CoverObjective::Total => &[false],
+        CoverObjective::Mix(_) => &[true],
+        CoverObjective::Max | CoverObjective::Budget(_) => &[false, true],
+    };
+    for &shrink in phases {
+        let moves = ReliefMoves {
+            merges: allow_merges,
+            shrink,
         };
-        // (added states, set to replace, (its replacement, the new D of the
-        // nodes it changes))
-        #[allow(clippy::type_complexity)]
-        let mut best: Option<(i64, u32, (Vec<Vec<u32>>, Vec<(u32, usize)>))> = None;
-        for &p in cover.memberships(w) {
-            let Some(new_sets) = rebuild_avoiding(
-                comm,
-                req,
-                cover,
-                p,
-                w as u32,
-                dmax,
-                (&mut mark, &mut parent, &mut stamp),
-            ) else {
+        relief_rounds(problem, req, cover, objective, moves, &mut scratch);
+    }
+}
+
+/// The changes [`relief_step`] may make besides taking the worst agent out
+/// of one of its sets.
+#[derive(Clone, Copy)]
+struct ReliefMoves {
+    /// merge two sets of the worst agent when no rebuild helps
+    merges: bool,
+    /// rebuild a set of the worst agent without another of its nodes
+    shrink: bool,
+}
+
+/// The rounds of [`relieve_worst`] with the given moves.
+fn relief_rounds(
+    problem: &CoverProblem<'_>,
+    req: &[Vec<u32>],
+    cover: &mut Cover,
+    objective: CoverObjective,
+    moves: ReliefMoves,
+    scratch: &mut ReliefScratch,
+) {
+    let mix = matches!(objective, CoverObjective::Mix(_));
+    let n = problem.nodes();
+    let mut stuck = vec![false; n];
+    loop {
+        let start_max = worst(cover);
+        let saved = mix.then(|| (cover.clone(), objective_value(cover, objective)));
+        // one round: until the maximum drops or every agent at it is stuck
+        let dropped = loop {
+            let dmax = worst(cover);
+            if dmax < start_max {
+                break true;
+            }
+            let Some(w) = (0..n).find(|&v| cover.d(v) == dmax && !stuck[v]) else {
+                break false;
+            };
+            if relief_step(problem, req, cover, w, dmax, moves, scratch) {
+                stuck.iter_mut().for_each(|s| *s = false);
+            } else {
+                stuck[w] = true;
+            }
+        };
+        if let Some((before, value)) = saved {
+            if !dropped || objective_value(cover, objective) >= value - 1e-9 {
+                *cover = before;
+                return;
+            }
+        }
+        if !dropped {
+            return;
+        }
+    }
+}
+
+/// Scratch of [`relief_step`] (kept across steps: no allocation per step).
+struct ReliefScratch {
+    steiner: SteinerScratch,
+    /// the change of `D` per node of the candidate at hand (zero elsewhere)
+    change: Vec<i64>,
+    /// the nodes `change` holds
+    touched: Vec<u32>,
+    counts: SetCounts,
+}
+
+/// One change of [`relieve_worst`] at the worst agent `w` (dimension
+/// `dmax`): the cheapest rebuild that lowers `D(P_w)` and lifts no agent to
+/// `dmax`, or else (`allow_merges`) the best merge at `w`. Whether one was
+/// applied.
+fn relief_step(
+    problem: &CoverProblem<'_>,
+    req: &[Vec<u32>],
+    cover: &mut Cover,
+    w: usize,
+    dmax: usize,
+    moves: ReliefMoves,
+    scratch: &mut ReliefScratch,
+) -> bool {
+    let comm = problem.communication();
+    // (added states, set to replace, its replacement)
+    let mut best: Option<(i64, u32, Vec<Vec<u32>>)> = None;
+    for k in 0..cover.memberships(w).len() {
+        let p = cover.memberships(w)[k];
+        let len = cover.set(p as usize).len();
+        for x in 0..len {
+            let u = cover.set(p as usize)[x];
+            if !moves.shrink && u != w as u32 {
+                continue;
+            }
+            // a rebuild wins only below the best so far: its squared set
+            // sizes must stay under this
+            let limit = best
+                .as_ref()
+                .map_or(i64::MAX, |(b, _, _)| (len * len) as i64 + b - 1);
+            let Some(new_sets) =
+                rebuild_avoiding(comm, req, cover, p, u, dmax, limit, &mut scratch.steiner)
+            else {
                 continue;
             };
             let set = cover.set(p as usize);
             // D after removing S and adding the new sets
-            let mut change: std::collections::HashMap<u32, i64> = std::collections::HashMap::new();
             for &v in set {
-                *change.entry(v).or_default() -= set.len() as i64;
+                scratch.change[v as usize] -= set.len() as i64;
+                scratch.touched.push(v);
             }
             for s in &new_sets {
                 for &v in s {
-                    *change.entry(v).or_default() += s.len() as i64;
+                    scratch.change[v as usize] += s.len() as i64;
+                    scratch.touched.push(v);
                 }
             }
-            let new_d = |v: u32| cover.d(v as usize) as i64 + change.get(&v).copied().unwrap_or(0);
+            let new_d = |v: u32| cover.d(v as usize) as i64 + scratch.change[v as usize];
             let gains = new_d(w as u32) < dmax as i64;
-            let safe = change.keys().all(|&v| new_d(v) < dmax as i64);
+            let safe = scratch.touched.iter().all(|&v| new_d(v) < dmax as i64);
+            for &v in &scratch.touched {
+                scratch.change[v as usize] = 0;
+            }
+            scratch.touched.clear();
             let added = new_sets
                 .iter()
                 .map(|s| (s.len() * s.len()) as i64)
                 .sum::<i64>()
                 - (set.len() * set.len()) as i64;
             if gains && safe && best.as_ref().is_none_or(|(b, _, _)| added < *b) {
-                let new_d: Vec<(u32, usize)> =
-                    change.keys().map(|&v| (v, new_d(v) as usize)).collect();
-                best = Some((added, p, (new_sets, new_d)));
+                best = Some((added, p, new_sets));
             }
-        }
-        // the mixed objective takes a change only if it lowers the objective
-        let mix = matches!(objective, CoverObjective::Mix(_));
-        let before = if mix {
-            objective_value(cover, objective)
-        } else {
-            0.0
-        };
-        // (the value after is only worked out for the mixed objective)
-        let pays = |after: &dyn Fn() -> f64| !mix || after() < before - 1e-9;
-        let mut improved = false;
-        if let Some((added, p, (new_sets, new_d))) = best {
-            if pays(&|| value_after(cover, objective, added, new_d.iter().copied())) {
-                cover.replace_set(p as usize, Vec::new());
-                for s in new_sets {
-                    cover.push_set(s);
-                }
-                improved = true;
-            }
-        } else if allow_merges {
-            if let Some(m) = merge_at_worst(cover, w, dmax, &mut counts) {
-                let removed: usize = m
-                    .inside
-                    .iter()
-                    .map(|&q| cover.set(q as usize).len().pow(2))
-                    .sum();
-                let delta = (m.union.len().pow(2)) as i64 - removed as i64;
-                if pays(&|| value_after(cover, objective, delta, m.new_d.iter().copied())) {
-                    apply_union(cover, m.union, &m.inside, m.inside[0]);
-                    improved = true;
-                }
-            }
-        }
-        if improved {
-            stuck.iter_mut().for_each(|s| *s = false);
-        } else {
-            stuck[w] = true;
         }
     }
+    if let Some((_, p, new_sets)) = best {
+        cover.replace_set(p as usize, Vec::new());
+        for s in new_sets {
+            cover.push_set(s);
+        }
+        return true;
+    }
+    if moves.merges {
+        if let Some(m) = merge_at_worst(cover, w, dmax, &mut scratch.counts) {
+            apply_union(cover, m.union, &m.inside, m.inside[0]);
+            return true;
+        }
+    }
+    false
 }
 
 /// The replacement of set `p ∋ w` by sets that keep every pair only `p`
@@ -907,7 +979,9 @@ fn relieve_worst(
 /// connected set avoiding `w`; each pair at `w` in a shortest-path set of
 /// its own; a singleton for a node only `p` held. Every new set stays below
 /// `dmax` nodes (a larger one would put its members at the maximum).
-/// `None` if a group cannot avoid `w` within that size.
+/// `None` if a group cannot avoid `w` within that size, or if the new
+/// sets' squared sizes would sum above `limit` (the searches stop early).
+#[allow(clippy::too_many_arguments)]
 fn rebuild_avoiding(
     comm: &cover_graph::CommNetwork,
     req: &[Vec<u32>],
@@ -915,7 +989,8 @@ fn rebuild_avoiding(
     p: u32,
     w: u32,
     dmax: usize,
-    (mark, parent, stamp): (&mut [u32], &mut [u32], &mut u32),
+    limit: i64,
+    sc: &mut SteinerScratch,
 ) -> Option<Vec<Vec<u32>>> {
     let set = cover.set(p as usize);
     let mut with_w: Vec<u32> = Vec::new();
@@ -960,28 +1035,27 @@ fn rebuild_avoiding(
         groups[r].push(v);
     }
     let mut new_sets: Vec<Vec<u32>> = Vec::new();
-    for g in groups.iter().filter(|g| !g.is_empty()) {
-        new_sets.push(steiner_avoiding(
-            comm,
-            g,
-            Some(w),
-            dmax.saturating_sub(1),
-            mark,
-            parent,
-            stamp,
-        )?);
-    }
+    // what the squared sizes may still add up to (beyond it the caller
+    // rejects the rebuild), and the size it allows a set
+    let mut left = limit;
+    let size_cap = |left: i64| -> usize {
+        let by_limit = if left == i64::MAX {
+            usize::MAX
+        } else {
+            (left.max(0) as f64).sqrt() as usize
+        };
+        by_limit.min(dmax.saturating_sub(1))
+    };
+    let terminals = groups
+        .iter()
+        .filter(|g| !g.is_empty())
+        .map(|g| (g.as_slice(), Some(w)));
     // one small set per pair at w: the cheapest way to keep it
-    for &j in &with_w {
-        new_sets.push(steiner_avoiding(
-            comm,
-            &[w.min(j), w.max(j)],
-            None,
-            dmax.saturating_sub(1),
-            mark,
-            parent,
-            stamp,
-        )?);
+    let at_w: Vec<[u32; 2]> = with_w.iter().map(|&j| [w.min(j), w.max(j)]).collect();
+    for (g, avoid) in terminals.chain(at_w.iter().map(|t| (t.as_slice(), None))) {
+        let s = steiner_avoiding(comm, g, avoid, size_cap(left), sc)?;
+        left = left.saturating_sub((s.len() * s.len()) as i64);
+        new_sets.push(s);
     }
     // nodes only this set held need a set still
     for &v in set {
@@ -989,9 +1063,10 @@ fn rebuild_avoiding(
             && !new_sets.iter().any(|s| s.binary_search(&v).is_ok())
         {
             new_sets.push(vec![v]);
+            left = left.saturating_sub(1);
         }
     }
-    Some(new_sets)
+    (left >= 0).then_some(new_sets)
 }
 
 #[cfg(test)]

@@ -165,6 +165,34 @@ fn pair_merge_beats_the_paper_on_the_larger_grids() {
 }
 
 #[test]
+fn the_mixed_objective_meets_both_targets_from_one_start() {
+    // one cover, one start, in about the time of a few paper solves: the
+    // total at least 20 % and the worst agent at least 30 % below the
+    // paper's, with mix 0.8
+    for name in ["case118", "case300", "case1354pegase"] {
+        let (p, c) = load_grid(name);
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
+        let ours = PairMerge {
+            settings: PairMergeSettings {
+                objective: CoverObjective::Mix(0.8),
+                ..Default::default()
+            },
+        }
+        .solve(&problem)
+        .unwrap()
+        .cover;
+        assert!(validate(&problem, &ours).is_empty());
+        let max = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap();
+        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(&paper), max(&ours));
+        assert!(
+            (to as f64) <= 0.8 * tp as f64 && (mo as f64) <= 0.7 * mp as f64,
+            "{name}: {to} / {mo} against the paper's {tp} / {mp}"
+        );
+    }
+}
+
+#[test]
 fn one_cover_meets_both_targets_on_every_larger_grid() {
     // one cover with total states at least 20 % and the worst agent at
     // least 30 % below the paper's: pair-merge with a budget of 70 % of the
