@@ -1046,6 +1046,15 @@ fn rebuild_avoiding(
         };
         by_limit.min(dmax.saturating_sub(1))
     };
+    // every new set holds at least its terminals: a bound before searching
+    let least: i64 = groups
+        .iter()
+        .map(|g| (g.len() * g.len()) as i64)
+        .sum::<i64>()
+        + 4 * with_w.len() as i64;
+    if least > left {
+        return None;
+    }
     let terminals = groups
         .iter()
         .filter(|g| !g.is_empty())
