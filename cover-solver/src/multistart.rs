@@ -56,7 +56,7 @@ impl Default for MultiStartSettings {
 /// networks per start.
 ///
 /// Measured on case118 (`docs/cover-quality.md`): pair-merge with a budget
-/// of 44 states gives 1708 states alone; 13 of 200 single relabelled
+/// of 44 states gives 1708 states alone; 14 of 200 single relabelled
 /// starts give 1665 or fewer (the 20 % target), and 32 restarts (seed 0)
 /// give 1654.
 ///

@@ -62,7 +62,9 @@ pub struct CoverArgs {
     /// What pair-merge and exact minimise: total (observer states of all
     /// agents), max (the worst agent's observer states), mix:W, the
     /// weighted `W * total / N + (1 - W) * max` with W in [0, 1] (e.g.
-    /// mix:0.8 trades a little of the total for a lower worst agent), or
+    /// mix:0.8 trades a little of the total for a lower worst agent: on
+    /// case118 1652 states, worst agent 44, against the paper's 2082 and
+    /// 64), or
     /// budget:S, the total with no agent above S observer states (counted
     /// with --n; pair-merge only), e.g. budget:44.
     #[arg(long, value_name = "OBJ", default_value = "total", value_parser = parse_objective)]
