@@ -714,24 +714,57 @@ impl SteinerScratch {
     }
 }
 
+/// Sets stored one after another (no allocation per set once grown).
+#[derive(Default)]
+struct FlatSets {
+    nodes: Vec<u32>,
+    /// where each set ends in `nodes`
+    ends: Vec<usize>,
+}
+
+impl FlatSets {
+    fn clear(&mut self) {
+        self.nodes.clear();
+        self.ends.clear();
+    }
+
+    fn iter(&self) -> impl Iterator<Item = &[u32]> {
+        let starts = std::iter::once(0).chain(self.ends.iter().copied());
+        starts.zip(&self.ends).map(|(a, &b)| &self.nodes[a..b])
+    }
+
+    fn push(&mut self, set: &[u32]) {
+        self.nodes.extend_from_slice(set);
+        self.ends.push(self.nodes.len());
+    }
+
+    /// The sum of the squared set sizes.
+    fn squares(&self) -> i64 {
+        self.iter().map(|s| (s.len() * s.len()) as i64).sum()
+    }
+}
+
 /// A connected set containing `terminals` (sorted, non-empty) and not
-/// `avoid`, of at most `max_size` nodes: grown from the first terminal by
-/// shortest communication paths to the nearest terminal not yet reached.
-/// `None` if `avoid` separates them or the set would exceed `max_size` (the
-/// search never looks farther than that).
+/// `avoid`, of at most `max_size` nodes, appended (sorted) to `out`: grown
+/// from the first terminal by shortest communication paths to the nearest
+/// terminal not yet reached. Its size, or `None` (and `out` unchanged) if
+/// `avoid` separates them or the set would exceed `max_size` (the search
+/// never looks farther than that).
 fn steiner_avoiding(
     comm: &cover_graph::CommNetwork,
     terminals: &[u32],
     avoid: Option<u32>,
     max_size: usize,
     sc: &mut SteinerScratch,
-) -> Option<Vec<u32>> {
+    out: &mut FlatSets,
+) -> Option<usize> {
     if terminals.len() > max_size {
         return None;
     }
     sc.tree_stamp += 1;
     let t = sc.tree_stamp;
-    let mut tree: Vec<u32> = vec![terminals[0]];
+    let start = out.nodes.len();
+    out.nodes.push(terminals[0]);
     sc.in_tree[terminals[0] as usize] = t;
     let is_terminal = |v: u32| terminals.binary_search(&v).is_ok();
     let mut left = terminals.len() - 1;
@@ -739,11 +772,12 @@ fn steiner_avoiding(
         sc.stamp += 1;
         let g = sc.stamp;
         sc.queue.clear();
-        for &v in &tree {
+        for &v in &out.nodes[start..] {
             sc.mark[v as usize] = g;
             sc.parent[v as usize] = u32::MAX;
             sc.queue.push((v, 0usize));
         }
+        let size = out.nodes.len() - start;
         let mut head = 0;
         let mut found = None;
         'bfs: while head < sc.queue.len() {
@@ -751,7 +785,7 @@ fn steiner_avoiding(
             head += 1;
             // a path through a new node at depth + 1, plus one node for each
             // terminal still to join, must fit in max_size
-            if tree.len() + depth + left > max_size {
+            if size + depth + left > max_size {
                 continue;
             }
             for &v in comm.neighbors(u as usize) {
@@ -767,18 +801,22 @@ fn steiner_avoiding(
                 sc.queue.push((v, depth + 1));
             }
         }
-        let mut v = found?;
+        let Some(mut v) = found else {
+            out.nodes.truncate(start);
+            return None;
+        };
         while v != u32::MAX && sc.in_tree[v as usize] != t {
             sc.in_tree[v as usize] = t;
-            tree.push(v);
+            out.nodes.push(v);
             v = sc.parent[v as usize];
         }
         // the search stops at the first terminal it meets, so the path's
         // interior holds none: one terminal joins per round
         left -= 1;
     }
-    tree.sort_unstable();
-    Some(tree)
+    out.nodes[start..].sort_unstable();
+    out.ends.push(out.nodes.len());
+    Some(out.nodes.len() - start)
 }
 
 /// Lowers the worst agent's dimension while it can: for an agent `w` with
@@ -812,6 +850,9 @@ fn relieve_worst(
     }
     let mut scratch = ReliefScratch {
         steiner: SteinerScratch::new(n),
+        rebuild: RebuildScratch::default(),
+        candidate: FlatSets::default(),
+        best: FlatSets::default(),
         change: vec![0; n],
         touched: Vec::new(),
         counts: SetCounts::default(),
@@ -888,6 +929,10 @@ fn relief_rounds(
 /// Scratch of [`relief_step`] (kept across steps: no allocation per step).
 struct ReliefScratch {
     steiner: SteinerScratch,
+    rebuild: RebuildScratch,
+    /// the candidate at hand and the best so far
+    candidate: FlatSets,
+    best: FlatSets,
     /// the change of `D` per node of the candidate at hand (zero elsewhere)
     change: Vec<i64>,
     /// the nodes `change` holds
@@ -909,11 +954,12 @@ fn relief_step(
     scratch: &mut ReliefScratch,
 ) -> bool {
     let comm = problem.communication();
-    // (added states, set to replace, its replacement)
-    let mut best: Option<(i64, u32, Vec<Vec<u32>>)> = None;
+    // (added states, set to replace); its replacement is `scratch.best`
+    let mut best: Option<(i64, u32)> = None;
     for k in 0..cover.memberships(w).len() {
         let p = cover.memberships(w)[k];
         let len = cover.set(p as usize).len();
+        unique_pairs(req, cover, p, &mut scratch.rebuild.unique);
         for x in 0..len {
             let u = cover.set(p as usize)[x];
             if !moves.shrink && u != w as u32 {
@@ -921,21 +967,27 @@ fn relief_step(
             }
             // a rebuild wins only below the best so far: its squared set
             // sizes must stay under this
-            let limit = best
-                .as_ref()
-                .map_or(i64::MAX, |(b, _, _)| (len * len) as i64 + b - 1);
-            let Some(new_sets) =
-                rebuild_avoiding(comm, req, cover, p, u, dmax, limit, &mut scratch.steiner)
-            else {
+            let limit = best.map_or(i64::MAX, |(b, _)| (len * len) as i64 + b - 1);
+            let new_sets = &mut scratch.candidate;
+            if !rebuild_avoiding(
+                comm,
+                cover,
+                p,
+                u,
+                dmax,
+                limit,
+                (&mut scratch.steiner, &mut scratch.rebuild),
+                new_sets,
+            ) {
                 continue;
-            };
+            }
             let set = cover.set(p as usize);
             // D after removing S and adding the new sets
             for &v in set {
                 scratch.change[v as usize] -= set.len() as i64;
                 scratch.touched.push(v);
             }
-            for s in &new_sets {
+            for s in new_sets.iter() {
                 for &v in s {
                     scratch.change[v as usize] += s.len() as i64;
                     scratch.touched.push(v);
@@ -948,20 +1000,17 @@ fn relief_step(
                 scratch.change[v as usize] = 0;
             }
             scratch.touched.clear();
-            let added = new_sets
-                .iter()
-                .map(|s| (s.len() * s.len()) as i64)
-                .sum::<i64>()
-                - (set.len() * set.len()) as i64;
-            if gains && safe && best.as_ref().is_none_or(|(b, _, _)| added < *b) {
-                best = Some((added, p, new_sets));
+            let added = new_sets.squares() - (set.len() * set.len()) as i64;
+            if gains && safe && best.is_none_or(|(b, _)| added < b) {
+                best = Some((added, p));
+                std::mem::swap(&mut scratch.candidate, &mut scratch.best);
             }
         }
     }
-    if let Some((_, p, new_sets)) = best {
+    if let Some((_, p)) = best {
         cover.replace_set(p as usize, Vec::new());
-        for s in new_sets {
-            cover.push_set(s);
+        for s in scratch.best.iter() {
+            cover.push_set(s.to_vec());
         }
         return true;
     }
@@ -974,47 +1023,73 @@ fn relief_step(
     false
 }
 
-/// The replacement of set `p ∋ w` by sets that keep every pair only `p`
-/// covers: the pairs not at `w` grouped by shared nodes, each group in a
-/// connected set avoiding `w`; each pair at `w` in a shortest-path set of
-/// its own; a singleton for a node only `p` held. Every new set stays below
-/// `dmax` nodes (a larger one would put its members at the maximum).
-/// `None` if a group cannot avoid `w` within that size, or if the new
-/// sets' squared sizes would sum above `limit` (the searches stop early).
-#[allow(clippy::too_many_arguments)]
-fn rebuild_avoiding(
-    comm: &cover_graph::CommNetwork,
-    req: &[Vec<u32>],
-    cover: &Cover,
-    p: u32,
-    w: u32,
-    dmax: usize,
-    limit: i64,
-    sc: &mut SteinerScratch,
-) -> Option<Vec<Vec<u32>>> {
+/// The pairs `(a, b)`, `a < b`, of the requirement that set `p` alone
+/// covers, into `out`.
+fn unique_pairs(req: &[Vec<u32>], cover: &Cover, p: u32, out: &mut Vec<(u32, u32)>) {
+    out.clear();
     let set = cover.set(p as usize);
-    let mut with_w: Vec<u32> = Vec::new();
-    let mut rest: Vec<(u32, u32)> = Vec::new();
     for &a in set {
         for &b in &req[a as usize] {
             if b > a
                 && set.binary_search(&b).is_ok()
                 && cover.shared_sets(a as usize, b as usize) == 1
             {
-                if a == w || b == w {
-                    with_w.push(if a == w { b } else { a });
-                } else {
-                    rest.push((a, b));
-                }
+                out.push((a, b));
             }
         }
     }
-    with_w.sort_unstable();
+}
+
+/// Scratch of [`rebuild_avoiding`]: the unique pairs of the set at hand
+/// (see [`unique_pairs`]) and the grouping's buffers.
+#[derive(Default)]
+struct RebuildScratch {
+    unique: Vec<(u32, u32)>,
+    with_w: Vec<u32>,
+    nodes: Vec<u32>,
+    root: Vec<usize>,
+    /// (group root, node), sorted: the groups one after another
+    grouped: Vec<(usize, u32)>,
+    pair: [u32; 2],
+}
+
+/// The replacement of set `p ∋ w` by sets that keep every pair only `p`
+/// covers (`rs.unique`, from [`unique_pairs`]): the pairs not at `w`
+/// grouped by shared nodes, each group in a connected set avoiding `w`;
+/// each pair at `w` in a shortest-path set of its own; a singleton for a
+/// node only `p` held; into `out`. Every new set stays below `dmax` nodes
+/// (a larger one would put its members at the maximum). `false` if a group
+/// cannot avoid `w` within that size, or if the new sets' squared sizes
+/// would sum above `limit` (the searches stop early).
+#[allow(clippy::too_many_arguments)]
+fn rebuild_avoiding(
+    comm: &cover_graph::CommNetwork,
+    cover: &Cover,
+    p: u32,
+    w: u32,
+    dmax: usize,
+    limit: i64,
+    (sc, rs): (&mut SteinerScratch, &mut RebuildScratch),
+    out: &mut FlatSets,
+) -> bool {
+    out.clear();
+    let set = cover.set(p as usize);
+    rs.with_w.clear();
+    rs.nodes.clear();
+    for &(a, b) in &rs.unique {
+        if a == w || b == w {
+            rs.with_w.push(if a == w { b } else { a });
+        } else {
+            rs.nodes.push(a);
+            rs.nodes.push(b);
+        }
+    }
+    rs.with_w.sort_unstable();
     // groups of the pairs not at w: components of the graph they form
-    let mut nodes: Vec<u32> = rest.iter().flat_map(|&(a, b)| [a, b]).collect();
-    nodes.sort_unstable();
-    nodes.dedup();
-    let mut root: Vec<usize> = (0..nodes.len()).collect();
+    rs.nodes.sort_unstable();
+    rs.nodes.dedup();
+    rs.root.clear();
+    rs.root.extend(0..rs.nodes.len());
     fn find(root: &mut [usize], mut x: usize) -> usize {
         while root[x] != x {
             root[x] = root[root[x]];
@@ -1022,19 +1097,37 @@ fn rebuild_avoiding(
         }
         x
     }
+    let nodes = &rs.nodes;
     let at = |v: u32| nodes.binary_search(&v).expect("an endpoint");
-    for &(a, b) in &rest {
-        let (ra, rb) = (find(&mut root, at(a)), find(&mut root, at(b)));
+    for &(a, b) in &rs.unique {
+        if a == w || b == w {
+            continue;
+        }
+        let (ra, rb) = (find(&mut rs.root, at(a)), find(&mut rs.root, at(b)));
         if ra != rb {
-            root[ra.max(rb)] = ra.min(rb);
+            rs.root[ra.max(rb)] = ra.min(rb);
         }
     }
-    let mut groups: Vec<Vec<u32>> = vec![Vec::new(); nodes.len()];
-    for (k, &v) in nodes.iter().enumerate() {
-        let r = find(&mut root, k);
-        groups[r].push(v);
+    rs.grouped.clear();
+    for k in 0..rs.nodes.len() {
+        let r = find(&mut rs.root, k);
+        rs.grouped.push((r, rs.nodes[k]));
     }
-    let mut new_sets: Vec<Vec<u32>> = Vec::new();
+    // by root (the group's smallest node), then node: as the nodes ascend
+    rs.grouped.sort_unstable();
+    // every new set holds at least its terminals: a bound before searching
+    let mut least = 4 * rs.with_w.len() as i64;
+    let mut run = 0usize;
+    for (k, g) in rs.grouped.iter().enumerate() {
+        run += 1;
+        if rs.grouped.get(k + 1).is_none_or(|h| h.0 != g.0) {
+            least += (run * run) as i64;
+            run = 0;
+        }
+    }
+    if least > limit {
+        return false;
+    }
     // what the squared sizes may still add up to (beyond it the caller
     // rejects the rebuild), and the size it allows a set
     let mut left = limit;
@@ -1046,36 +1139,42 @@ fn rebuild_avoiding(
         };
         by_limit.min(dmax.saturating_sub(1))
     };
-    // every new set holds at least its terminals: a bound before searching
-    let least: i64 = groups
-        .iter()
-        .map(|g| (g.len() * g.len()) as i64)
-        .sum::<i64>()
-        + 4 * with_w.len() as i64;
-    if least > left {
-        return None;
+    let mut terminals: Vec<u32> = Vec::new();
+    let mut k = 0;
+    while k < rs.grouped.len() {
+        let r = rs.grouped[k].0;
+        terminals.clear();
+        while k < rs.grouped.len() && rs.grouped[k].0 == r {
+            terminals.push(rs.grouped[k].1);
+            k += 1;
+        }
+        let Some(size) = steiner_avoiding(comm, &terminals, Some(w), size_cap(left), sc, out)
+        else {
+            return false;
+        };
+        left = left.saturating_sub((size * size) as i64);
     }
-    let terminals = groups
-        .iter()
-        .filter(|g| !g.is_empty())
-        .map(|g| (g.as_slice(), Some(w)));
     // one small set per pair at w: the cheapest way to keep it
-    let at_w: Vec<[u32; 2]> = with_w.iter().map(|&j| [w.min(j), w.max(j)]).collect();
-    for (g, avoid) in terminals.chain(at_w.iter().map(|t| (t.as_slice(), None))) {
-        let s = steiner_avoiding(comm, g, avoid, size_cap(left), sc)?;
-        left = left.saturating_sub((s.len() * s.len()) as i64);
-        new_sets.push(s);
+    for x in 0..rs.with_w.len() {
+        let j = rs.with_w[x];
+        rs.pair = [w.min(j), w.max(j)];
+        let pair = rs.pair;
+        let Some(size) = steiner_avoiding(comm, &pair, None, size_cap(left), sc, out) else {
+            return false;
+        };
+        left = left.saturating_sub((size * size) as i64);
     }
     // nodes only this set held need a set still
+    let made = out.ends.len();
     for &v in set {
         if cover.memberships(v as usize).len() == 1
-            && !new_sets.iter().any(|s| s.binary_search(&v).is_ok())
+            && !out.iter().take(made).any(|s| s.binary_search(&v).is_ok())
         {
-            new_sets.push(vec![v]);
+            out.push(&[v]);
             left = left.saturating_sub(1);
         }
     }
-    (left >= 0).then_some(new_sets)
+    left >= 0
 }
 
 #[cfg(test)]
