@@ -1139,6 +1139,16 @@ fn rebuild_avoiding(
         };
         by_limit.min(dmax.saturating_sub(1))
     };
+    // a new set holding terminal v (a node of S) puts v at D(v) - |S| plus
+    // at least its size, which must stay below dmax (else the caller
+    // rejects the rebuild as unsafe or, at w, as no gain)
+    let safe_size = |terminals: &[u32]| -> usize {
+        terminals
+            .iter()
+            .map(|&v| (dmax + set.len()).saturating_sub(cover.d(v as usize) + 1))
+            .min()
+            .unwrap_or(usize::MAX)
+    };
     let mut terminals: Vec<u32> = Vec::new();
     let mut k = 0;
     while k < rs.grouped.len() {
@@ -1148,8 +1158,8 @@ fn rebuild_avoiding(
             terminals.push(rs.grouped[k].1);
             k += 1;
         }
-        let Some(size) = steiner_avoiding(comm, &terminals, Some(w), size_cap(left), sc, out)
-        else {
+        let cap = size_cap(left).min(safe_size(&terminals));
+        let Some(size) = steiner_avoiding(comm, &terminals, Some(w), cap, sc, out) else {
             return false;
         };
         left = left.saturating_sub((size * size) as i64);
@@ -1159,7 +1169,8 @@ fn rebuild_avoiding(
         let j = rs.with_w[x];
         rs.pair = [w.min(j), w.max(j)];
         let pair = rs.pair;
-        let Some(size) = steiner_avoiding(comm, &pair, None, size_cap(left), sc, out) else {
+        let cap = size_cap(left).min(safe_size(&pair));
+        let Some(size) = steiner_avoiding(comm, &pair, None, cap, sc, out) else {
             return false;
         };
         left = left.saturating_sub((size * size) as i64);
