@@ -825,12 +825,13 @@ fn steiner_avoiding(
 /// those not at `u` in connected sets that avoid `u`, one per group of
 /// pairs sharing nodes, those at `u` in a set of their own (with `u = w`
 /// this takes `w` out of `S`; with another `u` it shrinks a set of `w`;
-/// the total takes only `u = w`, the mixed objective both, the worst agent
-/// and the budget first `u = w` until stuck, then both, so that they end
-/// no higher than with `u = w` alone). Of the rebuilds under which `w` gains and no agent reaches the old
-/// maximum, the one that adds the fewest observer states is applied; with
-/// none, two sets of `P_w` may be merged (`allow_merges`). Each applied
-/// change lowers the maximum or the number of agents at it, so this ends.
+/// the total takes only `u = w`, the mixed objective both, the worst-agent
+/// objective and the budget first `u = w` until stuck, then both, so that
+/// the maximum ends no higher than with `u = w` alone). Of the rebuilds
+/// under which `w` gains and no agent reaches the old maximum, the one
+/// that adds the fewest observer states is applied; with none, two sets of
+/// `P_w` may be merged (`allow_merges`). Each applied change lowers the
+/// maximum or the number of agents at it, so this ends.
 ///
 /// For the mixed objective the changes go in rounds: a round runs until the
 /// maximum drops (every agent at it relieved) and is kept only if the
@@ -1050,17 +1051,16 @@ struct RebuildScratch {
     root: Vec<usize>,
     /// (group root, node), sorted: the groups one after another
     grouped: Vec<(usize, u32)>,
-    pair: [u32; 2],
 }
 
 /// The replacement of set `p ∋ w` by sets that keep every pair only `p`
 /// covers (`rs.unique`, from [`unique_pairs`]): the pairs not at `w`
 /// grouped by shared nodes, each group in a connected set avoiding `w`;
 /// each pair at `w` in a shortest-path set of its own; a singleton for a
-/// node only `p` held; into `out`. Every new set stays below `dmax` nodes
-/// (a larger one would put its members at the maximum). `false` if a group
-/// cannot avoid `w` within that size, or if the new sets' squared sizes
-/// would sum above `limit` (the searches stop early).
+/// node only `p` held; into `out`. No new set may lift one of its
+/// terminals to `dmax` (the searches stop at that size). `false` if a
+/// group cannot avoid `w` within it, or if the new sets' squared sizes
+/// would sum above `limit` (the searches stop early there too).
 #[allow(clippy::too_many_arguments)]
 fn rebuild_avoiding(
     comm: &cover_graph::CommNetwork,
@@ -1167,8 +1167,7 @@ fn rebuild_avoiding(
     // one small set per pair at w: the cheapest way to keep it
     for x in 0..rs.with_w.len() {
         let j = rs.with_w[x];
-        rs.pair = [w.min(j), w.max(j)];
-        let pair = rs.pair;
+        let pair = [w.min(j), w.max(j)];
         let cap = size_cap(left).min(safe_size(&pair));
         let Some(size) = steiner_avoiding(comm, &pair, None, cap, sc, out) else {
             return false;
