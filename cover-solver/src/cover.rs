@@ -148,6 +148,14 @@ impl Cover {
         self.sets[p] = set;
     }
 
+    /// Removes the last set (undoes a [`Cover::push_set`]).
+    pub(crate) fn pop_set(&mut self) {
+        if let Some(p) = self.sets.len().checked_sub(1) {
+            self.replace_set(p, Vec::new());
+            self.sets.pop();
+        }
+    }
+
     /// Removes node `v` from set `p`.
     pub(crate) fn remove_node(&mut self, p: usize, v: u32) {
         let mut s = std::mem::take(&mut self.sets[p]);
@@ -256,5 +264,24 @@ mod tests {
         // nothing to drop: unchanged
         assert_eq!(c.compact(), vec![0, 1, 2]);
         assert_eq!(c.sets(), fresh.sets());
+    }
+
+    #[test]
+    fn changes_taken_back_in_reverse_restore_the_cover() {
+        let before = Cover::from_sets(5, vec![vec![0, 1], vec![1, 2, 3], vec![3, 4]]).unwrap();
+        let mut c = before.clone();
+        let old = c.set(1).to_vec();
+        c.replace_set(1, Vec::new());
+        c.push_set(vec![1, 2]);
+        c.push_set(vec![2, 3, 4]);
+        assert_ne!(c, before);
+        c.pop_set();
+        c.pop_set();
+        c.replace_set(1, old);
+        assert_eq!(c, before);
+        // nothing to pop: nothing happens
+        let mut e = Cover::empty(3);
+        e.pop_set();
+        assert_eq!(e, Cover::empty(3));
     }
 }

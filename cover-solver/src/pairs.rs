@@ -897,9 +897,12 @@ fn relief_rounds(
     let mix = matches!(objective, CoverObjective::Mix(_));
     let n = problem.nodes();
     let mut stuck = vec![false; n];
+    // the round's changes, to take back (mixed objective)
+    let mut undo: Vec<Undo> = Vec::new();
     loop {
         let start_max = worst(cover);
-        let saved = mix.then(|| (cover.clone(), objective_value(cover, objective)));
+        let saved = mix.then(|| objective_value(cover, objective));
+        undo.clear();
         // one round: until the maximum drops or every agent at it is stuck
         let dropped = loop {
             let dmax = worst(cover);
@@ -909,15 +912,21 @@ fn relief_rounds(
             let Some(w) = (0..n).find(|&v| cover.d(v) == dmax && !stuck[v]) else {
                 break false;
             };
-            if relief_step(problem, req, cover, w, dmax, moves, scratch) {
+            let log = if mix { Some(&mut undo) } else { None };
+            if relief_step(problem, req, cover, w, dmax, moves, scratch, log) {
                 stuck.iter_mut().for_each(|s| *s = false);
             } else {
                 stuck[w] = true;
             }
         };
-        if let Some((before, value)) = saved {
+        if let Some(value) = saved {
             if !dropped || objective_value(cover, objective) >= value - 1e-9 {
-                *cover = before;
+                while let Some(change) = undo.pop() {
+                    match change {
+                        Undo::Pushed => cover.pop_set(),
+                        Undo::Replaced(p, old) => cover.replace_set(p as usize, old),
+                    }
+                }
                 return;
             }
         }
@@ -925,6 +934,14 @@ fn relief_rounds(
             return;
         }
     }
+}
+
+/// A change [`relief_step`] made, as it can be taken back.
+enum Undo {
+    /// a set was appended
+    Pushed,
+    /// set `p` held these nodes
+    Replaced(u32, Vec<u32>),
 }
 
 /// Scratch of [`relief_step`] (kept across steps: no allocation per step).
@@ -944,7 +961,8 @@ struct ReliefScratch {
 /// One change of [`relieve_worst`] at the worst agent `w` (dimension
 /// `dmax`): the cheapest rebuild that lowers `D(P_w)` and lifts no agent to
 /// `dmax`, or else (`allow_merges`) the best merge at `w`. Whether one was
-/// applied.
+/// applied; `log` (if given) gets what it changed.
+#[allow(clippy::too_many_arguments)]
 fn relief_step(
     problem: &CoverProblem<'_>,
     req: &[Vec<u32>],
@@ -953,6 +971,7 @@ fn relief_step(
     dmax: usize,
     moves: ReliefMoves,
     scratch: &mut ReliefScratch,
+    mut log: Option<&mut Vec<Undo>>,
 ) -> bool {
     let comm = problem.communication();
     // (added states, set to replace); its replacement is `scratch.best`
@@ -1009,6 +1028,10 @@ fn relief_step(
         }
     }
     if let Some((_, p)) = best {
+        if let Some(log) = log.as_deref_mut() {
+            log.push(Undo::Replaced(p, cover.set(p as usize).to_vec()));
+            log.extend(scratch.best.iter().map(|_| Undo::Pushed));
+        }
         cover.replace_set(p as usize, Vec::new());
         for s in scratch.best.iter() {
             cover.push_set(s.to_vec());
@@ -1017,6 +1040,11 @@ fn relief_step(
     }
     if moves.merges {
         if let Some(m) = merge_at_worst(cover, w, dmax, &mut scratch.counts) {
+            if let Some(log) = log {
+                for &q in &m.inside {
+                    log.push(Undo::Replaced(q, cover.set(q as usize).to_vec()));
+                }
+            }
             apply_union(cover, m.union, &m.inside, m.inside[0]);
             return true;
         }
