@@ -119,7 +119,7 @@ impl CoverStrategy for PairMerge {
         info.phase1_sets = Some(cover.sets().to_vec());
         let (cover, merges) = match self.settings.objective {
             CoverObjective::Budget(cap) => self.within_budget(problem, &req, &cover, cap),
-            obj => self.pipeline(problem, &req, &cover, obj),
+            obj => self.pipeline(problem, &req, cover, obj),
         };
         info.merges = merges;
         Ok(CoverSolution { cover, info })
@@ -134,7 +134,7 @@ impl PairMerge {
         &self,
         problem: &CoverProblem<'_>,
         req: &[Vec<u32>],
-        cover: &Cover,
+        cover: Cover,
         obj: CoverObjective,
     ) -> (Cover, Vec<crate::MergeRecord>) {
         let value = |c: &Cover| (objective_value(c, obj), c.total());
@@ -155,8 +155,14 @@ impl PairMerge {
             ],
         };
         let mut done: Vec<(Cover, Vec<crate::MergeRecord>)> = Vec::new();
-        for &(merge, relieve_merges) in runs {
-            let mut c = cover.clone();
+        // every run but the last on a copy
+        let mut start = Some(cover);
+        for (k, &(merge, relieve_merges)) in runs.iter().enumerate() {
+            let mut c = if k + 1 == runs.len() {
+                start.take().expect("the start cover")
+            } else {
+                start.clone().expect("the start cover")
+            };
             let mut run_info = SolveInfo::new(self.name());
             if let Some(m) = merge {
                 let ms = PairMergeSettings {
@@ -238,8 +244,8 @@ impl PairMerge {
     ) -> (Cover, Vec<crate::MergeRecord>) {
         // (cover, merges, whether its last merge pass ran at `cap`: on a
         // cover within the budget another pass there would find nothing)
-        let (total, merges) = self.pipeline(problem, req, phase1, CoverObjective::Total);
-        let (max, max_merges) = self.pipeline(problem, req, phase1, CoverObjective::Max);
+        let (total, merges) = self.pipeline(problem, req, phase1.clone(), CoverObjective::Total);
+        let (max, max_merges) = self.pipeline(problem, req, phase1.clone(), CoverObjective::Max);
         // the worst-agent pipeline ends with merges capped at its own worst
         let max_settled = worst(&max) == cap;
         let mut cands = vec![(total, merges, false), (max, max_merges, max_settled)];

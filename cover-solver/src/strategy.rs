@@ -45,6 +45,17 @@ impl<'a> CoverProblem<'a> {
     /// The requirement pairs `{i, j}`, `i < j`, sorted: `j ∈ N_i` or
     /// `i ∈ N_j`. Validity (MODEL.md §2) asks for each a set holding both.
     pub fn requirement_pairs(&self) -> Vec<(u32, u32)> {
+        if !self.phys.is_directed() {
+            // the rows are symmetric, sorted and distinct: each pair once,
+            // in order, from its lower end
+            let mut pairs = Vec::with_capacity(self.phys.adjacency().entries() / 2);
+            for i in 0..self.nodes() {
+                let row = self.phys.neighbors(i);
+                let above = row.partition_point(|&j| j as usize <= i);
+                pairs.extend(row[above..].iter().map(|&j| (i as u32, j)));
+            }
+            return pairs;
+        }
         let mut pairs: Vec<(u32, u32)> = (0..self.nodes())
             .flat_map(|i| {
                 self.phys
@@ -109,4 +120,39 @@ pub trait CoverStrategy {
     /// # Errors
     /// A [`CoverError`] when the problem cannot be solved.
     fn solve(&self, problem: &CoverProblem<'_>) -> Result<CoverSolution, CoverError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CoverProblem;
+    use cover_graph::{random_grid, rewire_communication, CommNetwork, EdgeList, PhysicalNetwork};
+
+    /// The pairs straight from the symmetric rows equal the pairs of the
+    /// same edges read as directed both ways (sorted and de-duplicated).
+    #[test]
+    fn undirected_pairs_match_the_general_construction() {
+        for seed in 0..8u64 {
+            let n = 40 + 10 * seed as usize;
+            let pl = random_grid(n, 3.0, seed);
+            let cl = rewire_communication(n, &pl, 0.7, 50 + seed);
+            let c = CommNetwork::from_edges(n, &cl).unwrap();
+            let undirected = PhysicalNetwork::from_edges(n, &pl, false).unwrap();
+            let both_ways = EdgeList {
+                edges: pl
+                    .edges
+                    .iter()
+                    .flat_map(|&(s, t)| [(s, t), (t, s)])
+                    .collect(),
+            };
+            let directed = PhysicalNetwork::from_edges(n, &both_ways, true).unwrap();
+            let a = CoverProblem::new(&undirected, &c)
+                .unwrap()
+                .requirement_pairs();
+            let b = CoverProblem::new(&directed, &c)
+                .unwrap()
+                .requirement_pairs();
+            assert!(!a.is_empty());
+            assert_eq!(a, b, "seed {seed}");
+        }
+    }
 }
