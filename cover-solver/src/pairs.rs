@@ -1085,6 +1085,8 @@ struct RebuildScratch {
     root: Vec<usize>,
     /// (group root, node), sorted: the groups one after another
     grouped: Vec<(usize, u32)>,
+    /// the terminals of the group at hand
+    terminals: Vec<u32>,
 }
 
 /// The replacement of set `p ∋ w` by sets that keep every pair only `p`
@@ -1183,17 +1185,16 @@ fn rebuild_avoiding(
             .min()
             .unwrap_or(usize::MAX)
     };
-    let mut terminals: Vec<u32> = Vec::new();
     let mut k = 0;
     while k < rs.grouped.len() {
         let r = rs.grouped[k].0;
-        terminals.clear();
+        rs.terminals.clear();
         while k < rs.grouped.len() && rs.grouped[k].0 == r {
-            terminals.push(rs.grouped[k].1);
+            rs.terminals.push(rs.grouped[k].1);
             k += 1;
         }
-        let cap = size_cap(left).min(safe_size(&terminals));
-        let Some(size) = steiner_avoiding(comm, &terminals, Some(w), cap, sc, out) else {
+        let cap = size_cap(left).min(safe_size(&rs.terminals));
+        let Some(size) = steiner_avoiding(comm, &rs.terminals, Some(w), cap, sc, out) else {
             return false;
         };
         left = left.saturating_sub((size * size) as i64);

@@ -6,7 +6,7 @@ mod common;
 use common::{data_dir, load_grid, GRIDS};
 use cover_graph::similarity;
 use cover_solver::{
-    lower_bounds, pareto_check, prune, validate, CoverObjective, CoverProblem, CoverStats,
+    lower_bounds, pareto_check, prune, validate, Cover, CoverObjective, CoverProblem, CoverStats,
     CoverStrategy, MultiStart, MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy,
 };
 use serde_json::Value;
@@ -120,38 +120,49 @@ fn prune_removes_every_move_on_the_grids() {
     }
 }
 
-#[test]
-fn pair_merge_beats_the_paper_on_the_larger_grids() {
-    // the targets: total states at least 20 % below the paper's (total
-    // objective), worst agent at least 30 % below (worst-agent objective)
+/// `f(name, problem, the paper's cover)` on every grid from case118 up.
+fn each_larger_grid(mut f: impl FnMut(&str, &CoverProblem<'_>, &Cover)) {
     for name in ["case118", "case300", "case1354pegase"] {
         let (p, c) = load_grid(name);
         let problem = CoverProblem::new(&p, &c).unwrap();
         let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
-        let ours = PairMerge::default().solve(&problem).unwrap().cover;
+        f(name, &problem, &paper);
+    }
+}
+
+/// The largest `D(P_i)`.
+fn max(c: &Cover) -> usize {
+    c.d_all().iter().copied().max().unwrap()
+}
+
+#[test]
+fn pair_merge_beats_the_paper_on_the_larger_grids() {
+    // the targets: total states at least 20 % below the paper's (total
+    // objective), worst agent at least 30 % below (worst-agent objective)
+    each_larger_grid(|name, problem, paper| {
+        let ours = PairMerge::default().solve(problem).unwrap().cover;
         let worst = PairMerge {
             settings: PairMergeSettings {
                 objective: CoverObjective::Max,
                 ..Default::default()
             },
         }
-        .solve(&problem)
+        .solve(problem)
         .unwrap()
         .cover;
-        assert!(validate(&problem, &ours).is_empty());
-        assert!(validate(&problem, &worst).is_empty());
+        assert!(validate(problem, &ours).is_empty());
+        assert!(validate(problem, &worst).is_empty());
         let (tp, to) = (paper.total(), ours.total());
         assert!(
             (to as f64) <= 0.8 * tp as f64,
             "{name}: total {to} vs paper {tp}"
         );
-        let max = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap();
-        let (mp, mo) = (max(&paper), max(&worst));
+        let (mp, mo) = (max(paper), max(&worst));
         assert!(
             (mo as f64) <= 0.7 * mp as f64,
             "{name}: worst {mo} vs paper {mp}"
         );
-        let lb = lower_bounds(&problem);
+        let lb = lower_bounds(problem);
         assert!(lb.improved_sum <= to && lb.improved_sum >= lb.basic_sum);
         assert!(lb.improved_max <= mo);
         println!(
@@ -161,7 +172,7 @@ fn pair_merge_beats_the_paper_on_the_larger_grids() {
             lb.improved_sum,
             lb.improved_max
         );
-    }
+    });
 }
 
 #[test]
@@ -169,27 +180,23 @@ fn the_mixed_objective_meets_both_targets_from_one_start() {
     // one cover, one start, in about the time of a few paper solves: the
     // total at least 20 % and the worst agent at least 30 % below the
     // paper's, with mix 0.8
-    for name in ["case118", "case300", "case1354pegase"] {
-        let (p, c) = load_grid(name);
-        let problem = CoverProblem::new(&p, &c).unwrap();
-        let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
+    each_larger_grid(|name, problem, paper| {
         let ours = PairMerge {
             settings: PairMergeSettings {
                 objective: CoverObjective::Mix(0.8),
                 ..Default::default()
             },
         }
-        .solve(&problem)
+        .solve(problem)
         .unwrap()
         .cover;
-        assert!(validate(&problem, &ours).is_empty());
-        let max = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap();
-        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(&paper), max(&ours));
+        assert!(validate(problem, &ours).is_empty());
+        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(paper), max(&ours));
         assert!(
             (to as f64) <= 0.8 * tp as f64 && (mo as f64) <= 0.7 * mp as f64,
             "{name}: {to} / {mo} against the paper's {tp} / {mp}"
         );
-    }
+    });
 }
 
 #[test]
@@ -197,12 +204,8 @@ fn one_cover_meets_both_targets_on_every_larger_grid() {
     // one cover with total states at least 20 % and the worst agent at
     // least 30 % below the paper's: pair-merge with a budget of 70 % of the
     // paper's worst agent, from 33 starts (seed 0)
-    for name in ["case118", "case300", "case1354pegase"] {
-        let (p, c) = load_grid(name);
-        let problem = CoverProblem::new(&p, &c).unwrap();
-        let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
-        let max = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap();
-        let budget = CoverObjective::Budget(max(&paper) * 7 / 10);
+    each_larger_grid(|name, problem, paper| {
+        let budget = CoverObjective::Budget(max(paper) * 7 / 10);
         let inner = PairMerge {
             settings: PairMergeSettings {
                 objective: budget,
@@ -215,11 +218,11 @@ fn one_cover_meets_both_targets_on_every_larger_grid() {
             objective: budget,
         };
         let ours = MultiStart::new(inner, settings)
-            .solve(&problem)
+            .solve(problem)
             .unwrap()
             .cover;
-        assert!(validate(&problem, &ours).is_empty());
-        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(&paper), max(&ours));
+        assert!(validate(problem, &ours).is_empty());
+        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(paper), max(&ours));
         assert!(
             (to as f64) <= 0.8 * tp as f64 && (mo as f64) <= 0.7 * mp as f64,
             "{name}: {to} / {mo} against the paper's {tp} / {mp}"
@@ -229,5 +232,5 @@ fn one_cover_meets_both_targets_on_every_larger_grid() {
             100.0 * (to as f64 / tp as f64 - 1.0),
             100.0 * (mo as f64 / mp as f64 - 1.0),
         );
-    }
+    });
 }
