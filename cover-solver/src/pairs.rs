@@ -744,6 +744,13 @@ impl FlatSets {
         self.ends.push(self.nodes.len());
     }
 
+    /// The set pushed last (empty if none).
+    fn last(&self) -> &[u32] {
+        let end = self.ends.last().copied().unwrap_or(0);
+        let start = self.ends.len().checked_sub(2).map_or(0, |k| self.ends[k]);
+        &self.nodes[start..end]
+    }
+
     /// The sum of the squared set sizes.
     fn squares(&self) -> i64 {
         self.iter().map(|s| (s.len() * s.len()) as i64).sum()
@@ -860,8 +867,6 @@ fn relieve_worst(
         rebuild: RebuildScratch::default(),
         candidate: FlatSets::default(),
         best: FlatSets::default(),
-        change: vec![0; n],
-        touched: Vec::new(),
         counts: SetCounts::default(),
     };
     // the total keeps only changes that cost nothing: moves at `w` alone
@@ -957,10 +962,6 @@ struct ReliefScratch {
     /// the candidate at hand and the best so far
     candidate: FlatSets,
     best: FlatSets,
-    /// the change of `D` per node of the candidate at hand (zero elsewhere)
-    change: Vec<i64>,
-    /// the nodes `change` holds
-    touched: Vec<u32>,
     counts: SetCounts,
 }
 
@@ -1007,27 +1008,10 @@ fn relief_step(
             ) {
                 continue;
             }
-            let set = cover.set(p as usize);
-            // D after removing S and adding the new sets
-            for &v in set {
-                scratch.change[v as usize] -= set.len() as i64;
-                scratch.touched.push(v);
-            }
-            for s in new_sets.iter() {
-                for &v in s {
-                    scratch.change[v as usize] += s.len() as i64;
-                    scratch.touched.push(v);
-                }
-            }
-            let new_d = |v: u32| cover.d(v as usize) as i64 + scratch.change[v as usize];
-            let gains = new_d(w as u32) < dmax as i64;
-            let safe = scratch.touched.iter().all(|&v| new_d(v) < dmax as i64);
-            for &v in &scratch.touched {
-                scratch.change[v as usize] = 0;
-            }
-            scratch.touched.clear();
-            let added = new_sets.squares() - (set.len() * set.len()) as i64;
-            if gains && safe && best.is_none_or(|(b, _)| added < b) {
+            // the rebuild keeps every agent below dmax, w (a node of S)
+            // among them: w gains
+            let added = new_sets.squares() - (len * len) as i64;
+            if best.is_none_or(|(b, _)| added < b) {
                 best = Some((added, p));
                 std::mem::swap(&mut scratch.candidate, &mut scratch.best);
             }
@@ -1087,18 +1071,63 @@ struct RebuildScratch {
     grouped: Vec<(usize, u32)>,
     /// the terminals of the group at hand
     terminals: Vec<u32>,
+    /// the change of `D` per node under the rebuild at hand (zero
+    /// elsewhere), and the nodes it holds
+    change: Vec<i64>,
+    touched: Vec<u32>,
+}
+
+impl RebuildScratch {
+    /// Adds `by` to the change of `D(v)`; whether `v` stays below `dmax`.
+    fn lift(&mut self, cover: &Cover, v: u32, by: i64, dmax: usize) -> bool {
+        let c = &mut self.change[v as usize];
+        if *c == 0 {
+            self.touched.push(v);
+        }
+        *c += by;
+        cover.d(v as usize) as i64 + *c < dmax as i64
+    }
+
+    /// Every change back to zero.
+    fn reset(&mut self) {
+        for &v in &self.touched {
+            self.change[v as usize] = 0;
+        }
+        self.touched.clear();
+    }
 }
 
 /// The replacement of set `p ∋ w` by sets that keep every pair only `p`
 /// covers (`rs.unique`, from [`unique_pairs`]): the pairs not at `w`
 /// grouped by shared nodes, each group in a connected set avoiding `w`;
 /// each pair at `w` in a shortest-path set of its own; a singleton for a
-/// node only `p` held; into `out`. No new set may lift one of its
-/// terminals to `dmax` (the searches stop at that size). `false` if a
-/// group cannot avoid `w` within it, or if the new sets' squared sizes
-/// would sum above `limit` (the searches stop early there too).
+/// node only `p` held; into `out`. `false` if a group cannot avoid `w`
+/// within the sizes allowed, if the new sets' squared sizes would sum above
+/// `limit`, or if it would leave a node of `p` or of a new set at `D >=
+/// dmax` (the searches stop early at the sizes that would, and the
+/// rebuild at the first set that does).
 #[allow(clippy::too_many_arguments)]
 fn rebuild_avoiding(
+    comm: &cover_graph::CommNetwork,
+    cover: &Cover,
+    p: u32,
+    w: u32,
+    dmax: usize,
+    limit: i64,
+    (sc, rs): (&mut SteinerScratch, &mut RebuildScratch),
+    out: &mut FlatSets,
+) -> bool {
+    if rs.change.len() < cover.nodes() {
+        rs.change.resize(cover.nodes(), 0);
+    }
+    let ok = rebuild_within(comm, cover, p, w, dmax, limit, (sc, rs), out);
+    rs.reset();
+    ok
+}
+
+/// [`rebuild_avoiding`] with the changes of `D` left in `rs`.
+#[allow(clippy::too_many_arguments)]
+fn rebuild_within(
     comm: &cover_graph::CommNetwork,
     cover: &Cover,
     p: u32,
@@ -1164,6 +1193,15 @@ fn rebuild_avoiding(
     if least > limit {
         return false;
     }
+    // D after removing S, then after each new set as it is made: a rebuild
+    // that leaves a node at dmax or above is rejected (at the worst agent
+    // it would gain nothing, elsewhere lift an agent to the maximum), so it
+    // ends at the first set that does
+    for &v in set {
+        if !rs.lift(cover, v, -(set.len() as i64), dmax) {
+            return false;
+        }
+    }
     // what the squared sizes may still add up to (beyond it the caller
     // rejects the rebuild), and the size it allows a set
     let mut left = limit;
@@ -1197,6 +1235,13 @@ fn rebuild_avoiding(
         let Some(size) = steiner_avoiding(comm, &rs.terminals, Some(w), cap, sc, out) else {
             return false;
         };
+        if !out
+            .last()
+            .iter()
+            .all(|&v| rs.lift(cover, v, size as i64, dmax))
+        {
+            return false;
+        }
         left = left.saturating_sub((size * size) as i64);
     }
     // one small set per pair at w: the cheapest way to keep it
@@ -1207,6 +1252,13 @@ fn rebuild_avoiding(
         let Some(size) = steiner_avoiding(comm, &pair, None, cap, sc, out) else {
             return false;
         };
+        if !out
+            .last()
+            .iter()
+            .all(|&v| rs.lift(cover, v, size as i64, dmax))
+        {
+            return false;
+        }
         left = left.saturating_sub((size * size) as i64);
     }
     // nodes only this set held need a set still
@@ -1216,6 +1268,9 @@ fn rebuild_avoiding(
             && !out.iter().take(made).any(|s| s.binary_search(&v).is_ok())
         {
             out.push(&[v]);
+            if !rs.lift(cover, v, 1, dmax) {
+                return false;
+            }
             left = left.saturating_sub(1);
         }
     }
@@ -1277,5 +1332,65 @@ mod tests {
         }
         // the cap binds: without it some agent ends higher on some networks
         assert!(binding > 0, "no network exercises the cap");
+    }
+
+    /// A rebuild is accepted exactly when it keeps every agent below
+    /// `dmax`: at the largest `D` it makes it fails, one above it gives
+    /// the same sets.
+    #[test]
+    fn rebuilds_stop_at_the_first_agent_they_lift_to_the_maximum() {
+        let mut checked = 0;
+        for seed in 0..6u64 {
+            let nn = 50;
+            let pl = random_grid(nn, 3.0, seed);
+            let cl = rewire_communication(nn, &pl, 0.7, 200 + seed);
+            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
+            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let problem = CoverProblem::new(&p, &c).unwrap();
+            let cover = PairMerge::default().solve(&problem).unwrap().cover;
+            let req = requirement_adjacency(nn, &problem.requirement_pairs());
+            let mut sc = SteinerScratch::new(nn);
+            let mut rs = RebuildScratch::default();
+            let (mut out, mut again) = (FlatSets::default(), FlatSets::default());
+            for q in 0..cover.sets().len() as u32 {
+                unique_pairs(&req, &cover, q, &mut rs.unique);
+                for &u in cover.set(q as usize) {
+                    let free = usize::MAX / 4;
+                    let rebuild = |dmax, rs: &mut RebuildScratch, sc: &mut _, out: &mut _| {
+                        rebuild_avoiding(&c, &cover, q, u, dmax, i64::MAX, (sc, rs), out)
+                    };
+                    if !rebuild(free, &mut rs, &mut sc, &mut out) {
+                        continue;
+                    }
+                    // the largest D the rebuild makes, counted here
+                    let set = cover.set(q as usize);
+                    let top = (0..nn as u32)
+                        .filter(|v| set.contains(v) || out.iter().any(|s| s.contains(v)))
+                        .map(|v| {
+                            let without = if set.contains(&v) { set.len() } else { 0 };
+                            let with: usize = out
+                                .iter()
+                                .filter(|s| s.contains(&v))
+                                .map(<[u32]>::len)
+                                .sum();
+                            cover.d(v as usize) - without + with
+                        })
+                        .max()
+                        .unwrap();
+                    assert!(
+                        !rebuild(top, &mut rs, &mut sc, &mut again),
+                        "seed {seed}, set {q}, node {u}"
+                    );
+                    assert!(
+                        rebuild(top + 1, &mut rs, &mut sc, &mut again),
+                        "seed {seed}, set {q}, node {u}"
+                    );
+                    assert!(again.iter().eq(out.iter()), "seed {seed}");
+                    assert!(rs.change.iter().all(|&x| x == 0) && rs.touched.is_empty());
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 100, "only {checked} rebuilds");
     }
 }
