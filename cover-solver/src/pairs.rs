@@ -696,14 +696,17 @@ fn requirement_adjacency(nodes: usize, pairs: &[(u32, u32)]) -> Vec<Vec<u32>> {
 }
 
 /// Scratch of [`steiner_avoiding`]: BFS marks and parents (`stamp`
-/// marks the current search), tree membership (`tree_stamp`), and the
-/// queue; sized for the network once, reused by every search.
+/// marks the current search), tree and terminal membership (`tree_stamp`
+/// marks the current tree), and the queue; sized for the network once,
+/// reused by every search.
 struct SteinerScratch {
     mark: Vec<u32>,
     parent: Vec<u32>,
     stamp: u32,
     in_tree: Vec<u32>,
     tree_stamp: u32,
+    /// the terminals of the current search (stamped like `in_tree`)
+    terminal: Vec<u32>,
     queue: Vec<(u32, usize)>,
 }
 
@@ -715,6 +718,7 @@ impl SteinerScratch {
             stamp: 0,
             in_tree: vec![0; nodes],
             tree_stamp: 0,
+            terminal: vec![0; nodes],
             queue: Vec::new(),
         }
     }
@@ -779,7 +783,9 @@ fn steiner_avoiding(
     let start = out.nodes.len();
     out.nodes.push(terminals[0]);
     sc.in_tree[terminals[0] as usize] = t;
-    let is_terminal = |v: u32| terminals.binary_search(&v).is_ok();
+    for &v in terminals {
+        sc.terminal[v as usize] = t;
+    }
     let mut left = terminals.len() - 1;
     while left > 0 {
         sc.stamp += 1;
@@ -807,7 +813,7 @@ fn steiner_avoiding(
                 }
                 sc.mark[v as usize] = g;
                 sc.parent[v as usize] = u;
-                if is_terminal(v) {
+                if sc.terminal[v as usize] == t {
                     found = Some(v);
                     break 'bfs;
                 }
@@ -1193,12 +1199,31 @@ fn rebuild_within(
     if least > limit {
         return false;
     }
-    // D after removing S, then after each new set as it is made: a rebuild
-    // that leaves a node at dmax or above is rejected (at the worst agent
-    // it would gain nothing, elsewhere lift an agent to the maximum), so it
-    // ends at the first set that does
+    // D after removing S and adding every new set at its least size (its
+    // terminals), then raised to each new set's size as it is made: a
+    // rebuild that leaves a node at dmax or above is rejected (at the worst
+    // agent it would gain nothing, elsewhere lift an agent to the
+    // maximum), so it ends as soon as one does
     for &v in set {
         if !rs.lift(cover, v, -(set.len() as i64), dmax) {
+            return false;
+        }
+    }
+    let mut k = 0;
+    while k < rs.grouped.len() {
+        let r = rs.grouped[k].0;
+        let end = k + rs.grouped[k..].partition_point(|g| g.0 == r);
+        for x in k..end {
+            let v = rs.grouped[x].1;
+            if !rs.lift(cover, v, (end - k) as i64, dmax) {
+                return false;
+            }
+        }
+        k = end;
+    }
+    for x in 0..rs.with_w.len() {
+        let j = rs.with_w[x];
+        if !rs.lift(cover, j, 2, dmax) || !rs.lift(cover, w, 2, dmax) {
             return false;
         }
     }
@@ -1213,50 +1238,65 @@ fn rebuild_within(
         };
         by_limit.min(dmax.saturating_sub(1))
     };
-    // a new set holding terminal v (a node of S) puts v at D(v) - |S| plus
-    // at least its size, which must stay below dmax (else the caller
-    // rejects the rebuild as unsafe or, at w, as no gain)
-    let safe_size = |terminals: &[u32]| -> usize {
+    // the largest size a new set with these terminals (counted at `least`
+    // nodes so far) may take: each terminal must stay below dmax
+    let safe_size = |rs: &RebuildScratch, terminals: &[u32], least: usize| -> usize {
         terminals
             .iter()
-            .map(|&v| (dmax + set.len()).saturating_sub(cover.d(v as usize) + 1))
+            .map(|&v| {
+                let room = dmax as i64 - 1 - (cover.d(v as usize) as i64 + rs.change[v as usize]);
+                (room + least as i64).max(0) as usize
+            })
             .min()
             .unwrap_or(usize::MAX)
     };
+    // the set just made, raised from `least` nodes at its terminals
+    let raise = |rs: &mut RebuildScratch, set: &[u32], terminals: &[u32], least: usize| {
+        let size = set.len() as i64;
+        set.iter().all(|&v| {
+            let counted = if terminals.binary_search(&v).is_ok() {
+                least as i64
+            } else {
+                0
+            };
+            rs.lift(cover, v, size - counted, dmax)
+        })
+    };
+    let mut terminals = std::mem::take(&mut rs.terminals);
     let mut k = 0;
-    while k < rs.grouped.len() {
+    let ok = loop {
+        if k >= rs.grouped.len() {
+            break true;
+        }
         let r = rs.grouped[k].0;
-        rs.terminals.clear();
+        terminals.clear();
         while k < rs.grouped.len() && rs.grouped[k].0 == r {
-            rs.terminals.push(rs.grouped[k].1);
+            terminals.push(rs.grouped[k].1);
             k += 1;
         }
-        let cap = size_cap(left).min(safe_size(&rs.terminals));
-        let Some(size) = steiner_avoiding(comm, &rs.terminals, Some(w), cap, sc, out) else {
-            return false;
+        let g = terminals.len();
+        let cap = size_cap(left).min(safe_size(rs, &terminals, g));
+        let Some(size) = steiner_avoiding(comm, &terminals, Some(w), cap, sc, out) else {
+            break false;
         };
-        if !out
-            .last()
-            .iter()
-            .all(|&v| rs.lift(cover, v, size as i64, dmax))
-        {
-            return false;
+        if !raise(rs, out.last(), &terminals, g) {
+            break false;
         }
         left = left.saturating_sub((size * size) as i64);
+    };
+    rs.terminals = terminals;
+    if !ok {
+        return false;
     }
     // one small set per pair at w: the cheapest way to keep it
     for x in 0..rs.with_w.len() {
         let j = rs.with_w[x];
         let pair = [w.min(j), w.max(j)];
-        let cap = size_cap(left).min(safe_size(&pair));
+        let cap = size_cap(left).min(safe_size(rs, &pair, 2));
         let Some(size) = steiner_avoiding(comm, &pair, None, cap, sc, out) else {
             return false;
         };
-        if !out
-            .last()
-            .iter()
-            .all(|&v| rs.lift(cover, v, size as i64, dmax))
-        {
+        if !raise(rs, out.last(), &pair, 2) {
             return false;
         }
         left = left.saturating_sub((size * size) as i64);
