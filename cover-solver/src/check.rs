@@ -224,6 +224,26 @@ pub struct PruneReport {
 /// input was), has no improving move, and no `D(P_i)` is higher than
 /// before.
 pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
+    prune_near(problem, cover, None)
+}
+
+/// [`prune`] of a cover that was pruned and has since changed only at the
+/// nodes `touched` marks (every node of a set added, removed or changed):
+/// only the sets holding such a node are checked at first, the others
+/// would find nothing. The same result as [`prune`], sooner.
+pub(crate) fn prune_touched(
+    problem: &CoverProblem<'_>,
+    cover: &mut Cover,
+    touched: &[bool],
+) -> PruneReport {
+    prune_near(problem, cover, Some(touched))
+}
+
+fn prune_near(
+    problem: &CoverProblem<'_>,
+    cover: &mut Cover,
+    touched: Option<&[bool]>,
+) -> PruneReport {
     let (phys, comm) = (problem.physical(), problem.communication());
     let mut scratch = BfsScratch::new(problem.nodes());
     let mut report = PruneReport::default();
@@ -232,7 +252,17 @@ pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
     // a set is checked again only if one of those changed since its last
     // check (of that kind): the other checks would find what they found
     // before, nothing. `(superset check due, node check due)` per set.
-    let mut due = vec![(true, true); cover.sets().len()];
+    let mut due: Vec<(bool, bool)> = match touched {
+        None => vec![(true, true); cover.sets().len()],
+        Some(t) => cover
+            .sets()
+            .iter()
+            .map(|s| {
+                let d = s.iter().any(|&v| t[v as usize]);
+                (d, d)
+            })
+            .collect(),
+    };
     let touch = |cover: &Cover, due: &mut [(bool, bool)], set: &[u32]| {
         for &v in set {
             for &q in cover.memberships(v as usize) {

@@ -3,6 +3,7 @@
 
 use cover_graph::{path_union, BfsScratch};
 
+use crate::check::prune_touched;
 use crate::{
     prune, Cover, CoverCost, CoverError, CoverObjective, CoverProblem, CoverSolution,
     CoverStrategy, SolveInfo,
@@ -176,9 +177,9 @@ impl PairMerge {
             // for the total, the worst-agent step (whose rebuilds may pay
             // for each other once pruned) is kept only if it costs nothing
             let before = (obj == CoverObjective::Total).then(|| c.clone());
-            relieve_worst(problem, req, &mut c, relieve_merges, obj);
+            let touched = relieve_worst(problem, req, &mut c, relieve_merges, obj);
             c.compact();
-            prune(problem, &mut c);
+            prune_touched(problem, &mut c, &touched);
             if let Some(before) = before {
                 if value(&c).1 > value(&before).1 {
                     c = before;
@@ -221,9 +222,10 @@ impl PairMerge {
             objective: CoverObjective::Total,
             ..self.settings.clone()
         };
-        merge_phase(cover, &ms, cap, &mut SolveInfo::new(self.name()));
+        // the cover comes pruned: only the merges' surroundings can change
+        let touched = merge_phase(cover, &ms, cap, &mut SolveInfo::new(self.name()));
         cover.compact();
-        prune(problem, cover);
+        prune_touched(problem, cover, &touched);
     }
 
     /// The fewest total states with every `D(P_i) <= cap`: candidates from
@@ -267,9 +269,9 @@ impl PairMerge {
             self.capped_merges(problem, &mut routed, rule);
             let mut settled = route == cap;
             if worst(&routed) > cap {
-                relieve_worst(problem, req, &mut routed, true, CoverObjective::Max);
+                let touched = relieve_worst(problem, req, &mut routed, true, CoverObjective::Max);
                 routed.compact();
-                prune(problem, &mut routed);
+                prune_touched(problem, &mut routed, &touched);
                 let reached = worst(&routed).max(cap);
                 self.capped_merges(problem, &mut routed, Cap::Lift(reached));
                 settled = reached == cap;
@@ -440,7 +442,13 @@ impl Cap {
 /// `i`, the best merge of two sets of `P_i` is applied while one pays;
 /// passes repeat until one applies nothing (each merge lowers the
 /// objective, so this ends). `cap` restricts the candidates (see [`Cap`]).
-fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut SolveInfo) {
+/// The nodes of every merged union are marked in the result.
+fn merge_phase(
+    cover: &mut Cover,
+    s: &PairMergeSettings,
+    cap: Cap,
+    info: &mut SolveInfo,
+) -> Vec<bool> {
     let nodes = cover.nodes();
     let mut union = Vec::new();
     let (mut counts, mut inside) = (SetCounts::default(), Vec::new());
@@ -448,6 +456,7 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
     // a node is re-examined only if a merge touched a set it shares with the
     // merged union: otherwise its candidates are unchanged and none pays
     let mut dirty = vec![true; nodes];
+    let mut touched = vec![false; nodes];
     loop {
         let mut changed = false;
         for i in 0..nodes {
@@ -489,6 +498,9 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
                 union_into(cover.set(a as usize), cover.set(b as usize), &mut union);
                 let size = union.len();
                 sets_inside_into(cover, &union, &mut counts, &mut inside);
+                for &v in &union {
+                    touched[v as usize] = true;
+                }
                 apply_union(cover, union.clone(), &inside, a);
                 for &v in cover.set(a as usize) {
                     for &q in cover.memberships(v as usize) {
@@ -510,6 +522,7 @@ fn merge_phase(cover: &mut Cover, s: &PairMergeSettings, cap: Cap, info: &mut So
             break;
         }
     }
+    touched
 }
 
 /// Scratch of [`sets_inside_into`]: a count per set id (all zero between
@@ -857,16 +870,19 @@ fn steiner_avoiding(
 /// objective is then lower than before the round; otherwise the cover is
 /// left as the round found it and the relief ends. (Judged change by
 /// change, relieving one of two agents at the maximum only costs states.)
+///
+/// The nodes of every set changed (also of those taken back) are marked in
+/// the result.
 fn relieve_worst(
     problem: &CoverProblem<'_>,
     req: &[Vec<u32>],
     cover: &mut Cover,
     allow_merges: bool,
     objective: CoverObjective,
-) {
+) -> Vec<bool> {
     let n = problem.nodes();
     if n == 0 {
-        return;
+        return Vec::new();
     }
     let mut scratch = ReliefScratch {
         steiner: SteinerScratch::new(n),
@@ -874,6 +890,7 @@ fn relieve_worst(
         candidate: FlatSets::default(),
         best: FlatSets::default(),
         counts: SetCounts::default(),
+        touched: vec![false; n],
     };
     // the total keeps only changes that cost nothing: moves at `w` alone
     // (shrinking sets never paid there); the worst agent first takes those,
@@ -890,6 +907,7 @@ fn relieve_worst(
         };
         relief_rounds(problem, req, cover, objective, moves, &mut scratch);
     }
+    scratch.touched
 }
 
 /// The changes [`relief_step`] may make besides taking the worst agent out
@@ -969,6 +987,8 @@ struct ReliefScratch {
     candidate: FlatSets,
     best: FlatSets,
     counts: SetCounts,
+    /// the nodes of every set changed so far
+    touched: Vec<bool>,
 }
 
 /// One change of [`relieve_worst`] at the worst agent `w` (dimension
@@ -1028,8 +1048,14 @@ fn relief_step(
             log.push(Undo::Replaced(p, cover.set(p as usize).to_vec()));
             log.extend(scratch.best.iter().map(|_| Undo::Pushed));
         }
+        for &v in cover.set(p as usize) {
+            scratch.touched[v as usize] = true;
+        }
         cover.replace_set(p as usize, Vec::new());
         for s in scratch.best.iter() {
+            for &v in s {
+                scratch.touched[v as usize] = true;
+            }
             cover.push_set(s.to_vec());
         }
         return true;
@@ -1040,6 +1066,9 @@ fn relief_step(
                 for &q in &m.inside {
                     log.push(Undo::Replaced(q, cover.set(q as usize).to_vec()));
                 }
+            }
+            for &v in &m.union {
+                scratch.touched[v as usize] = true;
             }
             apply_union(cover, m.union, &m.inside, m.inside[0]);
             return true;
@@ -1372,6 +1401,66 @@ mod tests {
         }
         // the cap binds: without it some agent ends higher on some networks
         assert!(binding > 0, "no network exercises the cap");
+    }
+
+    /// After the relief and after merges, pruning only around the nodes
+    /// they mark gives what a whole prune gives.
+    #[test]
+    fn pruning_where_the_steps_touched_equals_a_whole_prune() {
+        // prunes that a prune around no node at all gets wrong: the marks
+        // are what makes those right
+        let mut marks_matter = 0;
+        for seed in 0..8u64 {
+            let nn = 80;
+            let pl = random_grid(nn, 3.0, seed);
+            let cl = rewire_communication(nn, &pl, 0.6 + 0.05 * seed as f64, 300 + seed);
+            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
+            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let problem = CoverProblem::new(&p, &c).unwrap();
+            let req = requirement_adjacency(nn, &problem.requirement_pairs());
+            let sets = PairMerge::default()
+                .solve(&problem)
+                .unwrap()
+                .info
+                .phase1_sets
+                .unwrap();
+            let mut cover = Cover::from_sets(nn, sets).unwrap();
+            merge_phase(
+                &mut cover,
+                &PairMergeSettings::default(),
+                Cap::None,
+                &mut SolveInfo::new("t"),
+            );
+            cover.compact();
+            prune(&problem, &mut cover);
+            for objective in [CoverObjective::Max, CoverObjective::Mix(0.8)] {
+                let mut relieved = cover.clone();
+                let touched = relieve_worst(&problem, &req, &mut relieved, true, objective);
+                relieved.compact();
+                let mut whole = relieved.clone();
+                let a = prune(&problem, &mut whole);
+                let mut blind = relieved.clone();
+                prune_touched(&problem, &mut blind, &vec![false; nn]);
+                marks_matter += usize::from(blind != whole);
+                let b = prune_touched(&problem, &mut relieved, &touched);
+                assert_eq!(relieved, whole, "seed {seed}, {objective:?}");
+                assert_eq!(a, b, "seed {seed}, {objective:?}");
+                // then merges capped at the worst agent
+                let cap = Cap::Lift(worst(&relieved));
+                let ms = PairMergeSettings::default();
+                let touched = merge_phase(&mut relieved, &ms, cap, &mut SolveInfo::new("t"));
+                relieved.compact();
+                let mut whole = relieved.clone();
+                let a = prune(&problem, &mut whole);
+                let mut blind = relieved.clone();
+                prune_touched(&problem, &mut blind, &vec![false; nn]);
+                marks_matter += usize::from(blind != whole);
+                let b = prune_touched(&problem, &mut relieved, &touched);
+                assert_eq!(relieved, whole, "seed {seed}, {objective:?}, merges");
+                assert_eq!(a, b, "seed {seed}, {objective:?}, merges");
+            }
+        }
+        assert!(marks_matter > 0, "no prune here depends on the marks");
     }
 
     /// A rebuild is accepted exactly when it keeps every agent below
