@@ -224,25 +224,20 @@ pub struct PruneReport {
 /// input was), has no improving move, and no `D(P_i)` is higher than
 /// before.
 pub fn prune(problem: &CoverProblem<'_>, cover: &mut Cover) -> PruneReport {
-    prune_near(problem, cover, None)
+    prune_near(problem, cover, None, None)
 }
 
-/// [`prune`] of a cover that was pruned and has since changed only at the
-/// nodes `touched` marks (every node of a set added, removed or changed):
-/// only the sets holding such a node are checked at first, the others
-/// would find nothing. The same result as [`prune`], sooner.
-pub(crate) fn prune_touched(
-    problem: &CoverProblem<'_>,
-    cover: &mut Cover,
-    touched: &[bool],
-) -> PruneReport {
-    prune_near(problem, cover, Some(touched))
-}
-
-fn prune_near(
+/// [`prune`], with two options:
+/// * `touched`: the cover was pruned and has since changed only at the
+///   nodes it marks (every node of a set added, removed or changed): only
+///   the sets holding such a node are checked at first, the others would
+///   find nothing. The same result as [`prune`], sooner.
+/// * `mark`: the nodes of every set the prune changes are marked there.
+pub(crate) fn prune_near(
     problem: &CoverProblem<'_>,
     cover: &mut Cover,
     touched: Option<&[bool]>,
+    mut mark: Option<&mut [bool]>,
 ) -> PruneReport {
     let (phys, comm) = (problem.physical(), problem.communication());
     let mut scratch = BfsScratch::new(problem.nodes());
@@ -263,10 +258,15 @@ fn prune_near(
             })
             .collect(),
     };
-    let touch = |cover: &Cover, due: &mut [(bool, bool)], set: &[u32]| {
+    // a change of a set: every set sharing a node with it is due, and its
+    // nodes are marked
+    let mut touch = |cover: &Cover, due: &mut [(bool, bool)], set: &[u32]| {
         for &v in set {
             for &q in cover.memberships(v as usize) {
                 due[q as usize] = (true, true);
+            }
+            if let Some(m) = mark.as_deref_mut() {
+                m[v as usize] = true;
             }
         }
     };

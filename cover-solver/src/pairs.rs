@@ -3,7 +3,7 @@
 
 use cover_graph::{path_union, BfsScratch};
 
-use crate::check::prune_touched;
+use crate::check::prune_near;
 use crate::{
     prune, Cover, CoverCost, CoverError, CoverObjective, CoverProblem, CoverSolution,
     CoverStrategy, SolveInfo,
@@ -155,7 +155,11 @@ impl PairMerge {
                 (None, true),
             ],
         };
-        let mut done: Vec<(Cover, Vec<crate::MergeRecord>)> = Vec::new();
+        // (cover, merges, and for a run merged by the total: the nodes of
+        // every set changed since its merge phase, after which no merge by
+        // the total paid anywhere)
+        type Run = (Cover, Vec<crate::MergeRecord>, Option<Vec<bool>>);
+        let mut done: Vec<Run> = Vec::new();
         // every run but the last on a copy
         let mut start = Some(cover);
         for (k, &(merge, relieve_merges)) in runs.iter().enumerate() {
@@ -170,40 +174,45 @@ impl PairMerge {
                     objective: m,
                     ..self.settings.clone()
                 };
-                merge_phase(&mut c, &ms, Cap::None, &mut run_info);
+                merge_phase(&mut c, &ms, Cap::None, None, &mut run_info);
                 c.compact();
             }
-            prune(problem, &mut c);
+            let mut since = vec![false; c.nodes()];
+            prune_near(problem, &mut c, None, Some(&mut since));
             // for the total, the worst-agent step (whose rebuilds may pay
             // for each other once pruned) is kept only if it costs nothing
             let before = (obj == CoverObjective::Total).then(|| c.clone());
             let touched = relieve_worst(problem, req, &mut c, relieve_merges, obj);
             c.compact();
-            prune_touched(problem, &mut c, &touched);
+            prune_near(problem, &mut c, Some(&touched), Some(&mut since));
             if let Some(before) = before {
                 if value(&c).1 > value(&before).1 {
                     c = before;
                 }
             }
-            done.push((c, run_info.merges));
+            for (s, t) in since.iter_mut().zip(&touched) {
+                *s |= t;
+            }
+            let merged_by_total = merge == Some(CoverObjective::Total);
+            done.push((c, run_info.merges, merged_by_total.then_some(since)));
         }
         if matches!(obj, CoverObjective::Mix(_)) {
-            for (c, _) in done.iter_mut() {
+            for (c, _, since) in done.iter_mut() {
                 let cap = worst(c);
-                self.capped_merges(problem, c, Cap::Lift(cap));
+                self.capped_merges(problem, c, Cap::Lift(cap), since.as_deref());
             }
         }
         if obj == CoverObjective::Max {
             // the worst agent is settled: for the runs that reach the lowest,
             // merges that lower the total without lifting any agent above it
             // are free
-            let cap = done.iter().map(|(c, _)| worst(c)).min().unwrap_or(0);
-            for (c, _) in done.iter_mut().filter(|(c, _)| worst(c) == cap) {
-                self.capped_merges(problem, c, Cap::Lift(cap));
+            let cap = done.iter().map(|(c, _, _)| worst(c)).min().unwrap_or(0);
+            for (c, _, since) in done.iter_mut().filter(|(c, _, _)| worst(c) == cap) {
+                self.capped_merges(problem, c, Cap::Lift(cap), since.as_deref());
             }
         }
         let mut best: Option<((f64, usize), Cover, Vec<crate::MergeRecord>)> = None;
-        for (c, merges) in done {
+        for (c, merges, _) in done {
             let v = value(&c);
             if best
                 .as_ref()
@@ -216,16 +225,25 @@ impl PairMerge {
         (cover, merges)
     }
 
-    /// The merges of step 2 by the total that `cap` allows, then a prune.
-    fn capped_merges(&self, problem: &CoverProblem<'_>, cover: &mut Cover, cap: Cap) {
+    /// The merges of step 2 by the total that `cap` allows, then a prune,
+    /// on a pruned cover. `since`: the cover has changed only at the nodes
+    /// it marks since a merge phase by the total after which no merge paid
+    /// (so only merges near them can pay now).
+    fn capped_merges(
+        &self,
+        problem: &CoverProblem<'_>,
+        cover: &mut Cover,
+        cap: Cap,
+        since: Option<&[bool]>,
+    ) {
         let ms = PairMergeSettings {
             objective: CoverObjective::Total,
             ..self.settings.clone()
         };
-        // the cover comes pruned: only the merges' surroundings can change
-        let touched = merge_phase(cover, &ms, cap, &mut SolveInfo::new(self.name()));
+        let touched = merge_phase(cover, &ms, cap, since, &mut SolveInfo::new(self.name()));
         cover.compact();
-        prune_touched(problem, cover, &touched);
+        // only the merges' surroundings can have changed
+        prune_near(problem, cover, Some(&touched), None);
     }
 
     /// The fewest total states with every `D(P_i) <= cap`: candidates from
@@ -266,14 +284,14 @@ impl PairMerge {
         ] {
             let mut routed = budget_phase1(problem, route);
             prune(problem, &mut routed);
-            self.capped_merges(problem, &mut routed, rule);
+            self.capped_merges(problem, &mut routed, rule, None);
             let mut settled = route == cap;
             if worst(&routed) > cap {
                 let touched = relieve_worst(problem, req, &mut routed, true, CoverObjective::Max);
                 routed.compact();
-                prune_touched(problem, &mut routed, &touched);
+                prune_near(problem, &mut routed, Some(&touched), None);
                 let reached = worst(&routed).max(cap);
-                self.capped_merges(problem, &mut routed, Cap::Lift(reached));
+                self.capped_merges(problem, &mut routed, Cap::Lift(reached), None);
                 settled = reached == cap;
             }
             cands.push((routed, Vec::new(), settled));
@@ -282,7 +300,7 @@ impl PairMerge {
             .iter_mut()
             .filter(|(c, _, settled)| !settled && worst(c) <= cap)
         {
-            self.capped_merges(problem, c, Cap::Lift(cap));
+            self.capped_merges(problem, c, Cap::Lift(cap), None);
         }
         // feasible first, then the lower total (over budget: the lower worst
         // agent), then the lower worst agent
@@ -442,11 +460,15 @@ impl Cap {
 /// `i`, the best merge of two sets of `P_i` is applied while one pays;
 /// passes repeat until one applies nothing (each merge lowers the
 /// objective, so this ends). `cap` restricts the candidates (see [`Cap`]).
+/// `since`: the cover has changed only at the nodes it marks since a merge
+/// phase with these settings and no cap ended (no merge paid then): only
+/// the nodes with a set holding a marked node are examined at first.
 /// The nodes of every merged union are marked in the result.
 fn merge_phase(
     cover: &mut Cover,
     s: &PairMergeSettings,
     cap: Cap,
+    since: Option<&[bool]>,
     info: &mut SolveInfo,
 ) -> Vec<bool> {
     let nodes = cover.nodes();
@@ -455,7 +477,20 @@ fn merge_phase(
     let mut ps: Vec<u32> = Vec::new();
     // a node is re-examined only if a merge touched a set it shares with the
     // merged union: otherwise its candidates are unchanged and none pays
-    let mut dirty = vec![true; nodes];
+    let mut dirty = match since {
+        None => vec![true; nodes],
+        Some(changed) => {
+            let mut dirty = vec![false; nodes];
+            for set in cover.sets() {
+                if set.iter().any(|&v| changed[v as usize]) {
+                    for &w in set {
+                        dirty[w as usize] = true;
+                    }
+                }
+            }
+            dirty
+        }
+    };
     let mut touched = vec![false; nodes];
     loop {
         let mut changed = false;
@@ -1376,6 +1411,7 @@ mod tests {
                 &mut free,
                 &PairMergeSettings::default(),
                 Cap::None,
+                None,
                 &mut SolveInfo::new("t"),
             );
             for cap in [max0 / 2, max0 - 2, max0 + 3] {
@@ -1384,6 +1420,7 @@ mod tests {
                     &mut cover,
                     &PairMergeSettings::default(),
                     Cap::Lift(cap),
+                    None,
                     &mut SolveInfo::new("t"),
                 );
                 cover.compact();
@@ -1404,12 +1441,15 @@ mod tests {
     }
 
     /// After the relief and after merges, pruning only around the nodes
-    /// they mark gives what a whole prune gives.
+    /// they mark gives what a whole prune gives, and capped merges started
+    /// around the nodes changed since the merge phase give what capped
+    /// merges over every node give.
     #[test]
-    fn pruning_where_the_steps_touched_equals_a_whole_prune() {
-        // prunes that a prune around no node at all gets wrong: the marks
-        // are what makes those right
-        let mut marks_matter = 0;
+    fn work_limited_to_what_changed_gives_the_same_covers() {
+        // steps that the same step around no node at all gets wrong: the
+        // marks are what makes those right
+        let (mut prunes_matter, mut merges_matter, mut pruned_sets) = (0, 0, 0);
+        let blind = vec![false; 80];
         for seed in 0..8u64 {
             let nn = 80;
             let pl = random_grid(nn, 3.0, seed);
@@ -1424,43 +1464,74 @@ mod tests {
                 .info
                 .phase1_sets
                 .unwrap();
+            let ms = PairMergeSettings::default();
             let mut cover = Cover::from_sets(nn, sets).unwrap();
-            merge_phase(
-                &mut cover,
-                &PairMergeSettings::default(),
-                Cap::None,
-                &mut SolveInfo::new("t"),
-            );
+            merge_phase(&mut cover, &ms, Cap::None, None, &mut SolveInfo::new("t"));
             cover.compact();
-            prune(&problem, &mut cover);
+            let mut since = vec![false; nn];
+            let merged = cover.clone();
+            prune_near(&problem, &mut cover, None, Some(&mut since));
+            // every set the prune changed (or removed) is marked
+            let gone: Vec<&Vec<u32>> = merged
+                .sets()
+                .iter()
+                .filter(|s| !cover.sets().contains(s))
+                .collect();
+            pruned_sets += gone.len();
+            for s in gone
+                .iter()
+                .copied()
+                .chain(cover.sets().iter().filter(|s| !merged.sets().contains(s)))
+            {
+                assert!(s.iter().all(|&v| since[v as usize]), "seed {seed}: {s:?}");
+            }
+            // a prune limited to `marks` against a whole one
+            let mut check_prune = |cover: &mut Cover, marks: &[bool], what: &str| {
+                let mut whole = cover.clone();
+                let a = prune(&problem, &mut whole);
+                let mut unmarked = cover.clone();
+                prune_near(&problem, &mut unmarked, Some(&blind), None);
+                prunes_matter += usize::from(unmarked != whole);
+                let b = prune_near(&problem, cover, Some(marks), None);
+                assert_eq!(*cover, whole, "seed {seed}, {what}");
+                assert_eq!(a, b, "seed {seed}, {what}");
+            };
             for objective in [CoverObjective::Max, CoverObjective::Mix(0.8)] {
                 let mut relieved = cover.clone();
+                let mut since = since.clone();
                 let touched = relieve_worst(&problem, &req, &mut relieved, true, objective);
                 relieved.compact();
-                let mut whole = relieved.clone();
-                let a = prune(&problem, &mut whole);
-                let mut blind = relieved.clone();
-                prune_touched(&problem, &mut blind, &vec![false; nn]);
-                marks_matter += usize::from(blind != whole);
-                let b = prune_touched(&problem, &mut relieved, &touched);
-                assert_eq!(relieved, whole, "seed {seed}, {objective:?}");
-                assert_eq!(a, b, "seed {seed}, {objective:?}");
-                // then merges capped at the worst agent
+                let mut marked = relieved.clone();
+                prune_near(&problem, &mut marked, Some(&touched), Some(&mut since));
+                check_prune(&mut relieved, &touched, "relief");
+                assert_eq!(marked, relieved);
+                since.iter_mut().zip(&touched).for_each(|(s, t)| *s |= t);
+                // merges capped at the worst agent
                 let cap = Cap::Lift(worst(&relieved));
-                let ms = PairMergeSettings::default();
-                let touched = merge_phase(&mut relieved, &ms, cap, &mut SolveInfo::new("t"));
-                relieved.compact();
                 let mut whole = relieved.clone();
-                let a = prune(&problem, &mut whole);
-                let mut blind = relieved.clone();
-                prune_touched(&problem, &mut blind, &vec![false; nn]);
-                marks_matter += usize::from(blind != whole);
-                let b = prune_touched(&problem, &mut relieved, &touched);
-                assert_eq!(relieved, whole, "seed {seed}, {objective:?}, merges");
-                assert_eq!(a, b, "seed {seed}, {objective:?}, merges");
+                merge_phase(&mut whole, &ms, cap, None, &mut SolveInfo::new("t"));
+                let mut unmarked = relieved.clone();
+                merge_phase(
+                    &mut unmarked,
+                    &ms,
+                    cap,
+                    Some(&blind),
+                    &mut SolveInfo::new("t"),
+                );
+                merges_matter += usize::from(unmarked != whole);
+                let info = &mut SolveInfo::new("t");
+                let touched = merge_phase(&mut relieved, &ms, cap, Some(&since), info);
+                assert_eq!(relieved, whole, "seed {seed}, {objective:?}, capped merges");
+                relieved.compact();
+                check_prune(&mut relieved, &touched, "capped merges");
             }
         }
-        assert!(marks_matter > 0, "no prune here depends on the marks");
+        assert!(pruned_sets > 0, "the first prunes changed nothing");
+        assert!(prunes_matter > 0, "no prune here depends on the marks");
+        assert!(
+            merges_matter > 0,
+            "no merge phase here depends on the marks"
+        );
     }
 
     /// A rebuild is accepted exactly when it keeps every agent below
