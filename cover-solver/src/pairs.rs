@@ -1047,7 +1047,7 @@ fn relief_step(
     for k in 0..cover.memberships(w).len() {
         let p = cover.memberships(w)[k];
         let len = cover.set(p as usize).len();
-        unique_pairs(req, cover, p, &mut scratch.rebuild.unique);
+        scratch.rebuild.prepare(req, cover, p);
         for x in 0..len {
             let u = cover.set(p as usize)[x];
             if !moves.shrink && u != w as u32 {
@@ -1134,9 +1134,18 @@ fn unique_pairs(req: &[Vec<u32>], cover: &Cover, p: u32, out: &mut Vec<(u32, u32
 #[derive(Default)]
 struct RebuildScratch {
     unique: Vec<(u32, u32)>,
-    with_w: Vec<u32>,
+    /// the nodes of the unique pairs (ascending) and the pairs as indices
+    /// into it
     nodes: Vec<u32>,
+    edges: Vec<(u32, u32)>,
+    with_w: Vec<u32>,
+    /// union-find over `nodes` (a root is its group's first node), which
+    /// nodes have a pair not at the avoided node, and the groups' lists
     root: Vec<usize>,
+    active: Vec<bool>,
+    head: Vec<usize>,
+    tail: Vec<usize>,
+    next: Vec<usize>,
     /// (group root, node), sorted: the groups one after another
     grouped: Vec<(usize, u32)>,
     /// the terminals of the group at hand
@@ -1148,6 +1157,24 @@ struct RebuildScratch {
 }
 
 impl RebuildScratch {
+    /// The unique pairs of set `p` (see [`unique_pairs`]) and their
+    /// nodes, for every rebuild of `p`.
+    fn prepare(&mut self, req: &[Vec<u32>], cover: &Cover, p: u32) {
+        unique_pairs(req, cover, p, &mut self.unique);
+        self.nodes.clear();
+        for &(a, b) in &self.unique {
+            self.nodes.push(a);
+            self.nodes.push(b);
+        }
+        self.nodes.sort_unstable();
+        self.nodes.dedup();
+        let nodes = &self.nodes;
+        let at = |v: u32| nodes.binary_search(&v).expect("an endpoint") as u32;
+        self.edges.clear();
+        self.edges
+            .extend(self.unique.iter().map(|&(a, b)| (at(a), at(b))));
+    }
+
     /// Adds `by` to the change of `D(v)`; whether `v` stays below `dmax`.
     fn lift(&mut self, cover: &Cover, v: u32, by: i64, dmax: usize) -> bool {
         let c = &mut self.change[v as usize];
@@ -1210,21 +1237,13 @@ fn rebuild_within(
     out.clear();
     let set = cover.set(p as usize);
     rs.with_w.clear();
-    rs.nodes.clear();
     for &(a, b) in &rs.unique {
         if a == w || b == w {
             rs.with_w.push(if a == w { b } else { a });
-        } else {
-            rs.nodes.push(a);
-            rs.nodes.push(b);
         }
     }
     rs.with_w.sort_unstable();
     // groups of the pairs not at w: components of the graph they form
-    rs.nodes.sort_unstable();
-    rs.nodes.dedup();
-    rs.root.clear();
-    rs.root.extend(0..rs.nodes.len());
     fn find(root: &mut [usize], mut x: usize) -> usize {
         while root[x] != x {
             root[x] = root[root[x]];
@@ -1232,24 +1251,52 @@ fn rebuild_within(
         }
         x
     }
-    let nodes = &rs.nodes;
-    let at = |v: u32| nodes.binary_search(&v).expect("an endpoint");
-    for &(a, b) in &rs.unique {
-        if a == w || b == w {
+    let k = rs.nodes.len();
+    let wl = rs.nodes.binary_search(&w).ok();
+    rs.root.clear();
+    rs.root.extend(0..k);
+    rs.active.clear();
+    rs.active.resize(k, false);
+    for &(a, b) in &rs.edges {
+        let (a, b) = (a as usize, b as usize);
+        if Some(a) == wl || Some(b) == wl {
             continue;
         }
-        let (ra, rb) = (find(&mut rs.root, at(a)), find(&mut rs.root, at(b)));
+        rs.active[a] = true;
+        rs.active[b] = true;
+        let (ra, rb) = (find(&mut rs.root, a), find(&mut rs.root, b));
         if ra != rb {
             rs.root[ra.max(rb)] = ra.min(rb);
         }
     }
-    rs.grouped.clear();
-    for k in 0..rs.nodes.len() {
-        let r = find(&mut rs.root, k);
-        rs.grouped.push((r, rs.nodes[k]));
+    // by root (the group's smallest node), then node: the nodes with a pair
+    // not at w, ascending, listed under their roots
+    const NONE: usize = usize::MAX;
+    for v in [&mut rs.head, &mut rs.tail, &mut rs.next] {
+        v.clear();
+        v.resize(k, NONE);
     }
-    // by root (the group's smallest node), then node: as the nodes ascend
-    rs.grouped.sort_unstable();
+    for x in 0..k {
+        if !rs.active[x] {
+            continue;
+        }
+        let r = find(&mut rs.root, x);
+        if rs.head[r] == NONE {
+            rs.head[r] = x;
+        } else {
+            let t = rs.tail[r];
+            rs.next[t] = x;
+        }
+        rs.tail[r] = x;
+    }
+    rs.grouped.clear();
+    for r in 0..k {
+        let mut x = rs.head[r];
+        while x != NONE {
+            rs.grouped.push((r, rs.nodes[x]));
+            x = rs.next[x];
+        }
+    }
     // every new set holds at least its terminals: a bound before searching
     let mut least = 4 * rs.with_w.len() as i64;
     let mut run = 0usize;
@@ -1553,7 +1600,7 @@ mod tests {
             let mut rs = RebuildScratch::default();
             let (mut out, mut again) = (FlatSets::default(), FlatSets::default());
             for q in 0..cover.sets().len() as u32 {
-                unique_pairs(&req, &cover, q, &mut rs.unique);
+                rs.prepare(&req, &cover, q);
                 for &u in cover.set(q as usize) {
                     let free = usize::MAX / 4;
                     let rebuild = |dmax, rs: &mut RebuildScratch, sc: &mut _, out: &mut _| {
