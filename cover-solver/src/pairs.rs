@@ -492,6 +492,10 @@ fn merge_phase(
         }
     };
     let mut touched = vec![false; nodes];
+    let by_total = matches!(
+        s.objective,
+        CoverObjective::Total | CoverObjective::Budget(_)
+    );
     loop {
         let mut changed = false;
         for i in 0..nodes {
@@ -508,12 +512,28 @@ fn merge_phase(
                         if sa.len() + sb.len() > s.max_set.saturating_add(1) {
                             continue;
                         }
-                        union_into(sa, sb, &mut union);
-                        if union.len() > s.max_set {
-                            continue;
-                        }
-                        let delta =
-                            merge_delta(cover, &union, s.objective, (&mut counts, &mut inside));
+                        let delta = if by_total {
+                            // the change of the total needs neither the union
+                            // nor the list of sets inside it: those only for
+                            // a merge that pays
+                            let (size, delta) = total_delta(cover, sa, sb, &mut counts);
+                            if size > s.max_set
+                                || !(delta < -1e-9 && best.is_none_or(|(d, _, _)| delta < d))
+                            {
+                                continue;
+                            }
+                            if cap != Cap::None {
+                                union_into(sa, sb, &mut union);
+                                sets_inside_into(cover, &union, &mut counts, &mut inside);
+                            }
+                            delta
+                        } else {
+                            union_into(sa, sb, &mut union);
+                            if union.len() > s.max_set {
+                                continue;
+                            }
+                            merge_delta(cover, &union, s.objective, (&mut counts, &mut inside))
+                        };
                         if delta < -1e-9
                             && best.is_none_or(|(d, _, _)| delta < d)
                             && cap.allows(
@@ -622,6 +642,51 @@ fn union_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
     }
     out.extend_from_slice(&a[i..]);
     out.extend_from_slice(&b[j..]);
+}
+
+/// For the merge of the sets `a` and `b` (sorted, distinct), the size of
+/// their union `U` and the change of the total, `|U|^2 - sum_{S ⊆ U}
+/// |S|^2` (as [`merge_delta`] by the total), without making `U`: the sets
+/// holding nodes of `U` are counted over `a` and then the nodes of `b` not
+/// in `a`. `counts` is scratch (all zero between uses).
+fn total_delta(cover: &Cover, a: &[u32], b: &[u32], counts: &mut SetCounts) -> (usize, f64) {
+    let SetCounts { count, touched } = counts;
+    if count.len() < cover.sets().len() {
+        count.resize(cover.sets().len(), 0);
+    }
+    touched.clear();
+    let mut add = |v: u32| {
+        for &q in cover.memberships(v as usize) {
+            let c = &mut count[q as usize];
+            if *c == 0 {
+                touched.push(q);
+            }
+            *c += 1;
+        }
+    };
+    let mut size = a.len();
+    for &v in a {
+        add(v);
+    }
+    let mut i = 0;
+    for &v in b {
+        while i < a.len() && a[i] < v {
+            i += 1;
+        }
+        if i == a.len() || a[i] != v {
+            add(v);
+            size += 1;
+        }
+    }
+    let mut removed = 0.0;
+    for &q in touched.iter() {
+        let len = cover.set(q as usize).len();
+        if count[q as usize] as usize == len {
+            removed += (len * len) as f64;
+        }
+        count[q as usize] = 0;
+    }
+    (size, (size * size) as f64 - removed)
 }
 
 /// `D(P_v)` after the sets `inside` (ascending ids) are replaced by one
