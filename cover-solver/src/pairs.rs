@@ -134,7 +134,7 @@ impl PairMerge {
     fn pipeline(
         &self,
         problem: &CoverProblem<'_>,
-        req: &[Vec<u32>],
+        req: &Requirement,
         cover: Cover,
         obj: CoverObjective,
     ) -> (Cover, Vec<crate::MergeRecord>) {
@@ -258,7 +258,7 @@ impl PairMerge {
     fn within_budget(
         &self,
         problem: &CoverProblem<'_>,
-        req: &[Vec<u32>],
+        req: &Requirement,
         phase1: &Cover,
         cap: usize,
     ) -> (Cover, Vec<crate::MergeRecord>) {
@@ -793,19 +793,41 @@ struct WorstMerge {
     inside: Vec<u32>,
 }
 
-/// Undirected requirement adjacency: `b` in `req[a]` when `a ∈ N_b` or
-/// `b ∈ N_a`.
-fn requirement_adjacency(nodes: usize, pairs: &[(u32, u32)]) -> Vec<Vec<u32>> {
-    let mut req: Vec<Vec<u32>> = vec![Vec::new(); nodes];
-    // distinct, as the pairs are; sorted below
+/// Undirected requirement adjacency: `b` in `row(a)` when `a ∈ N_b` or
+/// `b ∈ N_a` (rows sorted), stored flat.
+struct Requirement {
+    start: Vec<usize>,
+    adj: Vec<u32>,
+}
+
+impl Requirement {
+    fn row(&self, a: u32) -> &[u32] {
+        &self.adj[self.start[a as usize]..self.start[a as usize + 1]]
+    }
+}
+
+fn requirement_adjacency(nodes: usize, pairs: &[(u32, u32)]) -> Requirement {
+    let mut start = vec![0usize; nodes + 1];
     for &(a, b) in pairs {
-        req[a as usize].push(b);
-        req[b as usize].push(a);
+        start[a as usize + 1] += 1;
+        start[b as usize + 1] += 1;
     }
-    for r in &mut req {
-        r.sort_unstable();
+    for v in 0..nodes {
+        start[v + 1] += start[v];
     }
-    req
+    // distinct, as the pairs are; each row sorted below
+    let mut fill = start.clone();
+    let mut adj = vec![0u32; start[nodes]];
+    for &(a, b) in pairs {
+        adj[fill[a as usize]] = b;
+        fill[a as usize] += 1;
+        adj[fill[b as usize]] = a;
+        fill[b as usize] += 1;
+    }
+    for v in 0..nodes {
+        adj[start[v]..start[v + 1]].sort_unstable();
+    }
+    Requirement { start, adj }
 }
 
 /// Scratch of [`steiner_avoiding`]: BFS marks and parents (`stamp`
@@ -975,7 +997,7 @@ fn steiner_avoiding(
 /// the result.
 fn relieve_worst(
     problem: &CoverProblem<'_>,
-    req: &[Vec<u32>],
+    req: &Requirement,
     cover: &mut Cover,
     allow_merges: bool,
     objective: CoverObjective,
@@ -1023,7 +1045,7 @@ struct ReliefMoves {
 /// The rounds of [`relieve_worst`] with the given moves.
 fn relief_rounds(
     problem: &CoverProblem<'_>,
-    req: &[Vec<u32>],
+    req: &Requirement,
     cover: &mut Cover,
     objective: CoverObjective,
     moves: ReliefMoves,
@@ -1098,7 +1120,7 @@ struct ReliefScratch {
 #[allow(clippy::too_many_arguments)]
 fn relief_step(
     problem: &CoverProblem<'_>,
-    req: &[Vec<u32>],
+    req: &Requirement,
     cover: &mut Cover,
     w: usize,
     dmax: usize,
@@ -1179,11 +1201,11 @@ fn relief_step(
 
 /// The pairs `(a, b)`, `a < b`, of the requirement that set `p` alone
 /// covers, into `out`.
-fn unique_pairs(req: &[Vec<u32>], cover: &Cover, p: u32, out: &mut Vec<(u32, u32)>) {
+fn unique_pairs(req: &Requirement, cover: &Cover, p: u32, out: &mut Vec<(u32, u32)>) {
     out.clear();
     let set = cover.set(p as usize);
     for &a in set {
-        for &b in &req[a as usize] {
+        for &b in req.row(a) {
             if b > a
                 && set.binary_search(&b).is_ok()
                 && cover.shared_sets(a as usize, b as usize) == 1
@@ -1224,7 +1246,7 @@ struct RebuildScratch {
 impl RebuildScratch {
     /// The unique pairs of set `p` (see [`unique_pairs`]) and their
     /// nodes, for every rebuild of `p`.
-    fn prepare(&mut self, req: &[Vec<u32>], cover: &Cover, p: u32) {
+    fn prepare(&mut self, req: &Requirement, cover: &Cover, p: u32) {
         unique_pairs(req, cover, p, &mut self.unique);
         self.nodes.clear();
         for &(a, b) in &self.unique {
