@@ -580,12 +580,37 @@ fn merge_phase(
     touched
 }
 
-/// Scratch of [`sets_inside_into`]: a count per set id (all zero between
-/// uses) and the ids counted.
+/// Scratch of [`sets_inside_into`] and [`total_delta`]; keep one per
+/// solve (no allocation once grown to the number of sets).
 #[derive(Default)]
 struct SetCounts {
+    /// [`sets_inside_into`]: a count per set id (all zero between uses)
+    /// and the ids counted
     count: Vec<u32>,
     touched: Vec<u32>,
+    /// [`total_delta`]: a count per set id, current where its stamp is
+    /// the generation at hand (no reset between uses)
+    by_stamp: Vec<u32>,
+    stamp: Vec<u32>,
+    generation: u32,
+}
+
+impl SetCounts {
+    /// A new generation for `sets` set ids (every count stale).
+    fn next_generation(&mut self, sets: usize) -> u32 {
+        if self.by_stamp.len() < sets {
+            self.by_stamp.resize(sets, 0);
+            self.stamp.resize(sets, 0);
+        }
+        // generations run 1, 2, ...; stamps start at 0 and go back to it
+        // when the generations wrap
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.stamp.iter_mut().for_each(|s| *s = 0);
+            self.generation = 1;
+        }
+        self.generation
+    }
 }
 
 /// The ids (ascending) of the non-empty sets contained in the sorted node
@@ -594,7 +619,7 @@ struct SetCounts {
 /// when that count is its size. `counts` is scratch (no allocation once it
 /// has grown: keep one per solve, its size is the number of sets).
 fn sets_inside_into(cover: &Cover, u: &[u32], counts: &mut SetCounts, out: &mut Vec<u32>) {
-    let SetCounts { count, touched } = counts;
+    let SetCounts { count, touched, .. } = counts;
     if count.len() < cover.sets().len() {
         count.resize(cover.sets().len(), 0);
     }
@@ -650,18 +675,27 @@ fn union_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
 /// holding nodes of `U` are counted over `a` and then the nodes of `b` not
 /// in `a`. `counts` is scratch (all zero between uses).
 fn total_delta(cover: &Cover, a: &[u32], b: &[u32], counts: &mut SetCounts) -> (usize, f64) {
-    let SetCounts { count, touched } = counts;
-    if count.len() < cover.sets().len() {
-        count.resize(cover.sets().len(), 0);
-    }
-    touched.clear();
+    let g = counts.next_generation(cover.sets().len());
+    let SetCounts {
+        by_stamp: count,
+        stamp,
+        ..
+    } = counts;
+    let mut removed = 0usize;
+    // a set is inside U when its count reaches its size (each node of U
+    // counts once)
     let mut add = |v: u32| {
         for &q in cover.memberships(v as usize) {
-            let c = &mut count[q as usize];
-            if *c == 0 {
-                touched.push(q);
+            let q = q as usize;
+            if stamp[q] != g {
+                stamp[q] = g;
+                count[q] = 0;
             }
-            *c += 1;
+            count[q] += 1;
+            let len = cover.set(q).len();
+            if count[q] as usize == len {
+                removed += len * len;
+            }
         }
     };
     let mut size = a.len();
@@ -678,15 +712,7 @@ fn total_delta(cover: &Cover, a: &[u32], b: &[u32], counts: &mut SetCounts) -> (
             size += 1;
         }
     }
-    let mut removed = 0.0;
-    for &q in touched.iter() {
-        let len = cover.set(q as usize).len();
-        if count[q as usize] as usize == len {
-            removed += (len * len) as f64;
-        }
-        count[q as usize] = 0;
-    }
-    (size, (size * size) as f64 - removed)
+    (size, (size * size) as f64 - removed as f64)
 }
 
 /// `D(P_v)` after the sets `inside` (ascending ids) are replaced by one
@@ -1666,6 +1692,55 @@ mod tests {
             merges_matter > 0,
             "no merge phase here depends on the marks"
         );
+    }
+
+    /// The change of the total counted without the union is the one
+    /// counted over it, also across the wrap of the count generations.
+    #[test]
+    fn total_delta_is_the_merge_delta_by_the_total() {
+        let mut checked = 0;
+        let mut counts = SetCounts {
+            generation: u32::MAX - 5,
+            ..SetCounts::default()
+        };
+        let mut other = SetCounts::default();
+        let (mut union, mut inside) = (Vec::new(), Vec::new());
+        for seed in 0..4u64 {
+            let nn = 60;
+            let pl = random_grid(nn, 3.0, seed);
+            let cl = rewire_communication(nn, &pl, 0.7, 400 + seed);
+            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
+            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let problem = CoverProblem::new(&p, &c).unwrap();
+            let sol = PairMerge::default().solve(&problem).unwrap();
+            let phase1 = Cover::from_sets(nn, sol.info.phase1_sets.unwrap()).unwrap();
+            for cover in [&phase1, &sol.cover] {
+                for i in 0..nn {
+                    let ps = cover.memberships(i);
+                    for (x, &a) in ps.iter().enumerate() {
+                        for &b in &ps[x + 1..] {
+                            let (sa, sb) = (cover.set(a as usize), cover.set(b as usize));
+                            union_into(sa, sb, &mut union);
+                            let want = merge_delta(
+                                cover,
+                                &union,
+                                CoverObjective::Total,
+                                (&mut other, &mut inside),
+                            );
+                            let (size, got) = total_delta(cover, sa, sb, &mut counts);
+                            assert_eq!(size, union.len(), "seed {seed}, sets {a} {b}");
+                            assert!((got - want).abs() < 0.5, "seed {seed}: {got} vs {want}");
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            counts.generation < u32::MAX / 2,
+            "the generations did not wrap"
+        );
+        assert!(checked > 100, "only {checked} pairs");
     }
 
     /// A rebuild is accepted exactly when it keeps every agent below
