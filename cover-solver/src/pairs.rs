@@ -1308,13 +1308,13 @@ impl RebuildScratch {
 }
 
 /// The replacement of set `p ∋ w` by sets that keep every pair only `p`
-/// covers (`rs.unique`, from [`unique_pairs`]): the pairs not at `w`
-/// grouped by shared nodes, each group in a connected set avoiding `w`;
-/// each pair at `w` in a shortest-path set of its own; a singleton for a
-/// node only `p` held; into `out`. `false` if a group cannot avoid `w`
-/// within the sizes allowed, if the new sets' squared sizes would sum above
-/// `limit`, or if it would leave a node of `p` or of a new set at `D >=
-/// dmax` (the searches stop early at the sizes that would, and the
+/// covers (`rs.unique`, from [`RebuildScratch::prepare`]): the pairs not
+/// at `w` grouped by shared nodes, each group in a connected set avoiding
+/// `w`; each pair at `w` in a shortest-path set of its own; a singleton
+/// for a node only `p` held; into `out`. `false` if a group cannot avoid
+/// `w` within the sizes allowed, if the new sets' squared sizes would sum
+/// above `limit`, or if it would leave a node of `p` or of a new set at
+/// `D >= dmax` (the searches stop early at the sizes that would, and the
 /// rebuild at the first set that does).
 #[allow(clippy::too_many_arguments)]
 fn rebuild_avoiding(
@@ -1546,6 +1546,22 @@ mod tests {
     use super::*;
     use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 
+    /// A random grid of `nn` nodes (mean degree 3, `seed`) and a
+    /// communication network at `similarity` (`comm_seed`).
+    fn networks(
+        nn: usize,
+        similarity: f64,
+        seed: u64,
+        comm_seed: u64,
+    ) -> (PhysicalNetwork, CommNetwork) {
+        let pl = random_grid(nn, 3.0, seed);
+        let cl = rewire_communication(nn, &pl, similarity, comm_seed);
+        (
+            PhysicalNetwork::from_edges(nn, &pl, false).unwrap(),
+            CommNetwork::from_edges(nn, &cl).unwrap(),
+        )
+    }
+
     /// Merges under a cap never lift an agent above it, never raise the
     /// total and keep the cover valid.
     #[test]
@@ -1553,10 +1569,7 @@ mod tests {
         let mut binding = 0;
         for seed in 0..12u64 {
             let nn = 60;
-            let pl = random_grid(nn, 3.0, seed);
-            let cl = rewire_communication(nn, &pl, 0.7, 100 + seed);
-            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
-            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let (p, c) = networks(nn, 0.7, seed, 100 + seed);
             let problem = CoverProblem::new(&p, &c).unwrap();
             let sets = PairMerge::default()
                 .solve(&problem)
@@ -1612,10 +1625,7 @@ mod tests {
         let blind = vec![false; 80];
         for seed in 0..8u64 {
             let nn = 80;
-            let pl = random_grid(nn, 3.0, seed);
-            let cl = rewire_communication(nn, &pl, 0.6 + 0.05 * seed as f64, 300 + seed);
-            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
-            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let (p, c) = networks(nn, 0.6 + 0.05 * seed as f64, seed, 300 + seed);
             let problem = CoverProblem::new(&p, &c).unwrap();
             let req = requirement_adjacency(nn, &problem.requirement_pairs());
             let sets = PairMerge::default()
@@ -1707,10 +1717,7 @@ mod tests {
         let (mut union, mut inside) = (Vec::new(), Vec::new());
         for seed in 0..4u64 {
             let nn = 60;
-            let pl = random_grid(nn, 3.0, seed);
-            let cl = rewire_communication(nn, &pl, 0.7, 400 + seed);
-            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
-            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let (p, c) = networks(nn, 0.7, seed, 400 + seed);
             let problem = CoverProblem::new(&p, &c).unwrap();
             let sol = PairMerge::default().solve(&problem).unwrap();
             let phase1 = Cover::from_sets(nn, sol.info.phase1_sets.unwrap()).unwrap();
@@ -1751,10 +1758,7 @@ mod tests {
         let mut checked = 0;
         for seed in 0..6u64 {
             let nn = 50;
-            let pl = random_grid(nn, 3.0, seed);
-            let cl = rewire_communication(nn, &pl, 0.7, 200 + seed);
-            let p = PhysicalNetwork::from_edges(nn, &pl, false).unwrap();
-            let c = CommNetwork::from_edges(nn, &cl).unwrap();
+            let (p, c) = networks(nn, 0.7, seed, 200 + seed);
             let problem = CoverProblem::new(&p, &c).unwrap();
             let cover = PairMerge::default().solve(&problem).unwrap().cover;
             let req = requirement_adjacency(nn, &problem.requirement_pairs());
