@@ -8,7 +8,7 @@ use bench_suite::{cover_pipeline, grid_networks, grid_texts, shipped_grid_texts}
 use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
 use cover_solver::{
     CoverObjective, CoverProblem, CoverStrategy, MultiStart, MultiStartSettings, PairMerge,
-    PairMergeSettings, PaperGreedy,
+    PaperGreedy,
 };
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 
@@ -68,12 +68,7 @@ fn strategies(c: &mut Criterion) {
             ("pair-merge-max", CoverObjective::Max),
             ("pair-merge-budget", CoverObjective::Budget(budget)),
         ] {
-            let s = PairMerge {
-                settings: PairMergeSettings {
-                    objective,
-                    ..Default::default()
-                },
-            };
+            let s = PairMerge::with_objective(objective);
             g.bench_function(BenchmarkId::new(label, name), |b| {
                 b.iter(|| s.solve(&problem).unwrap())
             });
@@ -92,12 +87,7 @@ fn multistart(c: &mut Criterion) {
         let problem = CoverProblem::new(&phys, &comm).unwrap();
         let paper = PaperGreedy::default().solve(&problem).unwrap().cover;
         let budget = CoverObjective::Budget(paper.d_all().iter().copied().max().unwrap() * 7 / 10);
-        let inner = PairMerge {
-            settings: PairMergeSettings {
-                objective: budget,
-                ..Default::default()
-            },
-        };
+        let inner = PairMerge::with_objective(budget);
         g.bench_function(BenchmarkId::new("paper", name), |b| {
             b.iter(|| PaperGreedy::default().solve(&problem).unwrap())
         });

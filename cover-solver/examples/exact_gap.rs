@@ -10,7 +10,7 @@ mod common;
 use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, prune, CoverCost, CoverObjective, CoverProblem, CoverStrategy, Exact,
-    ExactSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
+    ExactSettings, PairMerge, PaperGreedy, PaperGreedySettings,
 };
 
 /// The exact solver with a 20 s budget per search.
@@ -56,24 +56,14 @@ fn strategies(problem: &CoverProblem<'_>) -> Vec<(&'static str, f64, f64)> {
     let mut pp = p.clone();
     prune(problem, &mut pp);
     let pm = PairMerge::default().solve(problem).unwrap().cover;
-    let pmx = PairMerge {
-        settings: PairMergeSettings {
-            objective: CoverObjective::Max,
-            ..Default::default()
-        },
-    }
-    .solve(problem)
-    .unwrap()
-    .cover;
-    let pmm = PairMerge {
-        settings: PairMergeSettings {
-            objective: CoverObjective::Mix(0.8),
-            ..Default::default()
-        },
-    }
-    .solve(problem)
-    .unwrap()
-    .cover;
+    let pmx = PairMerge::with_objective(CoverObjective::Max)
+        .solve(problem)
+        .unwrap()
+        .cover;
+    let pmm = PairMerge::with_objective(CoverObjective::Mix(0.8))
+        .solve(problem)
+        .unwrap()
+        .cover;
     [
         ("paper phase 1", c(&p1)),
         ("paper", c(&p)),

@@ -12,7 +12,7 @@ mod common;
 
 use cover_solver::{
     validate, Cover, CoverObjective, CoverProblem, CoverStrategy, MultiStart, MultiStartSettings,
-    PairMerge, PairMergeSettings, PaperGreedy,
+    PairMerge, PaperGreedy,
 };
 
 fn worst(c: &Cover) -> usize {
@@ -21,12 +21,7 @@ fn worst(c: &Cover) -> usize {
 
 /// Pair-merge for `objective` from `restarts + 1` starts.
 fn multi(objective: CoverObjective, restarts: usize, seed: u64) -> MultiStart<PairMerge> {
-    let inner = PairMerge {
-        settings: PairMergeSettings {
-            objective,
-            ..Default::default()
-        },
-    };
+    let inner = PairMerge::with_objective(objective);
     let settings = MultiStartSettings {
         restarts,
         seed,

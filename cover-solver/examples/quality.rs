@@ -11,7 +11,7 @@ mod common;
 use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, prune, validate, CoverCost, CoverObjective, CoverProblem, CoverStrategy, Exact,
-    ExactSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
+    ExactSettings, PairMerge, PaperGreedy, PaperGreedySettings,
 };
 
 struct Row {
@@ -56,14 +56,7 @@ fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
         ("pair-merge (mix 0.8)", CoverObjective::Mix(0.8)),
     ] {
         let t = Instant::now();
-        let s = PairMerge {
-            settings: PairMergeSettings {
-                objective,
-                ..Default::default()
-            },
-        }
-        .solve(problem)
-        .unwrap();
+        let s = PairMerge::with_objective(objective).solve(problem).unwrap();
         push(name, &s.cover, t.elapsed().as_secs_f64() * 1e3);
     }
     if problem.nodes() <= 40 {

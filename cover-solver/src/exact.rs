@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use crate::{
     lower_bounds, prune, Cover, CoverCost, CoverError, CoverObjective, CoverProblem, CoverSolution,
-    CoverStrategy, PairMerge, PairMergeSettings, PaperGreedy, SolveInfo,
+    CoverStrategy, PairMerge, PaperGreedy, SolveInfo,
 };
 
 /// Settings of [`Exact`].
@@ -189,14 +189,7 @@ impl Exact {
         let mut best_value = value_of(&incumbent);
         let mut pruned = incumbent.clone();
         prune(problem, &mut pruned);
-        let pm = PairMerge {
-            settings: PairMergeSettings {
-                objective: obj,
-                ..Default::default()
-            },
-        }
-        .solve(problem)?
-        .cover;
+        let pm = PairMerge::with_objective(obj).solve(problem)?.cover;
         for c in [pruned, pm] {
             let v = value_of(&c);
             if v < best_value {

@@ -128,6 +128,24 @@ impl CoverStrategy for PairMerge {
 }
 
 impl PairMerge {
+    /// Pair-merge minimising `objective`, every other setting at its
+    /// default.
+    ///
+    /// # Example
+    /// ```
+    /// use cover_solver::{CoverObjective, PairMerge};
+    /// let s = PairMerge::with_objective(CoverObjective::Max);
+    /// assert_eq!(s.settings.objective, CoverObjective::Max);
+    /// ```
+    pub fn with_objective(objective: CoverObjective) -> Self {
+        PairMerge {
+            settings: PairMergeSettings {
+                objective,
+                ..Default::default()
+            },
+        }
+    }
+
     /// Steps 2–4 from the phase-1 cover for `obj` (not the budget): every
     /// start, the capped merges of the worst-agent objective, the best by
     /// the objective (ties: the lower total). Every run ends pruned.
@@ -673,7 +691,7 @@ fn union_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
 /// their union `U` and the change of the total, `|U|^2 - sum_{S ⊆ U}
 /// |S|^2` (as [`merge_delta`] by the total), without making `U`: the sets
 /// holding nodes of `U` are counted over `a` and then the nodes of `b` not
-/// in `a`. `counts` is scratch (all zero between uses).
+/// in `a`, in a new generation of `counts` (scratch).
 fn total_delta(cover: &Cover, a: &[u32], b: &[u32], counts: &mut SetCounts) -> (usize, f64) {
     let g = counts.next_generation(cover.sets().len());
     let SetCounts {

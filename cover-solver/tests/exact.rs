@@ -4,8 +4,7 @@
 use cover_graph::{induced_connected, BfsScratch, CommNetwork, EdgeList, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, prune, validate, Cover, CoverCost, CoverError, CoverObjective, CoverProblem,
-    CoverStrategy, Exact, ExactSettings, PairMerge, PairMergeSettings, PaperGreedy,
-    PaperGreedySettings,
+    CoverStrategy, Exact, ExactSettings, PairMerge, PaperGreedy, PaperGreedySettings,
 };
 use proptest::prelude::*;
 
@@ -86,7 +85,7 @@ proptest! {
                 _ => lb.improved_max,
             } as f64;
             prop_assert!(bound <= v + 1e-9, "bound {} above the optimum {}", bound, v);
-            let pm = PairMerge { settings: PairMergeSettings { objective, ..Default::default() } }
+            let pm = PairMerge::with_objective(objective)
                 .solve(&problem).unwrap().cover;
             for (name, cover) in [("paper", &paper), ("paper + prune", &pruned), ("phase 1", &phase1), ("pair-merge", &pm)] {
                 let w = value(objective, cover, &c);

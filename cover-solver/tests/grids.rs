@@ -7,7 +7,7 @@ use common::{data_dir, load_grid, GRIDS};
 use cover_graph::similarity;
 use cover_solver::{
     lower_bounds, pareto_check, prune, validate, Cover, CoverObjective, CoverProblem, CoverStats,
-    CoverStrategy, MultiStart, MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy,
+    CoverStrategy, MultiStart, MultiStartSettings, PairMerge, PaperGreedy,
 };
 use serde_json::Value;
 
@@ -135,21 +135,32 @@ fn max(c: &Cover) -> usize {
     c.d_all().iter().copied().max().unwrap()
 }
 
+/// `ours` is valid, with total states at least 20 % and the worst agent
+/// at least 30 % below the paper's cover.
+fn assert_both_targets(name: &str, problem: &CoverProblem<'_>, paper: &Cover, ours: &Cover) {
+    assert!(validate(problem, ours).is_empty());
+    let (tp, to, mp, mo) = (paper.total(), ours.total(), max(paper), max(ours));
+    assert!(
+        (to as f64) <= 0.8 * tp as f64 && (mo as f64) <= 0.7 * mp as f64,
+        "{name}: {to} / {mo} against the paper's {tp} / {mp}"
+    );
+    println!(
+        "{name}: {to} / {mo} against the paper's {tp} / {mp} ({:+.1} % / {:+.1} %)",
+        100.0 * (to as f64 / tp as f64 - 1.0),
+        100.0 * (mo as f64 / mp as f64 - 1.0),
+    );
+}
+
 #[test]
 fn pair_merge_beats_the_paper_on_the_larger_grids() {
     // the targets: total states at least 20 % below the paper's (total
     // objective), worst agent at least 30 % below (worst-agent objective)
     each_larger_grid(|name, problem, paper| {
         let ours = PairMerge::default().solve(problem).unwrap().cover;
-        let worst = PairMerge {
-            settings: PairMergeSettings {
-                objective: CoverObjective::Max,
-                ..Default::default()
-            },
-        }
-        .solve(problem)
-        .unwrap()
-        .cover;
+        let worst = PairMerge::with_objective(CoverObjective::Max)
+            .solve(problem)
+            .unwrap()
+            .cover;
         assert!(validate(problem, &ours).is_empty());
         assert!(validate(problem, &worst).is_empty());
         let (tp, to) = (paper.total(), ours.total());
@@ -177,25 +188,15 @@ fn pair_merge_beats_the_paper_on_the_larger_grids() {
 
 #[test]
 fn the_mixed_objective_meets_both_targets_from_one_start() {
-    // one cover, one start, in about the time of a few paper solves: the
-    // total at least 20 % and the worst agent at least 30 % below the
+    // one cover, one start (its run time is benchmarked, not timed here):
+    // the total at least 20 % and the worst agent at least 30 % below the
     // paper's, with mix 0.8
     each_larger_grid(|name, problem, paper| {
-        let ours = PairMerge {
-            settings: PairMergeSettings {
-                objective: CoverObjective::Mix(0.8),
-                ..Default::default()
-            },
-        }
-        .solve(problem)
-        .unwrap()
-        .cover;
-        assert!(validate(problem, &ours).is_empty());
-        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(paper), max(&ours));
-        assert!(
-            (to as f64) <= 0.8 * tp as f64 && (mo as f64) <= 0.7 * mp as f64,
-            "{name}: {to} / {mo} against the paper's {tp} / {mp}"
-        );
+        let ours = PairMerge::with_objective(CoverObjective::Mix(0.8))
+            .solve(problem)
+            .unwrap()
+            .cover;
+        assert_both_targets(name, problem, paper, &ours);
     });
 }
 
@@ -206,12 +207,7 @@ fn one_cover_meets_both_targets_on_every_larger_grid() {
     // paper's worst agent, from 33 starts (seed 0)
     each_larger_grid(|name, problem, paper| {
         let budget = CoverObjective::Budget(max(paper) * 7 / 10);
-        let inner = PairMerge {
-            settings: PairMergeSettings {
-                objective: budget,
-                ..Default::default()
-            },
-        };
+        let inner = PairMerge::with_objective(budget);
         let settings = MultiStartSettings {
             restarts: 32,
             seed: 0,
@@ -221,16 +217,6 @@ fn one_cover_meets_both_targets_on_every_larger_grid() {
             .solve(problem)
             .unwrap()
             .cover;
-        assert!(validate(problem, &ours).is_empty());
-        let (tp, to, mp, mo) = (paper.total(), ours.total(), max(paper), max(&ours));
-        assert!(
-            (to as f64) <= 0.8 * tp as f64 && (mo as f64) <= 0.7 * mp as f64,
-            "{name}: {to} / {mo} against the paper's {tp} / {mp}"
-        );
-        println!(
-            "{name}: {to} / {mo} against the paper's {tp} / {mp} ({:+.1} % / {:+.1} %)",
-            100.0 * (to as f64 / tp as f64 - 1.0),
-            100.0 * (mo as f64 / mp as f64 - 1.0),
-        );
+        assert_both_targets(name, problem, paper, &ours);
     });
 }

@@ -4,7 +4,7 @@
 use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, pareto_check, prune, validate, CoverObjective, CoverProblem, CoverStrategy,
-    MultiStart, MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
+    MultiStart, MultiStartSettings, PairMerge, PaperGreedy, PaperGreedySettings,
 };
 use proptest::prelude::*;
 
@@ -66,7 +66,7 @@ proptest! {
         let problem = CoverProblem::new(&p, &c).unwrap();
         let lb = lower_bounds(&problem);
         for objective in [CoverObjective::Total, CoverObjective::Max, CoverObjective::Mix(0.5)] {
-            let s = PairMerge { settings: PairMergeSettings { objective, ..Default::default() } };
+            let s = PairMerge::with_objective(objective);
             let a = s.solve(&problem).unwrap();
             let b = s.solve(&problem).unwrap();
             prop_assert_eq!(a.cover.sets(), b.cover.sets());
@@ -98,7 +98,7 @@ proptest! {
         // a budget: valid, deterministic, pruned; within it whenever the
         // worst-agent objective is, and no worse than the total objective
         // when that one fits the budget
-        let run = |objective| PairMerge { settings: PairMergeSettings { objective, ..Default::default() } }.solve(&problem).unwrap().cover;
+        let run = |objective| PairMerge::with_objective(objective).solve(&problem).unwrap().cover;
         let (tot, mx) = (run(CoverObjective::Total), run(CoverObjective::Max));
         let worst = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap_or(0);
         for cap in [worst(&mx), worst(&tot)] {
@@ -127,7 +127,7 @@ proptest! {
         let worst = |c: &cover_solver::Cover| c.d_all().iter().copied().max().unwrap_or(0);
         let one = PairMerge::default().solve(&problem).unwrap().cover;
         for objective in [CoverObjective::Total, CoverObjective::Max, CoverObjective::Budget(worst(&one))] {
-            let inner = PairMerge { settings: PairMergeSettings { objective, ..Default::default() } };
+            let inner = PairMerge::with_objective(objective);
             let single = inner.solve(&problem).unwrap().cover;
             let settings = MultiStartSettings { restarts: 4, seed, objective };
             let m = MultiStart::new(inner.clone(), settings.clone());
