@@ -88,38 +88,37 @@ impl Csr {
         self.apply_rows(0, x, out, add);
     }
 
-    /// [`Csr::apply`] split by rows over the threads of the current rayon
-    /// pool when the matrix is large enough to pay for it (the same sums,
-    /// so the same result).
+    /// [`Csr::apply`] split by rows over the threads of the current
+    /// [`team`](crate::team) when the matrix is large enough to pay for it
+    /// (the same sums, so the same result).
     pub fn apply_par(&self, x: &[f64], out: &mut [f64], add: bool) {
-        let parts = rayon::current_num_threads();
-        if parts < 2 || self.nnz() < PARALLEL_NNZ {
-            self.apply(x, out, add);
-        } else {
-            self.split_apply(0, x, out, add, parts);
-        }
+        let bounds = self.row_bounds();
+        crate::team::ranges(out, &bounds, &|rows, piece| {
+            self.apply_rows(rows.start, x, piece, add)
+        });
     }
 
-    fn split_apply(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool, parts: usize) {
-        let hi = lo + out.len();
-        if parts < 2 || out.len() < 2 {
-            self.apply_rows(lo, x, out, add);
-            return;
+    /// Row ranges of about equal non-zeros, one per part of the current
+    /// team (one range when the product is too small to split).
+    pub(crate) fn row_bounds(&self) -> Vec<usize> {
+        let parts = crate::team::parts();
+        let rows = self.nrows();
+        if parts < 2 || self.nnz() < PARALLEL_NNZ {
+            return vec![0, rows];
         }
-        let left = parts / 2;
-        let (a, b) = (self.row_ptr[lo], self.row_ptr[hi]);
-        let target = a + (b - a) * left / parts;
-        let mid =
-            (lo + self.row_ptr[lo..=hi].partition_point(|&p| p < target)).clamp(lo + 1, hi - 1);
-        let (o1, o2) = out.split_at_mut(mid - lo);
-        rayon::join(
-            || self.split_apply(lo, x, o1, add, left),
-            || self.split_apply(mid, x, o2, add, parts - left),
-        );
+        let mut b: Vec<usize> = (0..=parts)
+            .map(|k| {
+                let target = self.nnz() * k / parts;
+                self.row_ptr.partition_point(|&p| p < target).min(rows)
+            })
+            .collect();
+        b[0] = 0;
+        b[parts] = rows;
+        b
     }
 
     /// Rows `lo .. lo + out.len()` of `self * x` into `out`.
-    fn apply_rows(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
+    pub(crate) fn apply_rows(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
         let ptr = &self.row_ptr[lo..=lo + out.len()];
         for (o, w) in out.iter_mut().zip(ptr.windows(2)) {
             let (vals, cols) = (&self.val[w[0]..w[1]], &self.col[w[0]..w[1]]);
@@ -144,10 +143,9 @@ impl Csr {
     }
 }
 
-/// Products with fewer non-zeros run on one thread: below this one takes
-/// tens of microseconds and handing half of it to another thread costs a
-/// noticeable part of that.
-const PARALLEL_NNZ: usize = 60_000;
+/// Products with fewer non-zeros run on one thread (one takes a few
+/// microseconds, about what handing half of it to another thread costs).
+const PARALLEL_NNZ: usize = 4_000;
 
 /// Options of the closed loop.
 #[derive(Debug, Clone, PartialEq)]
@@ -577,8 +575,12 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         for v in w.iter_mut() {
             *v = v.clamp(-mlev, mlev);
         }
-        self.cl.m.apply_par(y, dy, false);
-        self.cl.g.apply(w, dy, true);
+        let w: &[f64] = w;
+        let bounds = self.cl.m.row_bounds();
+        crate::team::ranges(dy, &bounds, &|rows, piece| {
+            self.cl.m.apply_rows(rows.start, y, piece, false);
+            self.cl.g.apply_rows(rows.start, w, piece, true);
+        });
     }
 
     fn jacobian_pattern(&self) -> (&[usize], &[usize]) {

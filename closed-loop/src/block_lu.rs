@@ -62,9 +62,17 @@ struct Part {
     loaded_c: f64,
     /// dense scratch of the largest block (all zero between uses)
     scratch: Vec<f64>,
+    /// each block's part of the norm of the last fused correction
+    sums: Vec<f64>,
     work: Vec<f64>,
-    /// the part's right-hand side, gathered (parallel solves)
-    gathered: Vec<f64>,
+}
+
+/// The inputs of [`BlockLu::correct`].
+pub(crate) struct Correction<'a> {
+    pub c: f64,
+    pub f: &'a [f64],
+    pub psi: &'a [f64],
+    pub inv_scale: &'a [f64],
 }
 
 pub(crate) struct BlockLu {
@@ -90,6 +98,19 @@ impl BlockLu {
             return None;
         }
         let n = block_of.len();
+        // the parallel solve relies on every index lying in one block
+        let mut seen = vec![false; n];
+        for (k, b) in blocks.iter().enumerate() {
+            for &g in b {
+                if g >= n || seen[g] || block_of[g] as usize != k {
+                    return None;
+                }
+                seen[g] = true;
+            }
+        }
+        if seen.contains(&false) {
+            return None;
+        }
         // local position of every index within its block (before ordering)
         let mut local = vec![0usize; n];
         for b in blocks {
@@ -150,7 +171,7 @@ impl BlockLu {
         }
         // parts of about equal fill, one per thread when it pays
         let fill: usize = built.iter().map(|b| b.adj.len()).sum();
-        let threads = rayon::current_num_threads();
+        let threads = crate::team::parts();
         let count = if 2 * fill + n >= PARALLEL_WORK {
             threads.max(1)
         } else {
@@ -178,39 +199,69 @@ impl BlockLu {
     /// the pattern given to [`BlockLu::new`]). `false` if a pivot is not
     /// usable (the factors are then invalid).
     pub(crate) fn factor(&mut self, c: f64, jac: &[f64]) -> bool {
-        use rayon::prelude::*;
         if self.parts.len() == 1 {
             return self.parts[0].factor(c, jac);
         }
         // every part runs (no short cut), so each knows its own state
-        self.parts
-            .par_iter_mut()
-            .map(|p| p.factor(c, jac))
-            .collect::<Vec<bool>>()
-            .into_iter()
-            .all(|ok| ok)
+        let ok = std::sync::atomic::AtomicBool::new(true);
+        let parts: Vec<std::sync::Mutex<&mut Part>> =
+            self.parts.iter_mut().map(std::sync::Mutex::new).collect();
+        crate::team::broadcast(&|me, team| {
+            for k in (me..parts.len()).step_by(team) {
+                let mut p = parts[k].lock().expect("a part is locked by one thread");
+                if !p.factor(c, jac) {
+                    ok.store(false, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+        });
+        ok.into_inner()
+    }
+
+    /// One Newton correction in a single pass over the blocks: `dy = (L
+    /// U)^-1 (c f - psi - dcorr)`, then `y += dy`, `dcorr += dy`; returns
+    /// the sum of `(dy_i w_i)^2` (added block after block, so the same
+    /// bits for any number of parts), or `None` if `f` is not finite
+    /// (`y` and `dcorr` are then garbage).
+    pub(crate) fn correct(
+        &mut self,
+        x: &Correction<'_>,
+        y: &mut [f64],
+        dcorr: &mut [f64],
+    ) -> Option<f64> {
+        let (yv, dv) = (
+            crate::team::Disjoint::new(y),
+            crate::team::Disjoint::new(dcorr),
+        );
+        let finite = std::sync::atomic::AtomicBool::new(true);
+        let parts: Vec<std::sync::Mutex<&mut Part>> =
+            self.parts.iter_mut().map(std::sync::Mutex::new).collect();
+        crate::team::broadcast(&|me, team| {
+            for k in (me..parts.len()).step_by(team) {
+                let mut p = parts[k].lock().expect("a part is locked by one thread");
+                if !p.correct(x, &yv, &dv) {
+                    finite.store(false, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+        });
+        let sum = self.parts.iter().flat_map(|p| &p.sums).sum();
+        finite.into_inner().then_some(sum)
     }
 
     /// Solves `(L U) x = rhs` in place.
     pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
-        use rayon::prelude::*;
         if self.parts.len() == 1 {
             self.parts[0].solve(rhs);
             return;
         }
-        let src: &[f64] = rhs;
-        self.parts
-            .par_iter_mut()
-            .for_each(|p| p.solve_gathered(src));
-        for p in &self.parts {
-            let mut k = 0;
-            for blk in &p.blocks {
-                for &g in &blk.idx {
-                    rhs[g] = p.gathered[k];
-                    k += 1;
-                }
+        let view = crate::team::Disjoint::new(rhs);
+        let parts: Vec<std::sync::Mutex<&mut Part>> =
+            self.parts.iter_mut().map(std::sync::Mutex::new).collect();
+        crate::team::broadcast(&|me, team| {
+            for k in (me..parts.len()).step_by(team) {
+                let mut p = parts[k].lock().expect("a part is locked by one thread");
+                p.solve_shared(&view);
             }
-        }
+        });
     }
 }
 
@@ -236,6 +287,7 @@ impl Part {
             });
         }
         let n_load = load.len();
+        let n_blocks = blocks.len();
         Part {
             blocks,
             load,
@@ -245,8 +297,8 @@ impl Part {
             loaded: vec![f64::NAN; n_load],
             loaded_c: f64::NAN,
             scratch: vec![0.0; largest * largest],
+            sums: vec![0.0; n_blocks],
             work: vec![0.0; largest],
-            gathered: vec![0.0; dim],
         }
     }
 
@@ -370,21 +422,70 @@ impl Part {
         self.work = work;
     }
 
-    /// Solves into `gathered` (the part's entries in block order) from the
-    /// global vector `src`.
-    fn solve_gathered(&mut self, src: &[f64]) {
-        let mut out = std::mem::take(&mut self.gathered);
+    /// [`BlockLu::correct`] for this part's blocks; `false` if `f` is not
+    /// finite there.
+    fn correct(
+        &mut self,
+        x: &Correction<'_>,
+        y: &crate::team::Disjoint<'_>,
+        dcorr: &crate::team::Disjoint<'_>,
+    ) -> bool {
+        let mut work = std::mem::take(&mut self.work);
+        let mut sums = std::mem::take(&mut self.sums);
+        let mut finite = true;
+        let mut d = 0;
+        for (blk, sum) in self.blocks.iter().zip(sums.iter_mut()) {
+            let b = blk.idx.len();
+            let w = &mut work[..b];
+            for (wk, &g) in w.iter_mut().zip(&blk.idx) {
+                let f = x.f[g];
+                finite &= f.is_finite();
+                // SAFETY: index `g` belongs to this block alone, and the
+                // block to this part alone.
+                *wk = x.c * f - x.psi[g] - unsafe { *dcorr.at(g) };
+            }
+            self.solve_block(blk, d, w);
+            let mut s = 0.0;
+            for (&v, &g) in w.iter().zip(&blk.idx) {
+                let e = v * x.inv_scale[g];
+                s += e * e;
+                // SAFETY: as above.
+                unsafe {
+                    *y.at(g) += v;
+                    *dcorr.at(g) += v;
+                }
+            }
+            *sum = s;
+            d += b;
+        }
+        self.work = work;
+        self.sums = sums;
+        finite
+    }
+
+    /// Solves in place in the global vector shared with the other parts:
+    /// a part reads and writes only the indices of its own blocks (the
+    /// blocks partition the state, checked by the caller of
+    /// [`BlockLu::new`]).
+    fn solve_shared(&mut self, rhs: &crate::team::Disjoint<'_>) {
+        let mut work = std::mem::take(&mut self.work);
         let mut d = 0;
         for blk in &self.blocks {
             let b = blk.idx.len();
-            let y = &mut out[d..d + b];
+            let y = &mut work[..b];
             for (yk, &g) in y.iter_mut().zip(&blk.idx) {
-                *yk = src[g];
+                // SAFETY: index `g` belongs to this block alone, and the
+                // block to this part alone.
+                *yk = unsafe { *rhs.at(g) };
             }
             self.solve_block(blk, d, y);
+            for (&yk, &g) in y.iter().zip(&blk.idx) {
+                // SAFETY: as above.
+                unsafe { *rhs.at(g) = yk };
+            }
             d += b;
         }
-        self.gathered = out;
+        self.work = work;
     }
 }
 
@@ -563,14 +664,9 @@ mod tests {
     fn parts_on_two_threads_agree_with_one() {
         let n = 60_000;
         let p = problem(n, 2_000, 11);
-        let pool = |t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap()
-        };
-        let mut one = pool(1).install(|| BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of));
-        let mut two = pool(2).install(|| BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of));
+        let mut one = BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of);
+        let mut two =
+            crate::team::scope_with(2, || BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of));
         let (one, two) = (one.as_mut().unwrap(), two.as_mut().unwrap());
         assert_eq!(one.parts.len(), 1);
         assert_eq!(two.parts.len(), 2);
@@ -587,10 +683,12 @@ mod tests {
             };
             let b = apply(&pp, c, &x);
             let (mut b1, mut b2) = (b.clone(), b);
-            assert!(pool(1).install(|| one.factor(c, &vals)));
-            assert!(pool(2).install(|| two.factor(c, &vals)));
+            assert!(one.factor(c, &vals));
+            crate::team::scope_with(2, || {
+                assert!(two.factor(c, &vals));
+                two.solve(&mut b2);
+            });
             one.solve(&mut b1);
-            pool(2).install(|| two.solve(&mut b2));
             for ((u, v), w) in b1.iter().zip(&b2).zip(&x) {
                 assert!((u - w).abs() < 1e-11, "round {round}: {u} vs {w}");
                 assert_eq!(u.to_bits(), v.to_bits(), "round {round}");

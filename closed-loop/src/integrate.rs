@@ -28,7 +28,8 @@ use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, Symbolic
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, Par};
 
-use crate::block_lu::BlockLu;
+use crate::block_lu::{BlockLu, Correction};
+use crate::team;
 
 /// A first-order system `y' = f(t, y)` with a sparse Jacobian of fixed
 /// pattern (compressed sparse columns, diagonal included).
@@ -117,6 +118,10 @@ pub struct IntegrationStats {
     pub stopped: bool,
     /// Whether the block-Jacobi Newton solver had to give way to the sparse LU.
     pub solver_fallback: bool,
+    /// Threads the integration's large passes were shared among (the
+    /// calling thread's [`team`](crate::team); the result does not depend
+    /// on it).
+    pub threads: usize,
 }
 
 /// Why an integration failed.
@@ -303,21 +308,29 @@ fn change_d(d: &mut [Vec<f64>], order: usize, factor: f64) {
             ru[i * k + j] = s;
         }
     }
-    let dim = d[0].len();
-    let mut new = vec![vec![0.0; dim]; k];
-    for (j, nj) in new.iter_mut().enumerate() {
-        for i in 0..k {
-            let c = ru[i * k + j];
-            if c != 0.0 {
-                for (x, &di) in nj.iter_mut().zip(&d[i]) {
-                    *x += c * di;
+    let mut sums = Vec::new();
+    team::chunked(d_slices(d), &mut sums, &|r, v| {
+        for q in 0..r.len() {
+            let mut old = [0.0; MAX_ORDER + 1];
+            for (o, vi) in old[..k].iter_mut().zip(&v) {
+                *o = vi[q];
+            }
+            for j in 0..k {
+                let mut x = 0.0;
+                for (i, &o) in old[..k].iter().enumerate() {
+                    x += ru[i * k + j] * o;
                 }
+                v[j][q] = x;
             }
         }
-    }
-    for (j, nj) in new.into_iter().enumerate() {
-        d[j] = nj;
-    }
+        0.0
+    });
+}
+
+/// The difference vectors as one array of slices (for [`team::chunked`]).
+fn d_slices(d: &mut [Vec<f64>]) -> [&mut [f64]; MAX_ORDER + 3] {
+    let mut it = d.iter_mut();
+    std::array::from_fn(|_| it.next().expect("MAX_ORDER + 3 differences").as_mut_slice())
 }
 
 struct BdfDense<'a> {
@@ -604,6 +617,52 @@ impl Newton {
         Ok(())
     }
 
+    /// One Newton correction: `dy = (I - c J)^-1 (c f - psi - dcorr)`
+    /// (`dy` scratch), `y_new += dy`, `dcorr += dy`. Returns the sum of
+    /// `(dy_i inv_scale_i)^2`, or `None` if `f` is not finite. The crate's
+    /// block LU does it in one pass over its blocks.
+    fn correct(
+        &mut self,
+        x: &Correction<'_>,
+        dy: &mut [f64],
+        y_new: &mut [f64],
+        dcorr: &mut [f64],
+        sums: &mut Vec<f64>,
+    ) -> Option<f64> {
+        if self.use_blocks {
+            if let Some(small) = self.small.as_mut() {
+                return small.correct(x, y_new, dcorr);
+            }
+        }
+        let (f, psi, c, dv) = (x.f, x.psi, x.c, &*dcorr);
+        let not_finite = team::chunked([&mut *dy], sums, &|r, [dy]| {
+            let mut bad = 0.0;
+            for (q, i) in r.enumerate() {
+                if !f[i].is_finite() {
+                    bad = 1.0;
+                }
+                dy[q] = c * f[i] - psi[i] - dv[i];
+            }
+            bad
+        });
+        if not_finite > 0.0 {
+            return None;
+        }
+        self.solve(dy);
+        let (dv, wv) = (&*dy, x.inv_scale);
+        Some(team::chunked([y_new, dcorr], sums, &|r, [y_new, dcorr]| {
+            let mut sum = 0.0;
+            for (q, i) in r.enumerate() {
+                let v = dv[i];
+                let e = v * wv[i];
+                sum += e * e;
+                y_new[q] += v;
+                dcorr[q] += v;
+            }
+            sum
+        }))
+    }
+
     fn solve(&mut self, rhs: &mut [f64]) {
         if self.use_blocks {
             match self.small.as_mut() {
@@ -651,6 +710,7 @@ impl Integrator for Bdf {
         }
         let mut st = IntegrationStats {
             t_final: t0,
+            threads: team::parts(),
             ..Default::default()
         };
         if t_end <= t0 || n == 0 {
@@ -730,6 +790,8 @@ impl Integrator for Bdf {
         let mut f = vec![0.0; n];
         let mut dy = vec![0.0; n];
         let mut inv_scale = vec![0.0; n];
+        // partial sums of the chunked passes
+        let mut sums = Vec::new();
 
         loop {
             let min_step = 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
@@ -766,16 +828,24 @@ impl Integrator for Bdf {
                 for k in 1..=order {
                     gk[k] = gamma[k] / alpha[order];
                 }
-                for i in 0..n {
-                    let (mut yp, mut ps) = (d[0][i], 0.0);
-                    for (dk, g) in d[1..=order].iter().zip(&gk[1..]) {
-                        yp += dk[i];
-                        ps += g * dk[i];
-                    }
-                    y_pred[i] = yp;
-                    psi[i] = ps;
-                    inv_scale[i] = 1.0 / (atol + rtol * yp.abs());
-                }
+                let dd = &d[..=order];
+                team::chunked(
+                    [&mut y_pred, &mut psi, &mut inv_scale],
+                    &mut sums,
+                    &|r, [y_pred, psi, inv_scale]| {
+                        for (q, i) in r.enumerate() {
+                            let (mut yp, mut ps) = (dd[0][i], 0.0);
+                            for (dk, g) in dd[1..].iter().zip(&gk[1..]) {
+                                yp += dk[i];
+                                ps += g * dk[i];
+                            }
+                            y_pred[q] = yp;
+                            psi[q] = ps;
+                            inv_scale[q] = 1.0 / (atol + rtol * yp.abs());
+                        }
+                        0.0
+                    },
+                );
                 let c = h / alpha[order];
                 // Newton iterations
                 let (converged, iters) = loop {
@@ -826,28 +896,20 @@ impl Integrator for Bdf {
                         k_done = k + 1;
                         sys.rhs(t_new, &y_new, &mut f);
                         st.rhs_evaluations += 1;
-                        if f.iter().any(|v| !v.is_finite()) {
-                            break;
-                        }
-                        for i in 0..n {
-                            dy[i] = c * f[i] - psi[i] - dcorr[i];
-                        }
-                        newton.solve(&mut dy);
-                        st.solves += 1;
+                        let x = Correction {
+                            c,
+                            f: &f,
+                            psi: &psi,
+                            inv_scale: &inv_scale,
+                        };
                         // the correction's weighted norm, applied in the same
                         // pass (a diverging iteration is discarded as a whole)
-                        let mut sum = 0.0;
-                        for (((v, w), yn), dc) in dy
-                            .iter()
-                            .zip(&inv_scale)
-                            .zip(y_new.iter_mut())
-                            .zip(dcorr.iter_mut())
-                        {
-                            let e = v * w;
-                            sum += e * e;
-                            *yn += v;
-                            *dc += v;
-                        }
+                        let Some(sum) =
+                            newton.correct(&x, &mut dy, &mut y_new, &mut dcorr, &mut sums)
+                        else {
+                            break;
+                        };
+                        st.solves += 1;
                         let dy_norm = (sum / n as f64).sqrt();
                         let rate = old_norm.map(|o| dy_norm / o);
                         if k == 1 && newton.cheap() && on_jac_piece {
@@ -914,12 +976,16 @@ impl Integrator for Bdf {
                 let safety =
                     0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
                 // inverse weights at the new state (kept for the order choice)
-                let mut sum = 0.0;
-                for ((w, &y), &dc) in inv_scale.iter_mut().zip(&y_new).zip(&dcorr) {
-                    *w = 1.0 / (atol + rtol * y.abs());
-                    let e = dc * *w;
-                    sum += e * e;
-                }
+                let (yv, dv) = (&y_new, &dcorr);
+                let sum = team::chunked([&mut inv_scale], &mut sums, &|r, [w]| {
+                    let mut sum = 0.0;
+                    for (q, i) in r.enumerate() {
+                        w[q] = 1.0 / (atol + rtol * yv[i].abs());
+                        let e = dv[i] * w[q];
+                        sum += e * e;
+                    }
+                    sum
+                });
                 let err = error_const[order].abs() * (sum / n as f64).sqrt();
                 if err > 1.0 {
                     st.rejected += 1;
@@ -935,17 +1001,18 @@ impl Integrator for Bdf {
             st.steps += 1;
             n_equal += 1;
             // update differences
-            for i in 0..n {
-                let dd = dcorr[i];
-                d[order + 2][i] = dd - d[order + 1][i];
-                d[order + 1][i] = dd;
-            }
-            for k in (0..=order).rev() {
-                let (lo, hi) = d.split_at_mut(k + 1);
-                for (a, b) in lo[k].iter_mut().zip(&hi[0]) {
-                    *a += b;
+            let dv = &dcorr;
+            team::chunked(d_slices(&mut d), &mut sums, &|r, v| {
+                for (q, i) in r.enumerate() {
+                    let dd = dv[i];
+                    v[order + 2][q] = dd - v[order + 1][q];
+                    v[order + 1][q] = dd;
+                    for k in (0..=order).rev() {
+                        v[k][q] += v[k + 1][q];
+                    }
                 }
-            }
+                0.0
+            });
             let t_old = t;
             t = t_new;
             st.t_final = t;
@@ -1080,6 +1147,7 @@ impl Integrator for Rk4 {
         }
         let mut st = IntegrationStats {
             t_final: t0,
+            threads: 1,
             ..Default::default()
         };
         let mut y = y0.to_vec();

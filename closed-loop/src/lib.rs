@@ -18,6 +18,7 @@ pub mod output;
 pub mod plot;
 pub mod scenario;
 pub mod simulate;
+pub mod team;
 
 #[cfg(doctest)]
 #[doc = include_str!("../../README.md")]

@@ -211,15 +211,16 @@ pub fn simulate_loop(
         let ode = LoopOde::new(cl);
         run(&ode, Some(cl), cl.plant_dim(), z0, s, integrator)
     };
-    if rayon::current_thread_index().is_none() && rayon::current_num_threads() > 1 {
-        // run on a worker of the pool, so that the large products and
-        // block solves split there while this thread sleeps (forked from
-        // here, the idle workers would compete with the integrator)
-        rayon::scope(|_| go())
+    if cl.dim() >= TEAM_STATES {
+        // the large passes of every step split over a team of threads
+        crate::team::scope(go)
     } else {
         go()
     }
 }
+
+/// Loops with fewer states run on one thread.
+const TEAM_STATES: usize = 4_000;
 
 /// Simulates the linear system `x' = A x` (the centralized reference
 /// `A + B K`) from `x0`; `block` > 0 offers consecutive blocks of that

@@ -215,3 +215,29 @@ fn bad_design_files_name_the_key() {
         .to_string();
     assert!(err.contains("(file)") || err.contains("nodes"), "{err}");
 }
+
+/// The passes of a large loop split over a team of threads give the same
+/// bits as one thread: products by rows, block solves by blocks, sums by
+/// fixed chunks or blocks added in order.
+#[test]
+fn a_team_of_threads_gives_the_same_bits_as_one_thread() {
+    let sc = example(400, 0.85, CoverKind::Paper, 3).unwrap();
+    let cl = sc.assemble_for_tests(15.0);
+    let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+    let s = SimulationSettings {
+        t_end: 0.3,
+        samples: 7,
+        ..Default::default()
+    };
+    let run = |threads| {
+        closed_loop::team::scope_with(threads, || {
+            simulate_loop(&cl, &z0, &s, &Bdf::default()).unwrap()
+        })
+    };
+    let (one, mut two) = (run(1), run(2));
+    assert_eq!(one.stats.threads, 1);
+    assert_eq!(two.stats.threads, 2);
+    assert!(one.stats.steps > 100, "{:?}", one.stats);
+    two.stats.threads = 1;
+    assert_eq!(one, two);
+}
