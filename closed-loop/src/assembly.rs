@@ -106,14 +106,16 @@ impl Csr {
         if parts < 2 || self.nnz() < PARALLEL_NNZ {
             return vec![0, rows];
         }
-        let mut b: Vec<usize> = (0..=parts)
+        // several ranges per thread, taken by whichever thread is free
+        let pieces = ROW_PIECES_PER_THREAD * parts;
+        let mut b: Vec<usize> = (0..=pieces)
             .map(|k| {
-                let target = self.nnz() * k / parts;
+                let target = self.nnz() * k / pieces;
                 self.row_ptr.partition_point(|&p| p < target).min(rows)
             })
             .collect();
         b[0] = 0;
-        b[parts] = rows;
+        b[pieces] = rows;
         b
     }
 
@@ -146,6 +148,9 @@ impl Csr {
 /// Products with fewer non-zeros run on one thread (one takes a few
 /// microseconds, about what handing half of it to another thread costs).
 const PARALLEL_NNZ: usize = 4_000;
+
+/// Row ranges per thread of the team.
+const ROW_PIECES_PER_THREAD: usize = 4;
 
 /// Options of the closed loop.
 #[derive(Debug, Clone, PartialEq)]

@@ -80,9 +80,13 @@ pub(crate) struct BlockLu {
 }
 
 /// A solve costs about `2 fill + n` operations; below this one thread
-/// solves (measured: at 50,000 a second thread made the simulation 10-30 %
-/// slower, at 150,000 10 % faster; waking it costs tens of microseconds).
-const PARALLEL_WORK: usize = 100_000;
+/// solves. With the team's spinning threads a split solve pays from a few
+/// tens of thousands (the 300-node example, about 47,000: 0.27 s on one
+/// thread, 0.19 s on two).
+const PARALLEL_WORK: usize = 20_000;
+
+/// Parts per thread of the team.
+const PARTS_PER_THREAD: usize = 4;
 
 impl BlockLu {
     /// The structure for the entries of the CSC pattern `(cp, ri)` whose
@@ -169,11 +173,12 @@ impl BlockLu {
                 load,
             });
         }
-        // parts of about equal fill, one per thread when it pays
+        // parts of about equal fill when a split pays
         let fill: usize = built.iter().map(|b| b.adj.len()).sum();
+        // several parts per thread, taken by whichever thread is free
         let threads = crate::team::parts();
-        let count = if 2 * fill + n >= PARALLEL_WORK {
-            threads.max(1)
+        let count = if threads > 1 && 2 * fill + n >= PARALLEL_WORK {
+            PARTS_PER_THREAD * threads
         } else {
             1
         };
@@ -206,12 +211,10 @@ impl BlockLu {
         let ok = std::sync::atomic::AtomicBool::new(true);
         let parts: Vec<std::sync::Mutex<&mut Part>> =
             self.parts.iter_mut().map(std::sync::Mutex::new).collect();
-        crate::team::broadcast(&|me, team| {
-            for k in (me..parts.len()).step_by(team) {
-                let mut p = parts[k].lock().expect("a part is locked by one thread");
-                if !p.factor(c, jac) {
-                    ok.store(false, std::sync::atomic::Ordering::Relaxed);
-                }
+        crate::team::pieces(parts.len(), &|k| {
+            let mut p = parts[k].lock().expect("a part is locked by one thread");
+            if !p.factor(c, jac) {
+                ok.store(false, std::sync::atomic::Ordering::Relaxed);
             }
         });
         ok.into_inner()
@@ -235,12 +238,10 @@ impl BlockLu {
         let finite = std::sync::atomic::AtomicBool::new(true);
         let parts: Vec<std::sync::Mutex<&mut Part>> =
             self.parts.iter_mut().map(std::sync::Mutex::new).collect();
-        crate::team::broadcast(&|me, team| {
-            for k in (me..parts.len()).step_by(team) {
-                let mut p = parts[k].lock().expect("a part is locked by one thread");
-                if !p.correct(x, &yv, &dv) {
-                    finite.store(false, std::sync::atomic::Ordering::Relaxed);
-                }
+        crate::team::pieces(parts.len(), &|k| {
+            let mut p = parts[k].lock().expect("a part is locked by one thread");
+            if !p.correct(x, &yv, &dv) {
+                finite.store(false, std::sync::atomic::Ordering::Relaxed);
             }
         });
         let sum = self.parts.iter().flat_map(|p| &p.sums).sum();
@@ -256,11 +257,9 @@ impl BlockLu {
         let view = crate::team::Disjoint::new(rhs);
         let parts: Vec<std::sync::Mutex<&mut Part>> =
             self.parts.iter_mut().map(std::sync::Mutex::new).collect();
-        crate::team::broadcast(&|me, team| {
-            for k in (me..parts.len()).step_by(team) {
-                let mut p = parts[k].lock().expect("a part is locked by one thread");
-                p.solve_shared(&view);
-            }
+        crate::team::pieces(parts.len(), &|k| {
+            let mut p = parts[k].lock().expect("a part is locked by one thread");
+            p.solve_shared(&view);
         });
     }
 }
@@ -669,7 +668,7 @@ mod tests {
             crate::team::scope_with(2, || BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of));
         let (one, two) = (one.as_mut().unwrap(), two.as_mut().unwrap());
         assert_eq!(one.parts.len(), 1);
-        assert_eq!(two.parts.len(), 2);
+        assert_eq!(two.parts.len(), 2 * PARTS_PER_THREAD);
         let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos()).collect();
         let mut vals = p.vals.clone();
         for round in 0..2 {

@@ -309,18 +309,22 @@ fn change_d(d: &mut [Vec<f64>], order: usize, factor: f64) {
         }
     }
     let mut sums = Vec::new();
-    team::chunked(d_slices(d), &mut sums, &|r, v| {
-        for q in 0..r.len() {
-            let mut old = [0.0; MAX_ORDER + 1];
-            for (o, vi) in old[..k].iter_mut().zip(&v) {
-                *o = vi[q];
-            }
-            for j in 0..k {
-                let mut x = 0.0;
-                for (i, &o) in old[..k].iter().enumerate() {
-                    x += ru[i * k + j] * o;
+    team::chunked(d_slices(d), &mut sums, &|r, mut v| {
+        // the chunk's old differences, then one pass per term
+        let len = r.len();
+        let mut old = vec![0.0; k * len];
+        for (o, vi) in old.chunks_exact_mut(len).zip(v.iter()) {
+            o.copy_from_slice(vi);
+        }
+        for (j, out) in v[..k].iter_mut().enumerate() {
+            out.fill(0.0);
+            for (i, oi) in old.chunks_exact(len).enumerate() {
+                let c = ru[i * k + j];
+                if c != 0.0 {
+                    for (x, &di) in out.iter_mut().zip(oi) {
+                        *x += c * di;
+                    }
                 }
-                v[j][q] = x;
             }
         }
         0.0
@@ -833,15 +837,19 @@ impl Integrator for Bdf {
                     [&mut y_pred, &mut psi, &mut inv_scale],
                     &mut sums,
                     &|r, [y_pred, psi, inv_scale]| {
-                        for (q, i) in r.enumerate() {
-                            let (mut yp, mut ps) = (dd[0][i], 0.0);
-                            for (dk, g) in dd[1..].iter().zip(&gk[1..]) {
-                                yp += dk[i];
-                                ps += g * dk[i];
+                        // one pass per difference over the chunk (in cache)
+                        y_pred.copy_from_slice(&dd[0][r.clone()]);
+                        psi.fill(0.0);
+                        for (dk, &g) in dd[1..].iter().zip(&gk[1..]) {
+                            for ((yp, ps), &v) in
+                                y_pred.iter_mut().zip(psi.iter_mut()).zip(&dk[r.clone()])
+                            {
+                                *yp += v;
+                                *ps += g * v;
                             }
-                            y_pred[q] = yp;
-                            psi[q] = ps;
-                            inv_scale[q] = 1.0 / (atol + rtol * yp.abs());
+                        }
+                        for (w, yp) in inv_scale.iter_mut().zip(y_pred.iter()) {
+                            *w = 1.0 / (atol + rtol * yp.abs());
                         }
                         0.0
                     },
@@ -862,8 +870,12 @@ impl Integrator for Bdf {
                         st.factorizations += 1;
                         lu_c = c;
                     }
-                    y_new.copy_from_slice(&y_pred);
-                    dcorr.iter_mut().for_each(|x| *x = 0.0);
+                    let yp = &y_pred;
+                    team::chunked([&mut y_new, &mut dcorr], &mut sums, &|r, [y_new, dcorr]| {
+                        y_new.copy_from_slice(&yp[r]);
+                        dcorr.fill(0.0);
+                        0.0
+                    });
                     let mut converged = false;
                     let mut old_norm: Option<f64> = None;
                     let mut k_done = 0;
@@ -1002,13 +1014,17 @@ impl Integrator for Bdf {
             n_equal += 1;
             // update differences
             let dv = &dcorr;
-            team::chunked(d_slices(&mut d), &mut sums, &|r, v| {
-                for (q, i) in r.enumerate() {
-                    let dd = dv[i];
-                    v[order + 2][q] = dd - v[order + 1][q];
-                    v[order + 1][q] = dd;
-                    for k in (0..=order).rev() {
-                        v[k][q] += v[k + 1][q];
+            team::chunked(d_slices(&mut d), &mut sums, &|r, mut v| {
+                // one pass per difference over the chunk (in cache)
+                let (lo, hi) = v.split_at_mut(order + 2);
+                for ((a, b), &x) in hi[0].iter_mut().zip(lo[order + 1].iter_mut()).zip(&dv[r]) {
+                    *a = x - *b;
+                    *b = x;
+                }
+                for k in (0..=order).rev() {
+                    let (lo, hi) = v.split_at_mut(k + 1);
+                    for (a, b) in lo[k].iter_mut().zip(hi[0].iter()) {
+                        *a += b;
                     }
                 }
                 0.0

@@ -89,6 +89,8 @@ struct Recorder<'a> {
     out: SimulationResult,
     buf: Vec<f64>,
     w: Vec<f64>,
+    /// the chunks' largest magnitudes
+    scan: Vec<f64>,
     blowup: f64,
 }
 
@@ -135,13 +137,34 @@ impl StepObserver for Recorder<'_> {
                 self.out.saturation_span = Some((first, t_new));
             }
         }
-        let (index, value) = y
-            .iter()
-            .enumerate()
-            .map(|(i, &v)| (i, v))
-            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
-            .unwrap_or((0, 0.0));
-        if !value.is_finite() || value.abs() > self.blowup || y.iter().any(|v| !v.is_finite()) {
+        // the largest magnitude, infinite if any entry is not finite (by
+        // chunks on the team's threads; `v * 0` is NaN exactly then)
+        crate::team::scan(n, &mut self.scan, &|r| {
+            let (mut m, mut z) = (0.0f64, 0.0);
+            for &v in &y[r] {
+                m = m.max(v.abs());
+                z += v * 0.0;
+            }
+            if z.is_nan() {
+                f64::INFINITY
+            } else {
+                m
+            }
+        });
+        let largest = self.scan.iter().fold(0.0f64, |a, &b| a.max(b));
+        if largest.is_infinite() || largest > self.blowup {
+            let (index, value) = y
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| (i, v))
+                .find(|(_, v)| !v.is_finite())
+                .or_else(|| {
+                    y.iter()
+                        .enumerate()
+                        .map(|(i, &v)| (i, v))
+                        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                })
+                .unwrap_or((0, 0.0));
             self.out.status = Status::Diverged {
                 t: t_new,
                 index,
@@ -186,6 +209,7 @@ fn run(
         },
         buf: vec![0.0; z0.len()],
         w: vec![0.0; cl.map_or(0, |c| c.saturated_count())],
+        scan: Vec::new(),
         blowup: s.blowup,
     };
     rec.record(0.0, z0);
@@ -219,8 +243,11 @@ pub fn simulate_loop(
     }
 }
 
-/// Loops with fewer states run on one thread.
-const TEAM_STATES: usize = 4_000;
+/// Loops with fewer states run on one thread: handing out a pass costs a
+/// few microseconds, and a step of the 100-node example (2,368 states,
+/// about 90 µs) has a dozen passes (measured: 59 ms on one thread, 72 ms
+/// on two; the 300-node one, 7,256 states: 0.27 s and 0.19 s).
+const TEAM_STATES: usize = 5_000;
 
 /// Simulates the linear system `x' = A x` (the centralized reference
 /// `A + B K`) from `x0`; `block` > 0 offers consecutive blocks of that

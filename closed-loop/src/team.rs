@@ -248,6 +248,29 @@ pub fn broadcast(job: &(dyn Fn(usize, usize) + Sync)) {
     }
 }
 
+/// Runs `body(k)` for every `k in 0..count`, the pieces taken in order by
+/// whichever thread of the team is free (so a thread slowed by the machine
+/// or by a cold cache takes fewer), and returns when all are done.
+pub fn pieces(count: usize, body: &(dyn Fn(usize) + Sync)) {
+    if count == 1 || parts() == 1 {
+        (0..count).for_each(body);
+        return;
+    }
+    let next = AtomicUsize::new(0);
+    broadcast(&|_, _| loop {
+        let k = next.fetch_add(1, Ordering::Relaxed);
+        if k >= count {
+            break;
+        }
+        body(k);
+    });
+}
+
+/// How many pieces a pass over `0..n` in chunks of `CHUNK` has.
+fn chunk_count(n: usize) -> usize {
+    n.div_ceil(CHUNK)
+}
+
 /// The `part`-th of `parts` nearly equal ranges of `0..n`.
 pub fn share(n: usize, part: usize, parts: usize) -> Range<usize> {
     n * part / parts..n * (part + 1) / parts
@@ -315,29 +338,40 @@ pub fn chunked<const K: usize>(
         vectors.iter().all(|v| v.len() == n),
         "chunked vectors must have equal lengths"
     );
-    let chunks = n.div_ceil(CHUNK);
+    let chunks = chunk_count(n);
     scratch.clear();
     scratch.resize(chunks, 0.0);
     let views = vectors.map(Disjoint::new);
     let sums = Disjoint::new(scratch);
-    broadcast(&|part, parts| {
-        for c in share(chunks, part, parts) {
-            let r = c * CHUNK..((c + 1) * CHUNK).min(n);
-            // SAFETY: chunk ranges of different `c` are disjoint and every
-            // `c` belongs to exactly one part.
-            let slices: [&mut [f64]; K] =
-                std::array::from_fn(|k| unsafe { views[k].range(r.clone()) });
-            let s = body(r, slices);
-            // SAFETY: as above, slot `c` is this part's.
-            unsafe { *sums.at(c) = s };
-        }
+    pieces(chunks, &|c| {
+        let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+        // SAFETY: chunk ranges of different `c` are disjoint and every `c`
+        // is run once.
+        let slices: [&mut [f64]; K] = std::array::from_fn(|k| unsafe { views[k].range(r.clone()) });
+        let s = body(r, slices);
+        // SAFETY: as above, slot `c` is this chunk's.
+        unsafe { *sums.at(c) = s };
     });
     scratch.iter().sum()
 }
 
+/// Runs `body(range)` over the chunks of `0..n` (as [`chunked`], with
+/// nothing to write) and leaves each chunk's value in `values`.
+pub fn scan(n: usize, values: &mut Vec<f64>, body: &(dyn Fn(Range<usize>) -> f64 + Sync)) {
+    let chunks = chunk_count(n);
+    values.clear();
+    values.resize(chunks, 0.0);
+    let out = Disjoint::new(values);
+    pieces(chunks, &|c| {
+        let s = body(c * CHUNK..((c + 1) * CHUNK).min(n));
+        // SAFETY: slot `c` belongs to this chunk alone, run once.
+        unsafe { *out.at(c) = s };
+    });
+}
+
 /// Runs `body(rows, piece)` for the ranges `bounds[k]..bounds[k + 1]` of
 /// `out` (`bounds` increasing from 0 to `out.len()`), the ranges shared
-/// among the team's threads in order.
+/// among the team's threads as [`pieces`].
 pub fn ranges(out: &mut [f64], bounds: &[usize], body: &(dyn Fn(Range<usize>, &mut [f64]) + Sync)) {
     assert!(
         bounds.first() == Some(&0)
@@ -345,16 +379,13 @@ pub fn ranges(out: &mut [f64], bounds: &[usize], body: &(dyn Fn(Range<usize>, &m
             && bounds.windows(2).all(|w| w[0] <= w[1]),
         "ranges: bounds must increase from 0 to the length"
     );
-    let pieces = bounds.len() - 1;
     let view = Disjoint::new(out);
-    broadcast(&|part, parts| {
-        for k in share(pieces, part, parts) {
-            let r = bounds[k]..bounds[k + 1];
-            // SAFETY: the ranges of different `k` are disjoint (increasing
-            // bounds) and every `k` belongs to exactly one part.
-            let piece = unsafe { view.range(r.clone()) };
-            body(r, piece);
-        }
+    pieces(bounds.len() - 1, &|k| {
+        let r = bounds[k]..bounds[k + 1];
+        // SAFETY: the ranges of different `k` are disjoint (increasing
+        // bounds) and every `k` is run once.
+        let piece = unsafe { view.range(r.clone()) };
+        body(r, piece);
     });
 }
 
