@@ -4,11 +4,18 @@
 //!
 //! `z = [x; xhat]`:
 //! * `x` (indices `0 .. nN`): the plant, node-major (`x_i` at `i n`);
-//! * `xhat`: for every cover set `O_p` in cover order, for every member `l`
-//!   (ascending) and every node `i` of `O_p` (ascending), agent `l`'s
-//!   estimate `x^_li^(p)` (`n` entries) at
-//!   `offset_p + (pos(l) |O_p| + pos(i)) n`. Cover set `p` holds
-//!   `n |O_p|^2` states; the total is `n sum_p |O_p|^2 = n sum_i D(P_i)`.
+//! * `xhat`: grouped by the node estimated. For every node `i`
+//!   (ascending), for every cover set `O_p ∋ i` (in cover order), for every
+//!   member `l` of `O_p` (ascending), agent `l`'s estimate `x^_li^(p)` (`n`
+//!   entries); [`ClosedLoop::estimate_index`] gives its position. Cover
+//!   set `p` holds `n |O_p|^2` states; the total is
+//!   `n sum_p |O_p|^2 = n sum_i D(P_i)`.
+//!
+//! Grouping by the node estimated keeps together what the stiff couplings
+//! join (consensus among the estimates of one node, output injection from
+//! `y_i`): the Newton solver's blocks (one per node, `x_i` and every
+//! estimate of it) are two contiguous ranges, and so are the rows of `M`
+//! they need.
 //!
 //! The dynamics are `z' = M z + G sat_M(F z)`: `M` holds every linear term
 //! (plant coupling, observer copies of the dynamics, output injection
@@ -193,8 +200,9 @@ pub struct ClosedLoop {
     pub nodes: usize,
     /// The cover sets.
     pub sets: Vec<Vec<u32>>,
-    /// Offset of each set's block of estimates.
-    pub set_offset: Vec<usize>,
+    /// `est_base[p][b]`: the position of `x^_li^(p)` for the first member
+    /// `l` of set `p` and its `b`-th node `i`; member `a` is `a n` further.
+    est_base: Vec<Vec<usize>>,
     /// Linear part.
     pub m: Csr,
     /// Fused estimates entering the saturation.
@@ -208,6 +216,35 @@ pub struct ClosedLoop {
     jac_base: Vec<f64>,
     /// (CSC position, saturated row k, value G_rk F_kc)
     jac_terms: Vec<(usize, u32, f64)>,
+}
+
+/// `est_base[p][b]` of the state layout (see the module's documentation).
+fn estimate_bases(sets: &[Vec<u32>], n: usize, nodes: usize) -> Vec<Vec<usize>> {
+    // states estimating each node
+    let mut count = vec![0usize; nodes];
+    for s in sets {
+        for &i in s {
+            count[i as usize] += s.len() * n;
+        }
+    }
+    // next free position in each node's group
+    let mut next = Vec::with_capacity(nodes);
+    let mut off = n * nodes;
+    for c in count {
+        next.push(off);
+        off += c;
+    }
+    sets.iter()
+        .map(|s| {
+            s.iter()
+                .map(|&i| {
+                    let base = next[i as usize];
+                    next[i as usize] += s.len() * n;
+                    base
+                })
+                .collect()
+        })
+        .collect()
 }
 
 fn mat_mul(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> faer::Mat<f64> {
@@ -225,12 +262,18 @@ impl ClosedLoop {
         self.n * self.nodes
     }
 
+    /// Position of `x^_li^(p)` for the `a`-th member and `b`-th node of
+    /// set `p`.
+    fn est(&self, p: usize, a: usize, b: usize) -> usize {
+        self.est_base[p][b] + a * self.n
+    }
+
     /// Index of `x^_li^(p)` (first of its `n` entries).
     pub fn estimate_index(&self, p: usize, l: u32, i: u32) -> Option<usize> {
         let s = &self.sets[p];
         let a = s.binary_search(&l).ok()?;
         let b = s.binary_search(&i).ok()?;
-        Some(self.set_offset[p] + (a * s.len() + b) * self.n)
+        Some(self.est(p, a, b))
     }
 
     /// Assembles the closed loop.
@@ -271,14 +314,9 @@ impl ClosedLoop {
             k_rows[b.i].push(b);
         }
         let sets: Vec<Vec<u32>> = cover.sets().to_vec();
-        let mut set_offset = Vec::with_capacity(sets.len());
-        let mut off = n * nodes;
-        for s in &sets {
-            set_offset.push(off);
-            off += n * s.len() * s.len();
-        }
-        let dim = off;
-        let est = |p: usize, a: usize, b: usize| set_offset[p] + (a * sets[p].len() + b) * n;
+        let est_base = estimate_bases(&sets, n, nodes);
+        let dim = n * nodes + n * sets.iter().map(|s| s.len() * s.len()).sum::<usize>();
+        let est = |p: usize, a: usize, b: usize| est_base[p][b] + a * n;
         // fused estimates: for agent l, sorted (j, index of x^_lj^(q))
         let fused: Vec<Vec<(u32, usize)>> = (0..nodes)
             .map(|l| {
@@ -474,7 +512,7 @@ impl ClosedLoop {
             n,
             nodes,
             sets,
-            set_offset,
+            est_base,
             m,
             f,
             g: gm,
@@ -495,7 +533,7 @@ impl ClosedLoop {
         for (p, s) in self.sets.iter().enumerate() {
             for a in 0..s.len() {
                 for (b, &i) in s.iter().enumerate() {
-                    let e = self.set_offset[p] + (a * s.len() + b) * n;
+                    let e = self.est(p, a, b);
                     z[e..e + n].copy_from_slice(&xhat0[i as usize * n..(i as usize + 1) * n]);
                 }
             }
@@ -523,7 +561,7 @@ impl ClosedLoop {
         for (p, s) in self.sets.iter().enumerate() {
             for a in 0..s.len() {
                 for (bb, &i) in s.iter().enumerate() {
-                    let e = self.set_offset[p] + (a * s.len() + bb) * n;
+                    let e = self.est(p, a, bb);
                     b[i as usize].extend(e..e + n);
                 }
             }
@@ -538,7 +576,7 @@ impl ClosedLoop {
         for (p, set) in self.sets.iter().enumerate() {
             for a in 0..set.len() {
                 for (b, &i) in set.iter().enumerate() {
-                    let e = self.set_offset[p] + (a * set.len() + b) * n;
+                    let e = self.est(p, a, b);
                     for c in 0..n {
                         let d = z[e + c] - z[i as usize * n + c];
                         s += d * d;
