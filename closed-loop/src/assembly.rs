@@ -543,7 +543,7 @@ impl ClosedLoop {
 
     /// Fused estimates entering the saturation (`F z`), into `w`.
     pub fn saturated_inputs(&self, z: &[f64], w: &mut [f64]) {
-        self.f.apply(z, w, false);
+        self.f.apply_par(z, w, false);
     }
 
     /// Number of saturated quantities.
@@ -613,7 +613,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
     fn rhs(&self, _t: f64, y: &[f64], dy: &mut [f64]) {
         let mut s = self.scratch.borrow_mut();
         let w = &mut *s;
-        self.cl.f.apply(y, w, false);
+        self.cl.f.apply_par(y, w, false);
         let mlev = self.cl.saturation;
         for v in w.iter_mut() {
             *v = v.clamp(-mlev, mlev);
@@ -633,7 +633,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
     fn jacobian(&self, _t: f64, y: &[f64], values: &mut [f64]) {
         let mut s = self.scratch.borrow_mut();
         let w = &mut *s;
-        self.cl.f.apply(y, w, false);
+        self.cl.f.apply_par(y, w, false);
         values.copy_from_slice(&self.cl.jac_base);
         let mlev = self.cl.saturation;
         for &(pos, k, v) in &self.cl.jac_terms {
@@ -657,7 +657,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
     fn linear_piece(&self, y: &[f64], piece: &mut Vec<i8>) -> bool {
         let mut s = self.scratch.borrow_mut();
         let w = &mut *s;
-        self.cl.f.apply(y, w, false);
+        self.cl.f.apply_par(y, w, false);
         let m = self.cl.saturation;
         piece.clear();
         piece.extend(w.iter().map(|&a| {

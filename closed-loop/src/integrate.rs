@@ -75,8 +75,9 @@ pub enum NewtonSolver {
     BlockJacobi,
 }
 
-/// Evaluation of the solution inside the last step.
-pub trait DenseOutput {
+/// Evaluation of the solution inside the last step (`Sync`: an observer
+/// may evaluate parts of it on several threads).
+pub trait DenseOutput: Sync {
     /// `y(t)` restricted to the components `range`, into `out`.
     fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]);
 }
@@ -353,12 +354,12 @@ impl DenseOutput for BdfDense<'_> {
             acc *= (t - shift) / (self.h * (k + 1) as f64);
             p[k] = acc;
         }
-        for (o, idx) in out.iter_mut().zip(range) {
-            let mut v = self.d[0][idx];
-            for k in 0..self.order {
-                v += self.d[k + 1][idx] * p[k];
+        // one pass per difference (vectorised)
+        out.copy_from_slice(&self.d[0][range.clone()]);
+        for k in 0..self.order {
+            for (o, &x) in out.iter_mut().zip(&self.d[k + 1][range.clone()]) {
+                *o += x * p[k];
             }
-            *o = v;
         }
     }
 }
@@ -1055,22 +1056,26 @@ impl Integrator for Bdf {
             }
             let safety =
                 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + n_iter) as f64;
-            let err_at = |k: usize, src: &[f64]| {
-                rms(
-                    src.iter()
-                        .zip(&inv_scale)
-                        .map(|(a, w)| error_const[k] * a * w),
-                    n,
-                )
+            let err_at = |k: usize, src: &[f64], sums: &mut Vec<f64>| {
+                let w = &inv_scale;
+                team::scan(n, sums, &|r| {
+                    let mut s = 0.0;
+                    for (a, w) in src[r.clone()].iter().zip(&w[r]) {
+                        let e = error_const[k] * a * w;
+                        s += e * e;
+                    }
+                    s
+                });
+                (sums.iter().sum::<f64>() / n as f64).sqrt()
             };
             let e_m = if order > 1 {
-                err_at(order - 1, &d[order])
+                err_at(order - 1, &d[order], &mut sums)
             } else {
                 f64::INFINITY
             };
-            let e_0 = err_at(order, &dcorr);
+            let e_0 = err_at(order, &dcorr, &mut sums);
             let e_p = if order < self.max_order {
-                err_at(order + 1, &d[order + 2])
+                err_at(order + 1, &d[order + 2], &mut sums)
             } else {
                 f64::INFINITY
             };

@@ -117,13 +117,20 @@ impl StepObserver for Recorder<'_> {
         let pd = self.plant_dim;
         for (x, w) in GL_X.iter().zip(GL_W) {
             dense.eval(mid + half * x, 0..pd, &mut self.buf[..pd]);
-            acc += w * self.buf[..pd].iter().map(|v| v * v).sum::<f64>();
+            acc += w * sum_of_squares(&self.buf[..pd]);
         }
         self.out.i_x += half * acc;
         let n = y.len();
         while self.next < self.sample_t.len() && self.sample_t[self.next] <= t_new * (1.0 + 1e-14) {
             let ts = self.sample_t[self.next];
-            dense.eval(ts, 0..n, &mut self.buf[..n]);
+            // by chunks on the team's threads
+            let bounds: Vec<usize> = (0..n.div_ceil(crate::team::CHUNK))
+                .map(|c| c * crate::team::CHUNK)
+                .chain([n])
+                .collect();
+            crate::team::ranges(&mut self.buf[..n], &bounds, &|r, out| {
+                dense.eval(ts, r, out)
+            });
             let b = std::mem::take(&mut self.buf);
             self.record(ts, &b);
             self.buf = b;
@@ -137,22 +144,24 @@ impl StepObserver for Recorder<'_> {
                 self.out.saturation_span = Some((first, t_new));
             }
         }
-        // the largest magnitude, infinite if any entry is not finite (by
-        // chunks on the team's threads; `v * 0` is NaN exactly then)
+        // the largest magnitude, by chunks on the team's threads: the bits
+        // of `|v|` order as the magnitudes do, and every infinity or NaN
+        // comes above every finite value (an integer maximum vectorises)
         crate::team::scan(n, &mut self.scan, &|r| {
-            let (mut m, mut z) = (0.0f64, 0.0);
-            for &v in &y[r] {
-                m = m.max(v.abs());
-                z += v * 0.0;
-            }
-            if z.is_nan() {
-                f64::INFINITY
-            } else {
-                m
-            }
+            let m = y[r]
+                .iter()
+                .map(|v| v.to_bits() & !(1u64 << 63))
+                .max()
+                .unwrap_or(0);
+            f64::from_bits(m)
         });
-        let largest = self.scan.iter().fold(0.0f64, |a, &b| a.max(b));
-        if largest.is_infinite() || largest > self.blowup {
+        let largest = self
+            .scan
+            .iter()
+            .map(|v| v.to_bits())
+            .max()
+            .map_or(0.0, f64::from_bits);
+        if !largest.is_finite() || largest > self.blowup {
             let (index, value) = y
                 .iter()
                 .enumerate()
@@ -177,6 +186,20 @@ impl StepObserver for Recorder<'_> {
         }
         Flow::Continue
     }
+}
+
+/// `sum v_i^2` with four accumulators (a single one is a chain of
+/// dependent additions).
+fn sum_of_squares(v: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let mut quads = v.chunks_exact(4);
+    for q in &mut quads {
+        for (a, x) in acc.iter_mut().zip(q) {
+            *a += x * x;
+        }
+    }
+    let rest: f64 = quads.remainder().iter().map(|x| x * x).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest
 }
 
 fn run(
