@@ -144,23 +144,7 @@ impl StepObserver for Recorder<'_> {
                 self.out.saturation_span = Some((first, t_new));
             }
         }
-        // the largest magnitude, by chunks on the team's threads: the bits
-        // of `|v|` order as the magnitudes do, and every infinity or NaN
-        // comes above every finite value (an integer maximum vectorises)
-        crate::team::scan(n, &mut self.scan, &|r| {
-            let m = y[r]
-                .iter()
-                .map(|v| v.to_bits() & !(1u64 << 63))
-                .max()
-                .unwrap_or(0);
-            f64::from_bits(m)
-        });
-        let largest = self
-            .scan
-            .iter()
-            .map(|v| v.to_bits())
-            .max()
-            .map_or(0.0, f64::from_bits);
+        let largest = largest_magnitude(y, &mut self.scan);
         if !largest.is_finite() || largest > self.blowup {
             let (index, value) = y
                 .iter()
@@ -186,6 +170,27 @@ impl StepObserver for Recorder<'_> {
         }
         Flow::Continue
     }
+}
+
+/// The largest `|y_i|`, or a non-finite value if any `y_i` is not finite,
+/// by chunks on the team's threads (`scratch` holds the chunks' values):
+/// the bits of `|v|` order as the magnitudes do, and every infinity or NaN
+/// comes above every finite value, so an integer maximum (which
+/// vectorises) finds both.
+fn largest_magnitude(y: &[f64], scratch: &mut Vec<f64>) -> f64 {
+    crate::team::scan(y.len(), scratch, &|r| {
+        let m = y[r]
+            .iter()
+            .map(|v| v.to_bits() & !(1u64 << 63))
+            .max()
+            .unwrap_or(0);
+        f64::from_bits(m)
+    });
+    scratch
+        .iter()
+        .map(|v| v.to_bits())
+        .max()
+        .map_or(0.0, f64::from_bits)
 }
 
 /// `sum v_i^2` with four accumulators (a single one is a chain of
@@ -296,4 +301,46 @@ pub fn simulate_linear(
         );
     }
     run(&ode, None, n, x0, s, integrator)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_largest_magnitude_sees_signs_infinities_and_nans() {
+        let mut scratch = Vec::new();
+        let mut y: Vec<f64> = (0..10_000).map(|i| (i as f64 * 0.1).sin()).collect();
+        let direct = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert_eq!(
+            largest_magnitude(&y, &mut scratch).to_bits(),
+            direct.to_bits()
+        );
+        y[7_000] = -3.5;
+        assert_eq!(
+            largest_magnitude(&y, &mut scratch).to_bits(),
+            3.5f64.to_bits()
+        );
+        y[9_999] = f64::NEG_INFINITY;
+        assert!(largest_magnitude(&y, &mut scratch).is_infinite());
+        y[9_999] = 0.0;
+        y[3] = -f64::NAN;
+        assert!(largest_magnitude(&y, &mut scratch).is_nan());
+        assert_eq!(
+            largest_magnitude(&[], &mut scratch).to_bits(),
+            0.0f64.to_bits()
+        );
+        crate::team::scope_with(2, || {
+            assert!(largest_magnitude(&y, &mut scratch).is_nan());
+        });
+    }
+
+    #[test]
+    fn sums_of_squares_by_four_match_the_plain_sum() {
+        for n in [0, 1, 3, 4, 5, 1001] {
+            let v: Vec<f64> = (0..n).map(|i| 1.0 + i as f64 * 0.5).collect();
+            let plain: f64 = v.iter().map(|x| x * x).sum();
+            assert!((sum_of_squares(&v) - plain).abs() <= 1e-12 * plain.max(1.0));
+        }
+    }
 }
