@@ -248,21 +248,37 @@ pub fn broadcast(job: &(dyn Fn(usize, usize) + Sync)) {
     }
 }
 
-/// Runs `body(k)` for every `k in 0..count`, the pieces taken in order by
-/// whichever thread of the team is free (so a thread slowed by the machine
-/// or by a cold cache takes fewer), and returns when all are done.
+/// Runs `body(k)` for every `k in 0..count` and returns when all are
+/// done. Each thread of the team owns a contiguous share of the pieces
+/// and takes them in order, so that the same thread handles the same
+/// pieces from one pass to the next (and finds their data in its cache);
+/// a thread done with its share takes what is left of the others' (so a
+/// thread slowed by the machine or by a cold cache does less).
 pub fn pieces(count: usize, body: &(dyn Fn(usize) + Sync)) {
-    if count == 1 || parts() == 1 {
+    let parts = parts();
+    if count <= 1 || parts == 1 {
         (0..count).for_each(body);
         return;
     }
-    let next = AtomicUsize::new(0);
-    broadcast(&|_, _| loop {
-        let k = next.fetch_add(1, Ordering::Relaxed);
-        if k >= count {
-            break;
+    /// One cache line per counter, so that threads do not contend.
+    #[repr(align(128))]
+    struct Next(AtomicUsize);
+    let next: Vec<Next> = (0..parts)
+        .map(|t| Next(AtomicUsize::new(share(count, t, parts).start)))
+        .collect();
+    // every share is visited, even if the job runs alone
+    broadcast(&|me, _| {
+        for q in 0..parts {
+            let owner = (me + q) % parts;
+            let end = share(count, owner, parts).end;
+            loop {
+                let k = next[owner].0.fetch_add(1, Ordering::Relaxed);
+                if k >= end {
+                    break;
+                }
+                body(k);
+            }
         }
-        body(k);
     });
 }
 
