@@ -332,6 +332,21 @@ fn change_d(d: &mut [Vec<f64>], order: usize, factor: f64) {
     });
 }
 
+/// `y = d[0] + d[1] + ...` (the prediction, the same sums as the step's
+/// first pass) and `dcorr = 0`.
+fn predict(d: &[Vec<f64>], y: &mut [f64], dcorr: &mut [f64], sums: &mut Vec<f64>) {
+    team::chunked([y, dcorr], sums, &|r, [y, dcorr]| {
+        y.copy_from_slice(&d[0][r.clone()]);
+        dcorr.fill(0.0);
+        for dk in &d[1..] {
+            for (a, &v) in y.iter_mut().zip(&dk[r.clone()]) {
+                *a += v;
+            }
+        }
+        0.0
+    });
+}
+
 /// The difference vectors as one array of slices (for [`team::chunked`]).
 fn d_slices(d: &mut [Vec<f64>]) -> [&mut [f64]; MAX_ORDER + 3] {
     let mut it = d.iter_mut();
@@ -788,7 +803,6 @@ impl Integrator for Bdf {
         let mut piece_jac = Vec::new();
         let (mut piece_pred, mut piece_new) = (Vec::new(), Vec::new());
         let mut jac_piecewise = sys.linear_piece(y0, &mut piece_jac);
-        let mut y_pred = vec![0.0; n];
         let mut psi = vec![0.0; n];
         let mut y_new = vec![0.0; n];
         let mut dcorr = vec![0.0; n];
@@ -833,13 +847,16 @@ impl Integrator for Bdf {
                 for k in 1..=order {
                     gk[k] = gamma[k] / alpha[order];
                 }
+                // the prediction (into y_new, the Newton iteration's start,
+                // with dcorr = 0), psi and the inverse weights
                 let dd = &d[..=order];
                 team::chunked(
-                    [&mut y_pred, &mut psi, &mut inv_scale],
+                    [&mut y_new, &mut dcorr, &mut psi, &mut inv_scale],
                     &mut sums,
-                    &|r, [y_pred, psi, inv_scale]| {
+                    &|r, [y_pred, dcorr, psi, inv_scale]| {
                         // one pass per difference over the chunk (in cache)
                         y_pred.copy_from_slice(&dd[0][r.clone()]);
+                        dcorr.fill(0.0);
                         psi.fill(0.0);
                         for (dk, &g) in dd[1..].iter().zip(&gk[1..]) {
                             for ((yp, ps), &v) in
@@ -871,12 +888,8 @@ impl Integrator for Bdf {
                         st.factorizations += 1;
                         lu_c = c;
                     }
-                    let yp = &y_pred;
-                    team::chunked([&mut y_new, &mut dcorr], &mut sums, &|r, [y_new, dcorr]| {
-                        y_new.copy_from_slice(&yp[r]);
-                        dcorr.fill(0.0);
-                        0.0
-                    });
+                    // y_new is at the prediction here (every path back to
+                    // this point puts it there)
                     let mut converged = false;
                     let mut old_norm: Option<f64> = None;
                     let mut k_done = 0;
@@ -884,11 +897,11 @@ impl Integrator for Bdf {
                     let pred_piecewise = c_exact
                         && jac_piecewise
                         && (newton.exact() || newton.cheap())
-                        && sys.linear_piece(&y_pred, &mut piece_pred);
+                        && sys.linear_piece(&y_new, &mut piece_pred);
                     if pred_piecewise && newton.cheap() && piece_pred != piece_jac {
                         // a block matrix is cheap to remake: keep its blocks
                         // exact on the prediction's piece
-                        sys.jacobian(t_new, &y_pred, &mut newton.jac);
+                        sys.jacobian(t_new, &y_new, &mut newton.jac);
                         st.jacobian_evaluations += 1;
                         piece_jac.clone_from(&piece_pred);
                         newton.factor(c, t)?;
@@ -973,8 +986,10 @@ impl Integrator for Bdf {
                         }
                         break (converged, k_done);
                     }
-                    sys.jacobian(t_new, &y_pred, &mut newton.jac);
-                    jac_piecewise = sys.linear_piece(&y_pred, &mut piece_jac);
+                    // back to the prediction for the Jacobian and the next try
+                    predict(&d[..=order], &mut y_new, &mut dcorr, &mut sums);
+                    sys.jacobian(t_new, &y_new, &mut newton.jac);
+                    jac_piecewise = sys.linear_piece(&y_new, &mut piece_jac);
                     st.jacobian_evaluations += 1;
                     newton.factored = false;
                     current_jac = true;
