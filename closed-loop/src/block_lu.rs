@@ -29,6 +29,16 @@ struct Block {
     /// blocks (it indexes the part's `lower` and `upper`)
     adj_ptr: Vec<usize>,
     adj: Vec<u16>,
+    /// the column `k` of every position (`adj[p]` is the row of `L` there):
+    /// the forward substitution is the flat list `y[adj[p]] -= L * y[src[p]]`
+    src: Vec<u16>,
+    /// the backward substitution's flat list, by column descending:
+    /// `y[back_row[e]] -= N * y[back_col[e]]` with `N = U / U_rr` (the
+    /// diagonal applied before); `back_at[p]` is the place `e` of position
+    /// `p`'s entry of `U`
+    back_row: Vec<u16>,
+    back_col: Vec<u16>,
+    back_at: Vec<u32>,
     /// this block's entries of `Part::load`
     load: std::ops::Range<usize>,
 }
@@ -51,10 +61,11 @@ struct Part {
     load: Vec<(usize, u32)>,
     /// `1 / U_kk`, blocks one after the other in elimination order
     inv_diag: Vec<f64>,
-    /// the factors along the filled pattern: `lower[p] = L_ik`,
-    /// `upper[p] = U_ki` for `i = adj[p]`, `p` in row / column `k`'s range
+    /// the factors along the filled pattern: `lower[p] = L_ik` for `i =
+    /// adj[p]`, `p` in column `k`'s range; `back[base + back_at[p]] = U_ki
+    /// / U_kk` (in the backward substitution's order)
     lower: Vec<f64>,
-    upper: Vec<f64>,
+    back: Vec<f64>,
     /// the Jacobian values (in `load` order) and the `c` the current
     /// factors were made from: a block whose values and `c` are unchanged
     /// keeps its factors
@@ -276,12 +287,30 @@ impl Part {
             load.extend(b.load);
             largest = largest.max(b.idx.len());
             dim += b.idx.len();
+            let m = b.adj.len();
+            let mut src = vec![0u16; m];
+            for k in 0..b.idx.len() {
+                src[b.adj_ptr[k]..b.adj_ptr[k + 1]].fill(k as u16);
+            }
+            // the entries of U by column descending (rows ascending within)
+            let mut by_col: Vec<usize> = (0..m).collect();
+            by_col.sort_by_key(|&p| (std::cmp::Reverse(b.adj[p]), src[p]));
+            let mut back_at = vec![0u32; m];
+            for (e, &p) in by_col.iter().enumerate() {
+                back_at[p] = e as u32;
+            }
+            let back_row = by_col.iter().map(|&p| src[p]).collect();
+            let back_col = by_col.iter().map(|&p| b.adj[p]).collect();
             let adj_ptr = b.adj_ptr.iter().map(|p| p + fill).collect();
-            fill += b.adj.len();
+            fill += m;
             blocks.push(Block {
                 idx: b.idx,
                 adj_ptr,
                 adj: b.adj,
+                src,
+                back_row,
+                back_col,
+                back_at,
                 load: first..load.len(),
             });
         }
@@ -292,7 +321,7 @@ impl Part {
             load,
             inv_diag: vec![0.0; dim],
             lower: vec![0.0; fill],
-            upper: vec![0.0; fill],
+            back: vec![0.0; fill],
             loaded: vec![f64::NAN; n_load],
             loaded_c: f64::NAN,
             scratch: vec![0.0; largest * largest],
@@ -358,7 +387,7 @@ impl Part {
                 for (q, &i) in nb.iter().enumerate() {
                     let i = i as usize;
                     self.lower[base + s + q] = a[i * b + k];
-                    self.upper[base + s + q] = a[k * b + i];
+                    self.back[base + blk.back_at[s + q] as usize] = a[k * b + i] * inv;
                 }
             }
             // back to zero: only the filled pattern was written
@@ -381,24 +410,22 @@ impl Part {
 
     /// `y <- (L U)^-1 y` for one block (`y` its entries in elimination
     /// order, `d` the block's first position in `inv_diag`).
+    ///
+    /// Both substitutions are flat lists of updates in column order: no
+    /// loop per column, whose short and varying lengths would make the
+    /// processor mispredict a branch at nearly every column.
     fn solve_block(&self, blk: &Block, d: usize, y: &mut [f64]) {
-        let base = blk.adj_ptr[0];
-        for k in 0..y.len() {
-            let yk = y[k];
-            if yk != 0.0 {
-                let (s, e) = (blk.adj_ptr[k], blk.adj_ptr[k + 1]);
-                for (&i, &l) in blk.adj[s - base..e - base].iter().zip(&self.lower[s..e]) {
-                    y[i as usize] -= l * yk;
-                }
-            }
+        let (base, m) = (blk.adj_ptr[0], blk.adj.len());
+        let lower = &self.lower[base..base + m];
+        for ((&i, &k), &l) in blk.adj.iter().zip(&blk.src).zip(lower) {
+            y[i as usize] -= l * y[k as usize];
         }
-        for k in (0..y.len()).rev() {
-            let (s, e) = (blk.adj_ptr[k], blk.adj_ptr[k + 1]);
-            let mut acc = y[k];
-            for (&j, &u) in blk.adj[s - base..e - base].iter().zip(&self.upper[s..e]) {
-                acc -= u * y[j as usize];
-            }
-            y[k] = acc * self.inv_diag[d + k];
+        for (yk, &inv) in y.iter_mut().zip(&self.inv_diag[d..]) {
+            *yk *= inv;
+        }
+        let back = &self.back[base..base + m];
+        for ((&i, &k), &u) in blk.back_row.iter().zip(&blk.back_col).zip(back) {
+            y[i as usize] -= u * y[k as usize];
         }
     }
 
