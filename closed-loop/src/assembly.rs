@@ -126,6 +126,32 @@ impl Csr {
         b
     }
 
+    /// The rows with entries.
+    pub fn nonempty_rows(&self) -> Vec<u32> {
+        (0..self.nrows())
+            .filter(|&r| self.row_ptr[r + 1] > self.row_ptr[r])
+            .map(|r| r as u32)
+            .collect()
+    }
+
+    /// `out[r - lo] += (self * x)[r]` for the rows `r` of `rows` (sorted)
+    /// in `lo .. lo + out.len()`: for a matrix with few non-empty rows.
+    pub fn add_listed_rows(&self, rows: &[u32], lo: usize, x: &[f64], out: &mut [f64]) {
+        let first = rows.partition_point(|&r| (r as usize) < lo);
+        for &r in &rows[first..] {
+            let r = r as usize;
+            if r >= lo + out.len() {
+                break;
+            }
+            let (a, b) = (self.row_ptr[r], self.row_ptr[r + 1]);
+            let mut acc = 0.0;
+            for (v, &c) in self.val[a..b].iter().zip(&self.col[a..b]) {
+                acc += v * x[c as usize];
+            }
+            out[r - lo] += acc;
+        }
+    }
+
     /// Rows `lo .. lo + out.len()` of `self * x` into `out`.
     pub(crate) fn apply_rows(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
         let ptr = &self.row_ptr[lo..=lo + out.len()];
@@ -216,6 +242,8 @@ pub struct ClosedLoop {
     jac_base: Vec<f64>,
     /// (CSC position, saturated row k, value G_rk F_kc)
     jac_terms: Vec<(usize, u32, f64)>,
+    /// the rows of `G` with entries (most have none)
+    g_rows: Vec<u32>,
 }
 
 /// `est_base[p][b]` of the state layout (see the module's documentation).
@@ -508,6 +536,7 @@ impl ClosedLoop {
             .into_iter()
             .map(|(c, r, k, v)| (pos(c, r), k, v))
             .collect();
+        let g_rows = gm.nonempty_rows();
         Ok(ClosedLoop {
             n,
             nodes,
@@ -521,6 +550,7 @@ impl ClosedLoop {
             jac_row,
             jac_base,
             jac_terms,
+            g_rows,
         })
     }
 
@@ -622,7 +652,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         let bounds = self.cl.m.row_bounds();
         crate::team::ranges(dy, &bounds, &|rows, piece| {
             self.cl.m.apply_rows(rows.start, y, piece, false);
-            self.cl.g.apply_rows(rows.start, w, piece, true);
+            self.cl.g.add_listed_rows(&self.cl.g_rows, rows.start, w, piece);
         });
     }
 
