@@ -622,15 +622,85 @@ impl ClosedLoop {
 pub struct LoopOde<'a> {
     cl: &'a ClosedLoop,
     scratch: std::cell::RefCell<Vec<f64>>,
+    /// `M` by row ranges, for the team of the thread that made this
+    m_rows: SortedRows,
 }
 
 impl<'a> LoopOde<'a> {
-    /// Wraps an assembled loop.
+    /// Wraps an assembled loop (its products split for the current
+    /// [`team`](crate::team)).
     pub fn new(cl: &'a ClosedLoop) -> Self {
         let k = cl.saturated_count();
         LoopOde {
             cl,
             scratch: std::cell::RefCell::new(vec![0.0; k]),
+            m_rows: SortedRows::new(&cl.m, cl.m.row_bounds()),
+        }
+    }
+}
+
+/// A CSR matrix cut in row ranges, the rows of each range stored in order
+/// of their length: consecutive rows then have equal lengths, so the
+/// processor predicts where each row's loop ends (with rows in their own
+/// order, of 1 to 28 entries, it mispredicts at about every row).
+#[derive(Debug, Clone)]
+struct SortedRows {
+    /// the ranges' row bounds
+    bounds: Vec<usize>,
+    /// the rows in the order stored (each range's rows stay in its range)
+    rows: Vec<u32>,
+    ptr: Vec<usize>,
+    col: Vec<u32>,
+    val: Vec<f64>,
+}
+
+impl SortedRows {
+    fn new(m: &Csr, bounds: Vec<usize>) -> Self {
+        let len = |r: usize| m.row_ptr[r + 1] - m.row_ptr[r];
+        let mut rows: Vec<u32> = Vec::with_capacity(m.nrows());
+        for w in bounds.windows(2) {
+            let mut mine: Vec<u32> = (w[0] as u32..w[1] as u32).collect();
+            mine.sort_by_key(|&r| (len(r as usize), r));
+            rows.extend(mine);
+        }
+        let mut ptr = Vec::with_capacity(rows.len() + 1);
+        ptr.push(0);
+        let (mut col, mut val) = (Vec::with_capacity(m.nnz()), Vec::with_capacity(m.nnz()));
+        for &r in &rows {
+            let (a, b) = (m.row_ptr[r as usize], m.row_ptr[r as usize + 1]);
+            col.extend_from_slice(&m.col[a..b]);
+            val.extend_from_slice(&m.val[a..b]);
+            ptr.push(col.len());
+        }
+        SortedRows {
+            bounds,
+            rows,
+            ptr,
+            col,
+            val,
+        }
+    }
+
+    /// `out = (M x)[rows]` for the rows `rows` (one of the ranges).
+    fn apply(&self, rows: std::ops::Range<usize>, x: &[f64], out: &mut [f64]) {
+        for (k, &r) in self.rows[rows.clone()].iter().enumerate() {
+            let p = rows.start + k;
+            let (vals, cols) = (
+                &self.val[self.ptr[p]..self.ptr[p + 1]],
+                &self.col[self.ptr[p]..self.ptr[p + 1]],
+            );
+            // two accumulators halve the chain of dependent additions
+            let (mut a0, mut a1) = (0.0, 0.0);
+            let mut q = 0;
+            while q + 1 < vals.len() {
+                a0 += vals[q] * x[cols[q] as usize];
+                a1 += vals[q + 1] * x[cols[q + 1] as usize];
+                q += 2;
+            }
+            if q < vals.len() {
+                a0 += vals[q] * x[cols[q] as usize];
+            }
+            out[r as usize - rows.start] = a0 + a1;
         }
     }
 }
@@ -649,10 +719,12 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
             *v = v.clamp(-mlev, mlev);
         }
         let w: &[f64] = w;
-        let bounds = self.cl.m.row_bounds();
-        crate::team::ranges(dy, &bounds, &|rows, piece| {
-            self.cl.m.apply_rows(rows.start, y, piece, false);
-            self.cl.g.add_listed_rows(&self.cl.g_rows, rows.start, w, piece);
+        let m = &self.m_rows;
+        crate::team::ranges(dy, &m.bounds, &|rows, piece| {
+            m.apply(rows.clone(), y, piece);
+            self.cl
+                .g
+                .add_listed_rows(&self.cl.g_rows, rows.start, w, piece);
         });
     }
 
