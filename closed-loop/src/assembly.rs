@@ -879,3 +879,58 @@ pub fn centralized_matrix(sys: &BlockSystem, k: &[Block]) -> Csr {
     }
     Csr::from_triplets(dim, dim, t)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows of 0 to 9 entries, by a fixed rule.
+    fn matrix(rows: usize) -> Csr {
+        let mut t = Vec::new();
+        for r in 0..rows {
+            for k in 0..(r * 7 + 3) % 10 {
+                let c = (r * 31 + k * 17) % rows;
+                t.push((r as u32, c as u32, 1.0 + (r + 3 * k) as f64 * 0.01));
+            }
+        }
+        Csr::from_triplets(rows, rows, t)
+    }
+
+    #[test]
+    fn rows_sorted_by_length_give_the_products_bits() {
+        let m = matrix(500);
+        let x: Vec<f64> = (0..500).map(|i| (i as f64 * 0.3).cos()).collect();
+        let mut plain = vec![0.0; 500];
+        m.apply(&x, &mut plain, false);
+        for bounds in [vec![0, 500], vec![0, 1, 250, 250, 499, 500]] {
+            let s = SortedRows::new(&m, bounds.clone());
+            let mut out = vec![f64::NAN; 500];
+            for w in bounds.windows(2) {
+                s.apply(w[0]..w[1], &x, &mut out[w[0]..w[1]]);
+            }
+            for (a, b) in out.iter().zip(&plain) {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn listed_rows_add_the_products_of_the_non_empty_rows() {
+        let m = matrix(300);
+        let rows = m.nonempty_rows();
+        assert!(rows.len() < 300 && !rows.is_empty());
+        let x: Vec<f64> = (0..300).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        let mut plain = vec![0.0; 300];
+        m.apply(&x, &mut plain, false);
+        let mut out = vec![1.0; 300];
+        let (lo, hi) = out.split_at_mut(120);
+        m.add_listed_rows(&rows, 0, &x, lo);
+        m.add_listed_rows(&rows, 120, &x, hi);
+        for (a, b) in out.iter().zip(&plain) {
+            assert!(
+                (a - 1.0 - b).abs() <= 1e-12 * b.abs().max(1.0),
+                "{a} vs {b}"
+            );
+        }
+    }
+}
