@@ -156,19 +156,7 @@ impl Csr {
     pub(crate) fn apply_rows(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
         let ptr = &self.row_ptr[lo..=lo + out.len()];
         for (o, w) in out.iter_mut().zip(ptr.windows(2)) {
-            let (vals, cols) = (&self.val[w[0]..w[1]], &self.col[w[0]..w[1]]);
-            // two accumulators halve the chain of dependent additions
-            let (mut a0, mut a1) = (0.0, 0.0);
-            let mut k = 0;
-            while k + 1 < vals.len() {
-                a0 += vals[k] * x[cols[k] as usize];
-                a1 += vals[k + 1] * x[cols[k + 1] as usize];
-                k += 2;
-            }
-            if k < vals.len() {
-                a0 += vals[k] * x[cols[k] as usize];
-            }
-            let acc = a0 + a1;
+            let acc = row_dot(&self.val[w[0]..w[1]], &self.col[w[0]..w[1]], x);
             if add {
                 *o += acc;
             } else {
@@ -176,6 +164,25 @@ impl Csr {
             }
         }
     }
+}
+
+/// The product of one sparse row (`vals` at columns `cols`) with `x`,
+/// summed by two accumulators (even and odd positions, added at the end),
+/// which halves the chain of dependent additions. Every product with `M`
+/// goes through it, so that all of them give the same bits.
+#[inline]
+fn row_dot(vals: &[f64], cols: &[u32], x: &[f64]) -> f64 {
+    let (mut a0, mut a1) = (0.0, 0.0);
+    let mut k = 0;
+    while k + 1 < vals.len() {
+        a0 += vals[k] * x[cols[k] as usize];
+        a1 += vals[k + 1] * x[cols[k + 1] as usize];
+        k += 2;
+    }
+    if k < vals.len() {
+        a0 += vals[k] * x[cols[k] as usize];
+    }
+    a0 + a1
 }
 
 /// Products with fewer non-zeros run on one thread (one takes a few
@@ -685,22 +692,8 @@ impl SortedRows {
     fn apply(&self, rows: std::ops::Range<usize>, x: &[f64], out: &mut [f64]) {
         for (k, &r) in self.rows[rows.clone()].iter().enumerate() {
             let p = rows.start + k;
-            let (vals, cols) = (
-                &self.val[self.ptr[p]..self.ptr[p + 1]],
-                &self.col[self.ptr[p]..self.ptr[p + 1]],
-            );
-            // two accumulators halve the chain of dependent additions
-            let (mut a0, mut a1) = (0.0, 0.0);
-            let mut q = 0;
-            while q + 1 < vals.len() {
-                a0 += vals[q] * x[cols[q] as usize];
-                a1 += vals[q + 1] * x[cols[q + 1] as usize];
-                q += 2;
-            }
-            if q < vals.len() {
-                a0 += vals[q] * x[cols[q] as usize];
-            }
-            out[r as usize - rows.start] = a0 + a1;
+            let (a, b) = (self.ptr[p], self.ptr[p + 1]);
+            out[r as usize - rows.start] = row_dot(&self.val[a..b], &self.col[a..b], x);
         }
     }
 }

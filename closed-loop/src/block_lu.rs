@@ -261,11 +261,11 @@ impl BlockLu {
 
     /// Solves `(L U) x = rhs` in place.
     pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
+        let view = crate::team::Disjoint::new(rhs);
         if self.parts.len() == 1 {
-            self.parts[0].solve(rhs);
+            self.parts[0].solve_shared(&view);
             return;
         }
-        let view = crate::team::Disjoint::new(rhs);
         let parts: Vec<std::sync::Mutex<&mut Part>> =
             self.parts.iter_mut().map(std::sync::Mutex::new).collect();
         crate::team::pieces(parts.len(), &|k| {
@@ -427,25 +427,6 @@ impl Part {
         for ((&i, &k), &u) in blk.back_row.iter().zip(&blk.back_col).zip(back) {
             y[i as usize] -= u * y[k as usize];
         }
-    }
-
-    /// Solves in place in the global vector.
-    fn solve(&mut self, rhs: &mut [f64]) {
-        let mut work = std::mem::take(&mut self.work);
-        let mut d = 0;
-        for blk in &self.blocks {
-            let b = blk.idx.len();
-            let y = &mut work[..b];
-            for (yk, &g) in y.iter_mut().zip(&blk.idx) {
-                *yk = rhs[g];
-            }
-            self.solve_block(blk, d, y);
-            for (&yk, &g) in y.iter().zip(&blk.idx) {
-                rhs[g] = yk;
-            }
-            d += b;
-        }
-        self.work = work;
     }
 
     /// [`BlockLu::correct`] for this part's blocks; `false` if `f` is not

@@ -702,6 +702,23 @@ impl Newton {
     }
 }
 
+/// The initial state has the system's dimension and finite entries.
+fn check_initial(n: usize, y0: &[f64]) -> Result<(), IntegrationError> {
+    if y0.len() != n {
+        return Err(IntegrationError::Invalid(format!(
+            "y0 has {} entries, the system {n}",
+            y0.len()
+        )));
+    }
+    if let Some(i) = y0.iter().position(|v| !v.is_finite()) {
+        return Err(IntegrationError::Invalid(format!(
+            "the initial state has a non-finite entry (index {i}: {})",
+            y0[i]
+        )));
+    }
+    Ok(())
+}
+
 impl Integrator for Bdf {
     fn integrate(
         &self,
@@ -712,20 +729,10 @@ impl Integrator for Bdf {
         observer: &mut dyn StepObserver,
     ) -> Result<IntegrationStats, IntegrationError> {
         let n = sys.dim();
-        if y0.len() != n {
-            return Err(IntegrationError::Invalid(format!(
-                "y0 has {} entries, the system {n}",
-                y0.len()
-            )));
-        }
+        check_initial(n, y0)?;
         if !(self.rtol > 0.0 && self.atol > 0.0 && (1..=MAX_ORDER).contains(&self.max_order)) {
             return Err(IntegrationError::Invalid(
                 "rtol, atol must be positive and max_order in 1..=5".into(),
-            ));
-        }
-        if y0.iter().any(|v| !v.is_finite()) {
-            return Err(IntegrationError::Invalid(
-                "the initial state has a non-finite entry".into(),
             ));
         }
         let mut st = IntegrationStats {
@@ -1176,6 +1183,7 @@ impl Integrator for Rk4 {
         observer: &mut dyn StepObserver,
     ) -> Result<IntegrationStats, IntegrationError> {
         let n = sys.dim();
+        check_initial(n, y0)?;
         if self.step.is_nan() || self.step <= 0.0 {
             return Err(IntegrationError::Invalid(
                 "the RK4 step must be positive".into(),

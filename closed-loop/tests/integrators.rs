@@ -231,3 +231,50 @@ fn reporting_wraps_an_integrator_without_changing_it() {
     assert!(times.windows(2).all(|w| w[0] < w[1]));
     assert_eq!(times.last().copied(), Some(2.0));
 }
+
+/// Counts the accepted steps (and stops nothing).
+struct Steps(usize);
+
+impl closed_loop::integrate::StepObserver for Steps {
+    fn step(
+        &mut self,
+        _t_old: f64,
+        _t_new: f64,
+        _y: &[f64],
+        _dense: &dyn closed_loop::integrate::DenseOutput,
+    ) -> closed_loop::integrate::Flow {
+        self.0 += 1;
+        closed_loop::integrate::Flow::Continue
+    }
+}
+
+#[test]
+fn both_integrators_refuse_an_initial_state_of_the_wrong_size_or_not_finite() {
+    use closed_loop::integrate::{IntegrationError, Integrator};
+    let (a, _) = stiff_pair();
+    let ode = closed_loop::assembly::LinearOde::new(a);
+    let bdf = Bdf::default();
+    let rk4 = Rk4 { step: 1e-3 };
+    let integrators: [&dyn Integrator; 2] = [&bdf, &rk4];
+    for integrator in integrators {
+        for (y0, says) in [
+            (vec![1.0], "1 entries, the system 2"),
+            (vec![1.0, 2.0, 3.0], "3 entries, the system 2"),
+            (vec![1.0, f64::NAN], "index 1"),
+            (vec![f64::INFINITY, 0.0], "index 0"),
+        ] {
+            let mut seen = Steps(0);
+            match integrator.integrate(&ode, 0.0, &y0, 1.0, &mut seen) {
+                Err(IntegrationError::Invalid(m)) => assert!(m.contains(says), "{m}"),
+                other => panic!("{y0:?}: {other:?}"),
+            }
+            assert_eq!(seen.0, 0, "no step is taken");
+        }
+        // and a good one runs
+        let mut seen = Steps(0);
+        integrator
+            .integrate(&ode, 0.0, &[1.0, 1.0], 0.01, &mut seen)
+            .unwrap();
+        assert!(seen.0 > 0);
+    }
+}
