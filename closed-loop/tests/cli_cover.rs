@@ -1,20 +1,13 @@
 //! `cbdo cover` and `cbdo generate` as a user runs them.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn cbdo() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cbdo"))
-}
+mod common;
 
-fn grids() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids")
-}
+use common::{cbdo, grids};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cbdo-test-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmp("test", name)
 }
 
 /// `cbdo cover ARGS` on a shipped grid, which must succeed: its output

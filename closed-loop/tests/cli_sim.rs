@@ -1,20 +1,13 @@
 //! `cbdo design`, `cbdo simulate` and `cbdo demo` as a user runs them.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn cbdo() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cbdo"))
-}
+mod common;
 
-fn grids() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/grids")
-}
+use common::{cbdo, grids};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cbdo-sim-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmp("sim", name)
 }
 
 fn design(dir: &Path, theta: &str) -> PathBuf {
