@@ -8,12 +8,14 @@
 //!   variable-order BDF with error control and a sparse LU, and RK4 for
 //!   validation;
 //! * [`simulate`]: runs, sampled outputs, the performance index `I_x` and
-//!   divergence detection.
+//!   divergence detection;
+//! * [`memory`]: transparent huge pages for a program's heap.
 
 pub mod assembly;
 mod block_lu;
 pub mod design_file;
 pub mod integrate;
+pub mod memory;
 pub mod output;
 pub mod plot;
 pub mod scenario;

@@ -5,6 +5,7 @@ mod cli;
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
+    closed_loop::memory::prefer_huge_pages();
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(code) => code,

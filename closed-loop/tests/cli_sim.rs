@@ -278,3 +278,59 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
     assert_eq!(out.status.code(), Some(0), "{err}");
 }
+
+#[test]
+fn the_restart_on_huge_pages_keeps_arguments_streams_exit_code_and_results() {
+    // without GLIBC_TUNABLES cbdo starts itself again with it set (where
+    // glibc and transparent huge pages allow); with it set (even empty) it
+    // does not: the two must be indistinguishable but for speed
+    let d = tmp("thp");
+    let f = design(&d, "9");
+    let run = |tunables: Option<&str>, out: &str| {
+        let mut c = cbdo();
+        c.arg("simulate")
+            .arg(&f)
+            .arg("--out")
+            .arg(d.join(out))
+            .args(["--samples", "21"]);
+        match tunables {
+            Some(v) => c.env("GLIBC_TUNABLES", v),
+            None => c.env_remove("GLIBC_TUNABLES"),
+        };
+        let o = c.output().unwrap();
+        let csv = std::fs::read_to_string(d.join(out).join("trajectory.csv")).unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            csv,
+        )
+    };
+    let (code_a, out_a, csv_a) = run(None, "restarted");
+    let (code_b, out_b, csv_b) = run(Some(""), "as_is");
+    assert_eq!(code_a, Some(0));
+    assert_eq!(code_a, code_b);
+    assert_eq!(csv_a, csv_b, "the same trajectory, bit for bit");
+    // the report names its output folder and the time taken: the same
+    // but for those
+    let report = |s: &str, folder: &str| -> Vec<String> {
+        s.replace(folder, "DIR")
+            .lines()
+            .map(|l| {
+                l.split("; ")
+                    .filter(|p| !p.ends_with(" ms"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            })
+            .collect()
+    };
+    assert_eq!(report(&out_a, "restarted"), report(&out_b, "as_is"));
+    assert!(out_a.contains("I_xr = "), "{out_a}");
+    // a refused call keeps its exit code and message through the restart
+    let bad = cbdo()
+        .env_remove("GLIBC_TUNABLES")
+        .args(["simulate", "no-such-design.json"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("no-such-design.json"));
+}

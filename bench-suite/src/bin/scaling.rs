@@ -751,6 +751,8 @@ fn quality(nodes: usize, svg: Option<&str>) {
 }
 
 fn main() {
+    // as `cbdo` does (its children inherit the setting)
+    closed_loop::memory::prefer_huge_pages();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |name: &str| args.iter().position(|a| a == name);
     let max = flag("--max")
