@@ -19,6 +19,8 @@
 //! `GLIBC_TUNABLES= cbdo ...` turns it off, and the restarted program does
 //! not restart again), or if the restart fails (the program goes on as it
 //! is). A library user can set the same variable for their own program.
+//! The restarted program has `CBDO_RESTARTED_FOR_HUGE_PAGES` set
+//! ([`restarted_for_huge_pages`]).
 
 /// Restarts the program with glibc's heap on transparent huge pages
 /// where that helps (see the [module](self) documentation); returns only
@@ -47,6 +49,19 @@ pub fn prefer_huge_pages() {
         let _failed = cmd
             .args(args)
             .env("GLIBC_TUNABLES", "glibc.malloc.hugetlb=1")
+            .env(RESTARTED, "1")
             .exec();
     }
+}
+
+/// Set in the environment of a program that [`prefer_huge_pages`]
+/// restarted (and so inherited by its children).
+const RESTARTED: &str = "CBDO_RESTARTED_FOR_HUGE_PAGES";
+
+/// Whether this program was restarted by [`prefer_huge_pages`] (so that
+/// `GLIBC_TUNABLES` is its setting, not the user's): a program that runs
+/// other tools, as the benchmark harness runs scipy, can then give them
+/// the user's environment.
+pub fn restarted_for_huge_pages() -> bool {
+    std::env::var_os(RESTARTED).is_some()
 }

@@ -30,6 +30,12 @@
 //!   networks of N nodes (default 200); `docs/cover-quality.svg` is its
 //!   plot.
 //!
+//! The harness, like `cbdo`, starts itself again with its heap on
+//! transparent huge pages (`closed_loop::memory`); the cases it runs
+//! inherit that. scipy runs in the environment the harness was started
+//! in, as a user runs it; `--scipy-huge-pages` gives it the same heap
+//! setting as cbdo (it gains more from it than cbdo does).
+//!
 //! Run with `cargo run --release -p bench-suite --bin scaling -- simulate`.
 
 use std::process::Command;
@@ -162,9 +168,44 @@ fn scipy(design: &str) -> Option<serde_json::Value> {
 
 /// scipy's Radau on a design file at `rtol` (atol = rtol / 100), with
 /// `samples` plant states in the answer (none if 0).
+/// Whether scipy runs on the heap setting cbdo chose for itself
+/// (`--scipy-huge-pages`) rather than in the user's environment.
+static SCIPY_HUGE_PAGES: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// `python3` in the environment the harness was started in: without the
+/// huge-page setting that `prefer_huge_pages` gave this program (a user
+/// runs scipy without it), unless `--scipy-huge-pages` asks to give scipy
+/// the same setting as cbdo.
+fn python() -> Command {
+    let mut c = Command::new("python3");
+    if closed_loop::memory::restarted_for_huge_pages()
+        && !SCIPY_HUGE_PAGES.load(std::sync::atomic::Ordering::Relaxed)
+    {
+        c.env_remove("GLIBC_TUNABLES")
+            .env_remove("CBDO_RESTARTED_FOR_HUGE_PAGES");
+    }
+    c
+}
+
+/// How scipy's heap is set up, for the tables' headers.
+fn scipy_heap() -> &'static str {
+    let tunables = std::env::var("GLIBC_TUNABLES").unwrap_or_default();
+    if !closed_loop::memory::restarted_for_huge_pages() {
+        if tunables.contains("hugetlb=1") {
+            "scipy and cbdo on huge pages (GLIBC_TUNABLES set by the user)"
+        } else {
+            "scipy and cbdo in the user's environment"
+        }
+    } else if SCIPY_HUGE_PAGES.load(std::sync::atomic::Ordering::Relaxed) {
+        "scipy on huge pages like cbdo (--scipy-huge-pages)"
+    } else {
+        "cbdo on huge pages (its default), scipy in the user's environment (--scipy-huge-pages gives it the same)"
+    }
+}
+
 fn scipy_at(design: &str, rtol: f64, samples: usize) -> Option<serde_json::Value> {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/scipy_closed_loop.py");
-    let out = Command::new("python3")
+    let out = python()
         .arg(script)
         .arg(design)
         .args([
@@ -275,6 +316,7 @@ fn simulate(max: usize, with_scipy: bool) {
     if with_scipy {
         println!();
         println!("scipy solve_ivp(Radau, exact sparse Jacobian, rtol 1e-8, atol 1e-10) on the same design files:");
+        println!("({})", scipy_heap());
         println!(
             "{:>6} {:>8} {:>12} {:>12} {:>8} {:>16}",
             "N", "states", "scipy [ms]", "cbdo [ms]", "ratio", "rel. diff I_xr"
@@ -400,6 +442,7 @@ fn time_at_error(points: &[(f64, f64)], e: f64) -> Option<f64> {
 fn precision(max: usize) {
     const SAMPLES: usize = 201;
     println!("work against accuracy: the example at theta = 15, 10 s; errors against cbdo's BDF at rtol 1e-12 (atol = rtol / 100 throughout)");
+    println!("({})", scipy_heap());
     println!("e_x = max over {SAMPLES} samples and all plant states of |x - x_ref| / max |x_ref|; e_I = |I_xr - I_ref| / I_ref");
     let dir = std::env::temp_dir().join(format!("cbdo-precision-{}", std::process::id()));
     let _ = std::fs::create_dir_all(&dir);
@@ -568,7 +611,7 @@ fn print_dense(n: usize, what: &str, t: f64, res: f64, py: Option<serde_json::Va
 
 fn scipy_dense(n: usize, care: bool) -> Option<serde_json::Value> {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/scipy_dense.py");
-    let mut cmd = Command::new("python3");
+    let mut cmd = python();
     cmd.arg(script).arg(n.to_string());
     if care {
         cmd.arg("--care");
@@ -754,6 +797,9 @@ fn main() {
     // as `cbdo` does (its children inherit the setting)
     closed_loop::memory::prefer_huge_pages();
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--scipy-huge-pages") {
+        SCIPY_HUGE_PAGES.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
     let flag = |name: &str| args.iter().position(|a| a == name);
     let max = flag("--max")
         .and_then(|k| args.get(k + 1))
