@@ -34,6 +34,11 @@ use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
 /// Edge lists: one edge per line, two 0-based node ids separated by a comma
 /// and/or spaces; `#` starts a comment. Example files ship in
 /// `data/grids/` (real power grids, with the reference covers).
+///
+/// Memory: on Linux with glibc, cbdo starts itself again once with
+/// GLIBC_TUNABLES=glibc.malloc.hugetlb=1, which puts its heap on
+/// transparent huge pages (7-20 % faster on loops of 1,000 nodes and more);
+/// set GLIBC_TUNABLES yourself (even to nothing) to turn that off.
 #[derive(Debug, Parser)]
 #[command(name = "cbdo", version, about, long_about, propagate_version = true)]
 pub struct Cli {
