@@ -4,7 +4,7 @@
 //! operators, the block factors, the BDF's vectors: tens of MiB from a
 //! few thousand nodes up). Backed by 2 MiB pages instead of 4 KiB ones
 //! they are found with far fewer page-table walks, and the simulation runs
-//! 10–20 % faster from 1,000 nodes up (measured on the paper's example at
+//! 7–20 % faster from 1,000 nodes up (measured on the paper's example at
 //! 1,000, 3,000 and 10,000 nodes; no difference at 47; peak memory a few
 //! per cent higher).
 //!

@@ -166,8 +166,6 @@ fn scipy(design: &str) -> Option<serde_json::Value> {
     scipy_at(design, 1e-8, 0)
 }
 
-/// scipy's Radau on a design file at `rtol` (atol = rtol / 100), with
-/// `samples` plant states in the answer (none if 0).
 /// Whether scipy runs on the heap setting cbdo chose for itself
 /// (`--scipy-huge-pages`) rather than in the user's environment.
 static SCIPY_HUGE_PAGES: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
@@ -203,6 +201,8 @@ fn scipy_heap() -> &'static str {
     }
 }
 
+/// scipy's Radau on a design file at `rtol` (atol = rtol / 100), with
+/// `samples` plant states in the answer (none if 0).
 fn scipy_at(design: &str, rtol: f64, samples: usize) -> Option<serde_json::Value> {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/scipy_closed_loop.py");
     let out = python()
