@@ -631,6 +631,8 @@ pub struct LoopOde<'a> {
     scratch: std::cell::RefCell<Vec<f64>>,
     /// `M` by row ranges, for the team of the thread that made this
     m_rows: SortedRows,
+    /// `G` transposed: row `k` holds the column of clamp `k`
+    g_t: Csr,
 }
 
 impl<'a> LoopOde<'a> {
@@ -642,8 +644,20 @@ impl<'a> LoopOde<'a> {
             cl,
             scratch: std::cell::RefCell::new(vec![0.0; k]),
             m_rows: SortedRows::new(&cl.m, cl.m.row_bounds()),
+            g_t: transpose(&cl.g),
         }
     }
+}
+
+/// `a` transposed.
+fn transpose(a: &Csr) -> Csr {
+    let mut t = Vec::with_capacity(a.nnz());
+    for r in 0..a.nrows() {
+        for p in a.row_ptr[r]..a.row_ptr[r + 1] {
+            t.push((a.col[p], r as u32, a.val[p]));
+        }
+    }
+    Csr::from_triplets(a.ncols, a.nrows(), t)
 }
 
 /// A CSR matrix cut in row ranges, the rows of each range stored in order
@@ -746,6 +760,37 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
     /// blocks is `A_ij` and `K_ij`, `j != i`.
     fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {
         Some(self.cl.target_blocks())
+    }
+
+    /// The clamps are the saturated inputs `F z` (level `M`), entering
+    /// through the columns of `G`.
+    fn switch_count(&self) -> usize {
+        self.cl.saturated_count()
+    }
+
+    fn switch_value(&self, k: usize, y: &[f64]) -> f64 {
+        let f = &self.cl.f;
+        let (a, b) = (f.row_ptr[k], f.row_ptr[k + 1]);
+        row_dot(&f.val[a..b], &f.col[a..b], y)
+    }
+
+    fn switch_values(&self, y: &[f64], w: &mut [f64]) {
+        self.cl.f.apply_par(y, w, false);
+    }
+
+    fn switch_level(&self) -> f64 {
+        self.cl.saturation
+    }
+
+    fn switch_column(&self, k: usize, out: &mut Vec<(usize, f64)>) {
+        out.clear();
+        let (a, b) = (self.g_t.row_ptr[k], self.g_t.row_ptr[k + 1]);
+        out.extend(
+            self.g_t.col[a..b]
+                .iter()
+                .zip(&self.g_t.val[a..b])
+                .map(|(&c, &v)| (c as usize, v)),
+        );
     }
 
     /// The saturation state of every clamped input: -1, 0 or 1.

@@ -22,6 +22,19 @@
 //! block-Jacobi matrix of the block LU the first correction is accepted
 //! from the contraction rate measured on earlier steps (with a margin of
 //! 10).
+//!
+//! A system with clamps `sat(w_k)`, `w = S y` ([`OdeSystem::switch_count`])
+//! has a kink at every switch: `y''` jumps by `± b_k w_k'`. A multistep
+//! method's differences, made on the old piece, do not follow it, so a
+//! step across a switch would commit an error of the order of the jump
+//! times `h^2` that its error estimate under-reports. [`Bdf`] therefore
+//! finds, after each step, the clamps whose state changed, locates each
+//! crossing on the step's interpolating polynomial of `w_k` (bisection),
+//! and moves the differences to the new piece — the past values gain
+//! `jump (s - t*)^2 / 2`, which changes the first three differences — and
+//! the step's solution with them, by one solve with the Newton matrix (the
+//! Newton equation being affine on the piece). The dense output subtracts
+//! the quadratic again before each switch.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
@@ -56,6 +69,38 @@ pub trait OdeSystem {
     /// Newton solver; `None` if there is none.
     fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {
         None
+    }
+    /// For a piecewise-linear system `y' = A y + sum_k b_k sat(w_k) + c`
+    /// whose pieces are cut where a clamp argument `w = S y` crosses
+    /// `±level` ([`OdeSystem::switch_level`]): the number of clamps
+    /// (default 0, none). With clamps, [`Bdf`] locates every crossing inside
+    /// a step and moves its differences to the new piece (see
+    /// [`Bdf::locate_switches`]); the system must then also give
+    /// [`OdeSystem::switch_value`], [`OdeSystem::switch_level`] and
+    /// [`OdeSystem::switch_column`].
+    fn switch_count(&self) -> usize {
+        0
+    }
+    /// `w_k = (S y)_k` (linear in `y`: it is also applied to differences
+    /// of states).
+    fn switch_value(&self, _k: usize, _y: &[f64]) -> f64 {
+        0.0
+    }
+    /// `w = S y` (all clamps; by default one [`OdeSystem::switch_value`]
+    /// each).
+    fn switch_values(&self, y: &[f64], w: &mut [f64]) {
+        for (k, wk) in w.iter_mut().enumerate() {
+            *wk = self.switch_value(k, y);
+        }
+    }
+    /// The clamp level (`sat(w) = w.clamp(-level, level)`).
+    fn switch_level(&self) -> f64 {
+        f64::INFINITY
+    }
+    /// The entries `(row, value)` of the column `b_k` through which clamp
+    /// `k` enters `f`, into `out` (cleared first).
+    fn switch_column(&self, _k: usize, out: &mut Vec<(usize, f64)>) {
+        out.clear();
     }
 }
 
@@ -117,6 +162,10 @@ pub struct IntegrationStats {
     pub t_final: f64,
     /// Whether an observer stopped the run.
     pub stopped: bool,
+    /// Step attempts in which clamp switches were located and the
+    /// differences and the step's solution moved to the new piece
+    /// ([`Bdf::locate_switches`]).
+    pub switch_steps: usize,
     /// Whether the block-Jacobi Newton solver had to give way to the sparse LU.
     pub solver_fallback: bool,
     /// Threads the integration's large passes were shared among (the
@@ -249,6 +298,15 @@ pub struct Bdf {
     pub refactor_ratio: f64,
     /// The Newton linear solver (default [`NewtonSolver::Auto`]).
     pub solver: NewtonSolver,
+    /// For a system with clamps ([`OdeSystem::switch_count`]): locate the
+    /// time of every clamp switch inside a step and move the differences,
+    /// and the step's solution with them, to the new piece (default
+    /// `true`). Across a switch the solution's second derivative jumps,
+    /// which the differences of a multistep method, made on the old piece,
+    /// do not follow: without this the local error there is of the order
+    /// of the jump times `h^2`, not `h^(k+1)`, and the error estimate, made
+    /// for smooth solutions, under-reports it.
+    pub locate_switches: bool,
 }
 
 impl Default for Bdf {
@@ -260,6 +318,7 @@ impl Default for Bdf {
             max_order: 5,
             refactor_ratio: 0.3,
             solver: NewtonSolver::Auto,
+            locate_switches: true,
         }
     }
 }
@@ -358,6 +417,9 @@ struct BdfDense<'a> {
     h: f64,
     order: usize,
     d: &'a [Vec<f64>],
+    /// the clamp switches inside the step: before each, the solution is
+    /// the polynomial less that kink's quadratic
+    kinks: &'a [Kink],
 }
 
 impl DenseOutput for BdfDense<'_> {
@@ -376,6 +438,252 @@ impl DenseOutput for BdfDense<'_> {
                 *o += x * p[k];
             }
         }
+        for kink in self.kinks.iter().filter(|k| t < k.t) {
+            let q = 0.5 * (t - kink.t) * (t - kink.t);
+            for &(i, v) in &kink.jump {
+                if range.contains(&i) {
+                    out[i - range.start] -= q * v;
+                }
+            }
+        }
+    }
+}
+
+/// A clamp switch located inside a step: its time and the jump of the
+/// solution's second derivative there (sparse: the clamp's column times
+/// the rate of its argument, negated when the clamp engages).
+struct Kink {
+    t: f64,
+    jump: Vec<(usize, f64)>,
+}
+
+/// The clamp of argument `w` at `level`: -1, 0 (free) or 1.
+fn clamp_state(w: f64, level: f64) -> i8 {
+    if w >= level {
+        1
+    } else if w <= -level {
+        -1
+    } else {
+        0
+    }
+}
+
+/// What [`Bdf`] tracks of a system's clamps.
+struct Switches {
+    level: f64,
+    /// `S y` at the step's start
+    w_start: Vec<f64>,
+    /// `S y` at the step's end
+    w_end: Vec<f64>,
+    kinks: Vec<Kink>,
+    /// the differences `d[0..=2]` before they were moved
+    saved: Vec<Vec<f64>>,
+    moved: bool,
+    column: Vec<(usize, f64)>,
+    /// scratch of [`Switches::shift`]
+    pred: Vec<f64>,
+}
+
+impl Switches {
+    fn new(sys: &dyn OdeSystem, count: usize, y0: &[f64]) -> Self {
+        let mut w_start = vec![0.0; count];
+        if count > 0 {
+            sys.switch_values(y0, &mut w_start);
+        }
+        Switches {
+            level: sys.switch_level(),
+            w_end: vec![0.0; count],
+            w_start,
+            kinks: Vec::new(),
+            saved: Vec::new(),
+            moved: false,
+            column: Vec::new(),
+            pred: Vec::new(),
+        }
+    }
+
+    /// Whether the differences were moved to a new piece in this step.
+    fn moved(&self) -> bool {
+        self.moved
+    }
+
+    fn kinks(&self) -> &[Kink] {
+        if self.moved() {
+            &self.kinks
+        } else {
+            &[]
+        }
+    }
+
+    /// Locates the clamp switches of the step `t .. t_new` (differences
+    /// `d` before the step, correction `dcorr`, end `y_new`) on the step's
+    /// interpolating polynomial; returns whether there are any.
+    fn locate(
+        &mut self,
+        sys: &dyn OdeSystem,
+        d: &[Vec<f64>],
+        dcorr: &[f64],
+        y_new: &[f64],
+        t: f64,
+        t_new: f64,
+    ) -> bool {
+        let level = self.level;
+        sys.switch_values(y_new, &mut self.w_end);
+        let changed = self
+            .w_start
+            .iter()
+            .zip(&self.w_end)
+            .any(|(&a, &b)| clamp_state(a, level) != clamp_state(b, level));
+        self.kinks.clear();
+        if !changed {
+            return false;
+        }
+        let order = d.len() - 1;
+        let h = t_new - t;
+        for k in 0..self.w_start.len() {
+            let (p0, p1) = (
+                clamp_state(self.w_start[k], level),
+                clamp_state(self.w_end[k], level),
+            );
+            if p0 == p1 {
+                continue;
+            }
+            // the new polynomial's differences of w_k:
+            // S_k (dcorr + sum_{i >= j} d_i)
+            let mut wd = [0.0; MAX_ORDER + 1];
+            let mut acc = sys.switch_value(k, dcorr);
+            for j in (1..=order).rev() {
+                acc += sys.switch_value(k, &d[j]);
+                wd[j] = acc;
+            }
+            wd[0] = self.w_end[k];
+            let poly = |s: f64| -> (f64, f64) {
+                // value and derivative
+                let (mut v, mut dv) = (wd[0], 0.0);
+                let (mut p, mut dp) = (1.0, 0.0);
+                for m in 0..order {
+                    let den = h * (m + 1) as f64;
+                    let a = (s - (t_new - h * m as f64)) / den;
+                    dp = dp * a + p / den;
+                    p *= a;
+                    v += wd[m + 1] * p;
+                    dv += wd[m + 1] * dp;
+                }
+                (v, dv)
+            };
+            // the boundaries crossed, in order: leaving a clamp (the jump
+            // is +b_k w'), engaging one (-b_k w')
+            let mut crossings = [(0.0, 0.0); 2];
+            let mut nc = 0;
+            if p0 != 0 {
+                crossings[nc] = (p0 as f64 * level, 1.0);
+                nc += 1;
+            }
+            if p1 != 0 {
+                crossings[nc] = (p1 as f64 * level, -1.0);
+                nc += 1;
+            }
+            let mut lo = t;
+            for &(b, sign) in &crossings[..nc] {
+                let f_lo = poly(lo).0 - b;
+                let f_hi = poly(t_new).0 - b;
+                if f_lo == 0.0 || f_lo.signum() == f_hi.signum() {
+                    continue;
+                }
+                let (mut a, mut c) = (lo, t_new);
+                for _ in 0..60 {
+                    let mid = 0.5 * (a + c);
+                    let fm = poly(mid).0 - b;
+                    if fm.signum() == f_lo.signum() {
+                        a = mid;
+                    } else {
+                        c = mid;
+                    }
+                    if c - a <= 4.0 * f64::EPSILON * t_new.abs() {
+                        break;
+                    }
+                }
+                let ts = 0.5 * (a + c);
+                let slope = poly(ts).1;
+                sys.switch_column(k, &mut self.column);
+                self.kinks.push(Kink {
+                    t: ts,
+                    jump: self
+                        .column
+                        .iter()
+                        .map(|&(i, v)| (i, sign * slope * v))
+                        .collect(),
+                });
+                lo = ts;
+            }
+        }
+        !self.kinks.is_empty()
+    }
+
+    /// Moves the differences before the step (`t`, step `h`) from the old
+    /// piece to the new one: each kink at `t*` with jump `J` adds the
+    /// quadratic `J (s - t*)^2 / 2` to the past, which changes `d[0..=2]`.
+    fn move_differences(&mut self, d: &mut [Vec<f64>], order: usize, t: f64, h: f64) {
+        let kept = order.min(2) + 1;
+        self.saved.resize_with(kept, Vec::new);
+        for (s, dj) in self.saved.iter_mut().zip(d.iter()) {
+            s.clone_from(dj);
+        }
+        self.moved = true;
+        for kink in &self.kinks {
+            let a = t - kink.t;
+            let c = [0.5 * a * a, 0.5 * (2.0 * a * h - h * h), h * h];
+            for &(i, v) in &kink.jump {
+                for (dj, cj) in d[..kept].iter_mut().zip(c) {
+                    dj[i] += cj * v;
+                }
+            }
+        }
+    }
+
+    /// The moved differences' change of the Newton right-hand side,
+    /// `sum_j coef_j dD_j`, added into `rhs`; returns their change of the
+    /// prediction, `sum_j dD_j`.
+    fn shift(&mut self, order: usize, t: f64, h: f64, coef: &[f64; 3], rhs: &mut [f64]) -> &[f64] {
+        let kept = order.min(2) + 1;
+        let pred = &mut self.pred;
+        pred.clear();
+        pred.resize(rhs.len(), 0.0);
+        for kink in &self.kinks {
+            let a = t - kink.t;
+            let c = [0.5 * a * a, 0.5 * (2.0 * a * h - h * h), h * h];
+            let (mut r, mut p) = (0.0, 0.0);
+            for j in 0..kept {
+                r += coef[j] * c[j];
+                p += c[j];
+            }
+            for &(i, v) in &kink.jump {
+                rhs[i] += r * v;
+                pred[i] += p * v;
+            }
+        }
+        &self.pred
+    }
+
+    /// Puts back the differences of the step's start (a rejected step).
+    fn restore(&mut self, d: &mut [Vec<f64>]) {
+        if self.moved {
+            for (dj, s) in d.iter_mut().zip(&self.saved) {
+                dj.copy_from_slice(s);
+            }
+            self.moved = false;
+        }
+    }
+
+    /// After an accepted step ending at `y`: the clamp arguments there
+    /// (those of [`Switches::locate`] unless the step was taken again).
+    fn accept(&mut self, sys: &dyn OdeSystem, y: &[f64]) {
+        if self.moved {
+            sys.switch_values(y, &mut self.w_start);
+        } else {
+            std::mem::swap(&mut self.w_start, &mut self.w_end);
+        }
+        self.moved = false;
     }
 }
 
@@ -818,6 +1126,15 @@ impl Integrator for Bdf {
         let mut inv_scale = vec![0.0; n];
         // partial sums of the chunked passes
         let mut sums = Vec::new();
+        // clamps: their arguments at the step's start, the kinks located in
+        // the current step, the differences before they were moved to the
+        // new piece
+        let n_sw = if self.locate_switches {
+            sys.switch_count()
+        } else {
+            0
+        };
+        let mut switches = Switches::new(sys, n_sw, y0);
 
         loop {
             let min_step = 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
@@ -1002,11 +1319,40 @@ impl Integrator for Bdf {
                     current_jac = true;
                 };
                 if !converged {
+                    switches.restore(&mut d);
                     st.rejected += 1;
                     h_abs *= 0.5;
                     change_d(&mut d, order, 0.5);
                     n_equal = 0;
                     continue;
+                }
+                if n_sw > 0
+                    && !switches.moved()
+                    && switches.locate(sys, &d[..=order], &dcorr, &y_new, t, t_new)
+                {
+                    // move the differences to the new piece and the step's
+                    // solution with them: the Newton equation
+                    // c f(y_pred + d) - psi - d = 0 is affine on the piece,
+                    // and the moved differences shift the prediction by
+                    // P = sum_j dD_j and psi by sum_j g_j dD_j, so the
+                    // solution moves by (I - c J)^-1 (P - sum_j g_j dD_j)
+                    // and the correction d by that less P
+                    switches.move_differences(&mut d, order, t, h);
+                    st.switch_steps += 1;
+                    let mut coef = [1.0; 3];
+                    for (j, cj) in coef.iter_mut().enumerate().take(order + 1).skip(1) {
+                        *cj -= gk[j];
+                    }
+                    dy.fill(0.0);
+                    let shift = switches.shift(order, t, h, &coef, &mut dy);
+                    newton.solve(&mut dy);
+                    st.solves += 1;
+                    for (((yv, dc), &v), &p) in
+                        y_new.iter_mut().zip(dcorr.iter_mut()).zip(&*dy).zip(shift)
+                    {
+                        *yv += v;
+                        *dc += v - p;
+                    }
                 }
                 let safety =
                     0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
@@ -1023,6 +1369,7 @@ impl Integrator for Bdf {
                 });
                 let err = error_const[order].abs() * (sum / n as f64).sqrt();
                 if err > 1.0 {
+                    switches.restore(&mut d);
                     st.rejected += 1;
                     let factor = MIN_FACTOR.max(safety * err.powf(-1.0 / (order as f64 + 1.0)));
                     h_abs *= factor;
@@ -1064,8 +1411,12 @@ impl Integrator for Bdf {
                     h: h_step,
                     order,
                     d: &d[..=order],
+                    kinks: switches.kinks(),
                 },
             );
+            if n_sw > 0 {
+                switches.accept(sys, &d[0]);
+            }
             if flow == Flow::Stop {
                 st.stopped = true;
                 return Ok(st);

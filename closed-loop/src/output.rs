@@ -69,7 +69,7 @@ pub fn summary_json(run: &Run, elapsed_s: f64) -> Value {
         "integrator": {
             "steps": st.steps, "rejected": st.rejected, "rhs_evaluations": st.rhs_evaluations,
             "jacobian_evaluations": st.jacobian_evaluations, "factorizations": st.factorizations,
-            "solves": st.solves, "solver_fallback": st.solver_fallback,
+            "solves": st.solves, "switch_steps": st.switch_steps, "solver_fallback": st.solver_fallback,
         },
     });
     if let Status::Diverged { t, index, value } = d.status {

@@ -278,3 +278,137 @@ fn both_integrators_refuse_an_initial_state_of_the_wrong_size_or_not_finite() {
         assert!(seen.0 > 0);
     }
 }
+
+/// `y1' = sat(y2)`, `y2' = s` (clamp level 1): `y2 = y2(0) + s t`, and
+/// `y1` a parabola until `y2` reaches the clamp, a line after it (a jump
+/// of `y1''` there), or the other way round for `s < 0` from above.
+struct Ramp {
+    slope: f64,
+    cp: Vec<usize>,
+    ri: Vec<usize>,
+}
+
+impl Ramp {
+    fn new(slope: f64) -> Self {
+        Ramp {
+            slope,
+            cp: vec![0, 1, 3],
+            ri: vec![0, 0, 1],
+        }
+    }
+}
+
+impl closed_loop::integrate::OdeSystem for Ramp {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rhs(&self, _t: f64, y: &[f64], dy: &mut [f64]) {
+        dy[0] = y[1].clamp(-1.0, 1.0);
+        dy[1] = self.slope;
+    }
+    fn jacobian_pattern(&self) -> (&[usize], &[usize]) {
+        (&self.cp, &self.ri)
+    }
+    fn jacobian(&self, _t: f64, y: &[f64], v: &mut [f64]) {
+        v[0] = 0.0;
+        v[1] = if y[1].abs() < 1.0 { 1.0 } else { 0.0 };
+        v[2] = 0.0;
+    }
+    fn linear_piece(&self, y: &[f64], piece: &mut Vec<i8>) -> bool {
+        piece.clear();
+        piece.push(if y[1] >= 1.0 {
+            1
+        } else if y[1] <= -1.0 {
+            -1
+        } else {
+            0
+        });
+        true
+    }
+    fn switch_count(&self) -> usize {
+        1
+    }
+    fn switch_value(&self, _k: usize, y: &[f64]) -> f64 {
+        y[1]
+    }
+    fn switch_level(&self) -> f64 {
+        1.0
+    }
+    fn switch_column(&self, _k: usize, out: &mut Vec<(usize, f64)>) {
+        out.clear();
+        out.push((0, 1.0));
+    }
+}
+
+/// `y1` of [`Ramp`] from `y(0) = (0, w0)`, exactly.
+fn ramp_exact(slope: f64, w0: f64, t: f64) -> f64 {
+    // y1 = integral of sat(w0 + slope s) ds
+    let sat_int = |a: f64, b: f64| -> f64 {
+        // integral over [a, b] of sat(w0 + slope s)
+        let n = 20_000;
+        let h = (b - a) / n as f64;
+        (0..n)
+            .map(|k| {
+                let s = a + (k as f64 + 0.5) * h;
+                (w0 + slope * s).clamp(-1.0, 1.0) * h
+            })
+            .sum()
+    };
+    // split at the clamp times, where the integrand has a kink; the
+    // midpoint rule is exact on the linear and constant pieces
+    let mut cuts = vec![0.0, t];
+    for level in [-1.0, 1.0] {
+        let tc = (level - w0) / slope;
+        if tc > 0.0 && tc < t {
+            cuts.push(tc);
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    cuts.windows(2).map(|w| sat_int(w[0], w[1])).sum()
+}
+
+#[test]
+fn bdf_follows_a_clamp_switch_to_the_tolerance() {
+    use closed_loop::integrate::{DenseOutput, Flow, Integrator, StepObserver};
+    /// `y1` at every step's end and, from the dense output, at three
+    /// points inside every step
+    struct Ends(Vec<(f64, f64)>);
+    impl StepObserver for Ends {
+        fn step(&mut self, a: f64, b: f64, y: &[f64], d: &dyn DenseOutput) -> Flow {
+            self.0.push((b, y[0]));
+            for x in [0.25, 0.5, 0.75] {
+                let t = a + x * (b - a);
+                let mut out = [0.0];
+                d.eval(t, 0..1, &mut out);
+                self.0.push((t, out[0]));
+            }
+            Flow::Continue
+        }
+    }
+    for (slope, w0) in [(1.0, 0.0), (-1.3, 2.0), (-0.7, 0.5)] {
+        let sys = Ramp::new(slope);
+        let mut worst = [0.0f64; 2];
+        for (k, locate) in [false, true].into_iter().enumerate() {
+            let bdf = Bdf {
+                rtol: 1e-6,
+                atol: 1e-8,
+                locate_switches: locate,
+                ..Default::default()
+            };
+            let mut ends = Ends(Vec::new());
+            bdf.integrate(&sys, 0.0, &[0.0, w0], 5.0, &mut ends)
+                .unwrap();
+            for (t, y) in ends.0 {
+                worst[k] = worst[k].max((y - ramp_exact(slope, w0, t)).abs());
+            }
+        }
+        eprintln!(
+            "slope {slope}: error without location {:.2e}, with {:.2e}",
+            worst[0], worst[1]
+        );
+        assert!(
+            worst[1] < 2e-7 && worst[1] < 0.1 * worst[0],
+            "slope {slope}: {worst:?}"
+        );
+    }
+}

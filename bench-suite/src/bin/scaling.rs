@@ -12,9 +12,11 @@
 //!
 //! * `scaling precision [--max N]`: work against accuracy for N = 47 and
 //!   1000 — cbdo's BDF and scipy's Radau each at several tolerances, their
-//!   errors against a tight reference (cbdo's BDF at rtol 1e-12), and the
-//!   time ratio at equal accuracy (cbdo's time interpolated, log-log, at
-//!   each scipy run's error). Needs python3 with numpy and scipy.
+//!   errors against a tight reference (cbdo's BDF at rtol 1e-12) at 1,001
+//!   times, and the time ratio at equal accuracy (cbdo's time interpolated,
+//!   log-log, at each scipy run's error). cbdo's tolerances run in rounds
+//!   with one scipy run between rounds, and cbdo's time is the median over
+//!   the rounds. Needs python3 with numpy and scipy.
 //!
 //! * `scaling dense [--max n] [--scipy]`: dense Lyapunov and Riccati
 //!   solves at n = 200, 500, 1000, side by side with scipy's
@@ -440,7 +442,7 @@ fn time_at_error(points: &[(f64, f64)], e: f64) -> Option<f64> {
 }
 
 fn precision(max: usize) {
-    const SAMPLES: usize = 201;
+    const SAMPLES: usize = 1001;
     println!("work against accuracy: the example at theta = 15, 10 s; errors against cbdo's BDF at rtol 1e-12 (atol = rtol / 100 throughout)");
     println!("({})", scipy_heap());
     println!("e_x = max over {SAMPLES} samples and all plant states of |x - x_ref| / max |x_ref|; e_I = |I_xr - I_ref| / I_ref");
@@ -474,45 +476,71 @@ fn precision(max: usize) {
         };
         println!();
         println!("N = {n}:");
+        // cbdo's tolerances in rounds, with one scipy run between rounds,
+        // so that both tools are timed over the same stretch of the
+        // machine's drift; cbdo's time is the median over the rounds
+        let reps = if n <= 100 { 3 } else { 1 };
+        let cbdo_tols = [1e-6, 1e-7, 1e-8, 1e-9, 1e-10];
+        let scipy_tols = [1e-7, 1e-8, 1e-9];
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); cbdo_tols.len()];
+        let mut found: Vec<Option<serde_json::Value>> = vec![None; cbdo_tols.len()];
+        let mut theirs = Vec::new();
+        for round in 0..=scipy_tols.len() {
+            for (k, &rtol) in cbdo_tols.iter().enumerate() {
+                if let Some(v) = run(rtol, reps) {
+                    times[k].push(v["simulate_s"].as_f64().unwrap_or(f64::NAN));
+                    found[k] = Some(v);
+                }
+            }
+            let Some(&rtol) = scipy_tols.get(round) else {
+                continue;
+            };
+            if let Some(v) = scipy_at(&d, rtol, SAMPLES) {
+                let (ex, ei) = errors(&v, &reference);
+                let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
+                theirs.push((rtol, t, ex, ei, v["steps"].clone()));
+            }
+        }
         println!(
             "{:>8} {:>8} {:>12} {:>7} {:>10} {:>10}",
             "tool", "rtol", "time [ms]", "steps", "e_x", "e_I"
         );
-        let reps = if n <= 100 { 5 } else { 2 };
         let mut ours = Vec::new();
-        for rtol in [1e-7, 1e-8, 1e-9, 1e-10] {
-            let Some(v) = run(rtol, reps) else { continue };
-            let (ex, ei) = errors(&v, &reference);
-            let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
+        for ((&rtol, ts), v) in cbdo_tols.iter().zip(&mut times).zip(&found) {
+            let Some(v) = v else { continue };
+            let (ex, ei) = errors(v, &reference);
+            ts.sort_by(f64::total_cmp);
+            let t = ts[ts.len() / 2];
             println!(
-                "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}",
+                "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}   (rounds: {})",
                 "cbdo",
                 rtol,
                 t * 1e3,
                 v["steps"],
                 ex,
-                ei
+                ei,
+                ts.iter()
+                    .map(|x| format!("{:.1}", x * 1e3))
+                    .collect::<Vec<_>>()
+                    .join(" ")
             );
             ours.push((rtol, t, ex, ei));
         }
-        let mut theirs = Vec::new();
-        for rtol in [1e-7, 1e-8, 1e-9] {
-            let Some(v) = scipy_at(&d, rtol, SAMPLES) else {
-                continue;
-            };
-            let (ex, ei) = errors(&v, &reference);
-            let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
+        for (rtol, t, ex, ei, steps) in &theirs {
             println!(
                 "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}",
                 "scipy",
                 rtol,
                 t * 1e3,
-                v["steps"],
+                steps,
                 ex,
                 ei
             );
-            theirs.push((rtol, t, ex, ei));
         }
+        let theirs: Vec<(f64, f64, f64, f64)> = theirs
+            .iter()
+            .map(|&(r, t, ex, ei, _)| (r, t, ex, ei))
+            .collect();
         let on_x: Vec<(f64, f64)> = ours.iter().map(|o| (o.2, o.1)).collect();
         let on_i: Vec<(f64, f64)> = ours.iter().map(|o| (o.3, o.1)).collect();
         for &(rtol, ts, ex, ei) in &theirs {
