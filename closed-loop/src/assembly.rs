@@ -800,15 +800,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         self.cl.f.apply_par(y, w, false);
         let m = self.cl.saturation;
         piece.clear();
-        piece.extend(w.iter().map(|&a| {
-            if a >= m {
-                1
-            } else if a <= -m {
-                -1
-            } else {
-                0
-            }
-        }));
+        piece.extend(w.iter().map(|&a| crate::integrate::clamp_state(a, m)));
         true
     }
 }

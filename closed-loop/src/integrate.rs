@@ -457,8 +457,19 @@ struct Kink {
     jump: Vec<(usize, f64)>,
 }
 
-/// The clamp of argument `w` at `level`: -1, 0 (free) or 1.
-fn clamp_state(w: f64, level: f64) -> i8 {
+impl Kink {
+    /// The backward differences `0..=2` at `t` (grid of step `h`) of the
+    /// quadratic `(s - t*)^2 / 2` the kink adds to the past, per unit of
+    /// its jump (higher differences vanish).
+    fn differences(&self, t: f64, h: f64) -> [f64; 3] {
+        let a = t - self.t;
+        [0.5 * a * a, 0.5 * (2.0 * a * h - h * h), h * h]
+    }
+}
+
+/// The clamp of argument `w` at `level`: -1, 0 (free) or 1 (the piece
+/// identifier of [`OdeSystem::linear_piece`] for a clamped system).
+pub fn clamp_state(w: f64, level: f64) -> i8 {
     if w >= level {
         1
     } else if w <= -level {
@@ -631,8 +642,7 @@ impl Switches {
         }
         self.moved = true;
         for kink in &self.kinks {
-            let a = t - kink.t;
-            let c = [0.5 * a * a, 0.5 * (2.0 * a * h - h * h), h * h];
+            let c = kink.differences(t, h);
             for &(i, v) in &kink.jump {
                 for (dj, cj) in d[..kept].iter_mut().zip(c) {
                     dj[i] += cj * v;
@@ -650,8 +660,7 @@ impl Switches {
         pred.clear();
         pred.resize(rhs.len(), 0.0);
         for kink in &self.kinks {
-            let a = t - kink.t;
-            let c = [0.5 * a * a, 0.5 * (2.0 * a * h - h * h), h * h];
+            let c = kink.differences(t, h);
             let (mut r, mut p) = (0.0, 0.0);
             for j in 0..kept {
                 r += coef[j] * c[j];
@@ -1319,17 +1328,13 @@ impl Integrator for Bdf {
                     current_jac = true;
                 };
                 if !converged {
-                    switches.restore(&mut d);
                     st.rejected += 1;
                     h_abs *= 0.5;
                     change_d(&mut d, order, 0.5);
                     n_equal = 0;
                     continue;
                 }
-                if n_sw > 0
-                    && !switches.moved()
-                    && switches.locate(sys, &d[..=order], &dcorr, &y_new, t, t_new)
-                {
+                if n_sw > 0 && switches.locate(sys, &d[..=order], &dcorr, &y_new, t, t_new) {
                     // move the differences to the new piece and the step's
                     // solution with them: the Newton equation
                     // c f(y_pred + d) - psi - d = 0 is affine on the piece,

@@ -537,13 +537,9 @@ fn precision(max: usize) {
                 ei
             );
         }
-        let theirs: Vec<(f64, f64, f64, f64)> = theirs
-            .iter()
-            .map(|&(r, t, ex, ei, _)| (r, t, ex, ei))
-            .collect();
         let on_x: Vec<(f64, f64)> = ours.iter().map(|o| (o.2, o.1)).collect();
         let on_i: Vec<(f64, f64)> = ours.iter().map(|o| (o.3, o.1)).collect();
-        for &(rtol, ts, ex, ei) in &theirs {
+        for &(rtol, ts, ex, ei, _) in &theirs {
             let same_tol = ours
                 .iter()
                 .find(|o| (o.0 / rtol - 1.0).abs() < 1e-9)
