@@ -330,6 +330,14 @@ const MAX_FACTOR: f64 = 10.0;
 /// A first Newton correction judged by a rate measured on earlier steps
 /// must pass the convergence test with this margin.
 const RATE_MARGIN: f64 = 0.1;
+/// The relative change of `c = h / alpha` below which the factorised
+/// matrix counts as made at the current `c`. A step of unchanged length
+/// has `h = (t + h) - t`, which differs from the previous `h` by ulps of
+/// `t` (relative 1e-14 at `t / h` = 100, accumulating over the steps that
+/// keep one factorisation); a matrix that far off leaves a Newton error of
+/// about that fraction of the correction after one iteration, far below
+/// any Newton tolerance.
+const C_ROUNDING: f64 = 1e-10;
 const KAPPA: [f64; 6] = [0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0];
 
 /// `R` of Shampine's step-change formula (order+1 square, row-major).
@@ -1226,7 +1234,9 @@ impl Integrator for Bdf {
                     let mut converged = false;
                     let mut old_norm: Option<f64> = None;
                     let mut k_done = 0;
-                    let c_exact = lu_c.to_bits() == c.to_bits();
+                    // the matrix is that of this c up to the rounding of
+                    // `t + h - t`, which moves `c` by ulps of `t / h`
+                    let c_exact = (c / lu_c - 1.0).abs() <= C_ROUNDING;
                     let pred_piecewise = c_exact
                         && jac_piecewise
                         && (newton.exact() || newton.cheap())

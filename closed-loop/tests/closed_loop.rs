@@ -50,9 +50,9 @@ fn the_full_cover_is_the_traditional_observer() {
     assert_eq!(cl.dim(), 2 * 8 + 2 * 8 * 8);
     // each agent's fused estimate of node j is its single estimate in the set
     for row in 0..cl.f.nrows() {
-        let (s, e) = (cl.f.row_ptr[row], cl.f.row_ptr[row + 1]);
+        let (s, e) = (cl.f.row_ptr()[row], cl.f.row_ptr()[row + 1]);
         assert_eq!(e - s, 1);
-        assert!((cl.f.val[s] - 1.0).abs() < 1e-15);
+        assert!((cl.f.val()[s] - 1.0).abs() < 1e-15);
     }
     let r = sc.run(10.0, &Bdf::default(), 51).unwrap();
     assert_eq!(r.distributed.status, Status::Completed);
@@ -77,8 +77,8 @@ fn fused_estimate_is_the_plain_average_over_the_sets() {
             .filter(|&q| sc.cover.set(q).binary_search(&(j as u32)).is_ok())
             .collect();
         for c in 0..2 {
-            let (s, e) = (cl.f.row_ptr[row + c], cl.f.row_ptr[row + c + 1]);
-            let mut cols: Vec<usize> = cl.f.col[s..e].iter().map(|&x| x as usize).collect();
+            let (s, e) = (cl.f.row_ptr()[row + c], cl.f.row_ptr()[row + c + 1]);
+            let mut cols: Vec<usize> = cl.f.col()[s..e].iter().map(|&x| x as usize).collect();
             cols.sort_unstable();
             let mut want: Vec<usize> = sets
                 .iter()
@@ -86,7 +86,7 @@ fn fused_estimate_is_the_plain_average_over_the_sets() {
                 .collect();
             want.sort_unstable();
             assert_eq!(cols, want, "agent {i}, node {j}");
-            for v in &cl.f.val[s..e] {
+            for v in &cl.f.val()[s..e] {
                 assert!((v - 1.0 / sets.len() as f64).abs() < 1e-15);
             }
             if sets.len() > 1 {

@@ -198,9 +198,11 @@ fn default_bdf_is_accurate_on_the_stiff_example() {
         }
     }
     assert!((fast.i_x - reference.i_x).abs() <= 1e-7 * reference.i_x);
-    // most steps took a single Newton iteration
+    // nearly every step took a single Newton iteration (1.07 right-hand
+    // sides per step; 1.40 when a matrix made at the same step length
+    // counted as stale because `(t + h) - t` rounds `h`)
     assert!(
-        fast.stats.rhs_evaluations < 2 * fast.stats.steps,
+        5 * fast.stats.rhs_evaluations < 6 * fast.stats.steps,
         "{:?}",
         fast.stats
     );
