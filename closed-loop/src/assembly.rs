@@ -1028,4 +1028,50 @@ mod tests {
             );
         }
     }
+
+    /// The products skip the bounds checks: they agree with a dense
+    /// product on rectangular matrices (rows of every length, odd and
+    /// even, empty rows), and the invariant they stand on is enforced
+    /// where a matrix is made and where a vector meets it.
+    #[test]
+    fn row_products_match_a_dense_product() {
+        let (rows, cols) = (37, 23);
+        let mut t = Vec::new();
+        let mut dense = vec![vec![0.0; cols]; rows];
+        for r in 0..rows {
+            for k in 0..(r * 5) % 12 {
+                let c = (r * 13 + k * 7) % cols;
+                let v = 0.5 + ((r * 3 + k) % 11) as f64 * 0.25;
+                t.push((r as u32, c as u32, v));
+                dense[r][c] += v;
+            }
+        }
+        let m = Csr::from_triplets(rows, cols, t);
+        assert_eq!((m.nrows(), m.ncols()), (rows, cols));
+        let x: Vec<f64> = (0..cols).map(|i| (i as f64 * 0.7).sin()).collect();
+        let mut out = vec![0.0; rows];
+        m.apply(&x, &mut out, false);
+        for (r, o) in out.iter().enumerate() {
+            let want: f64 = dense[r].iter().zip(&x).map(|(a, b)| a * b).sum();
+            assert!(
+                (o - want).abs() <= 1e-14 * (1.0 + want.abs()),
+                "row {r}: {o} vs {want}"
+            );
+        }
+        assert_eq!(Csr::default().nrows(), 0);
+    }
+
+    #[test]
+    #[should_panic(expected = "outside a 3 x 2 matrix")]
+    fn an_entry_outside_the_matrix_is_refused() {
+        let _ = Csr::from_triplets(3, 2, vec![(0, 0, 1.0), (2, 2, 1.0)]);
+    }
+
+    #[test]
+    #[should_panic(expected = "shorter than the matrix has columns")]
+    fn a_short_vector_is_refused() {
+        let m = Csr::from_triplets(2, 3, vec![(0, 2, 1.0)]);
+        let mut out = vec![0.0; 2];
+        m.apply(&[1.0, 2.0], &mut out, false);
+    }
 }
