@@ -215,8 +215,8 @@ impl Csr {
 /// # Safety
 /// Every `cols[k]` is below `x.len()` (the callers check `x` against the
 /// matrix's column count, which bounds every column index of a [`Csr`]).
-/// Without the bounds checks the loop is about 10 % of a whole step
-/// faster on the example.
+/// Without the bounds checks a whole step of the 47-node example is about
+/// 7 % faster.
 #[inline]
 unsafe fn row_dot(vals: &[f64], cols: &[u32], x: &[f64]) -> f64 {
     let n = vals.len().min(cols.len());
