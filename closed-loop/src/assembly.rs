@@ -120,6 +120,23 @@ impl Csr {
         &self.val
     }
 
+    /// Row `r`: its column indices and values.
+    pub fn row(&self, r: usize) -> (&[u32], &[f64]) {
+        let (a, b) = (self.row_ptr[r], self.row_ptr[r + 1]);
+        (&self.col[a..b], &self.val[a..b])
+    }
+
+    /// Row `r` of `self * x` (the same sum as [`Csr::apply`]'s).
+    pub(crate) fn row_product(&self, r: usize, x: &[f64]) -> f64 {
+        assert!(
+            x.len() >= self.ncols,
+            "a vector shorter than the matrix has columns"
+        );
+        let (cols, vals) = self.row(r);
+        // SAFETY: the columns are below `ncols <= x.len()`.
+        unsafe { row_dot(vals, cols, x) }
+    }
+
     /// Number of stored entries.
     pub fn nnz(&self) -> usize {
         self.val.len()
@@ -832,11 +849,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
     }
 
     fn switch_value(&self, k: usize, y: &[f64]) -> f64 {
-        let f = &self.cl.f;
-        let (a, b) = (f.row_ptr[k], f.row_ptr[k + 1]);
-        assert!(y.len() >= f.ncols, "a state shorter than the loop's");
-        // SAFETY: the columns are below `ncols <= y.len()`.
-        unsafe { row_dot(&f.val[a..b], &f.col[a..b], y) }
+        self.cl.f.row_product(k, y)
     }
 
     fn switch_values(&self, y: &[f64], w: &mut [f64]) {
@@ -849,13 +862,8 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
 
     fn switch_column(&self, k: usize, out: &mut Vec<(usize, f64)>) {
         out.clear();
-        let (a, b) = (self.g_t.row_ptr[k], self.g_t.row_ptr[k + 1]);
-        out.extend(
-            self.g_t.col[a..b]
-                .iter()
-                .zip(&self.g_t.val[a..b])
-                .map(|(&c, &v)| (c as usize, v)),
-        );
+        let (cols, vals) = self.g_t.row(k);
+        out.extend(cols.iter().zip(vals).map(|(&c, &v)| (c as usize, v)));
     }
 
     /// The saturation state of every clamped input: -1, 0 or 1.

@@ -497,6 +497,7 @@ struct Switches {
     kinks: Vec<Kink>,
     /// the differences `d[0..=2]` before they were moved
     saved: Vec<Vec<f64>>,
+    /// whether the differences were moved to a new piece in this step
     moved: bool,
     column: Vec<(usize, f64)>,
     /// scratch of [`Switches::shift`]
@@ -521,13 +522,9 @@ impl Switches {
         }
     }
 
-    /// Whether the differences were moved to a new piece in this step.
-    fn moved(&self) -> bool {
-        self.moved
-    }
-
+    /// The kinks the differences were moved across in this step.
     fn kinks(&self) -> &[Kink] {
-        if self.moved() {
+        if self.moved {
             &self.kinks
         } else {
             &[]
