@@ -307,6 +307,8 @@ pub struct ClosedLoop {
     /// `est_base[p][b]`: the position of `x^_li^(p)` for the first member
     /// `l` of set `p` and its `b`-th node `i`; member `a` is `a n` further.
     est_base: Vec<Vec<usize>>,
+    /// `est_groups[i]..est_groups[i + 1]`: every estimate of node `i`
+    est_groups: Vec<usize>,
     /// Linear part.
     pub m: Csr,
     /// Fused estimates entering the saturation.
@@ -324,8 +326,10 @@ pub struct ClosedLoop {
     g_rows: Vec<u32>,
 }
 
-/// `est_base[p][b]` of the state layout (see the module's documentation).
-fn estimate_bases(sets: &[Vec<u32>], n: usize, nodes: usize) -> Vec<Vec<usize>> {
+/// `est_base[p][b]` of the state layout (see the module's documentation),
+/// and where each node's group of estimates starts (`nodes + 1` bounds,
+/// from `n nodes` to the state's dimension).
+fn estimate_layout(sets: &[Vec<u32>], n: usize, nodes: usize) -> (Vec<Vec<usize>>, Vec<usize>) {
     // states estimating each node
     let mut count = vec![0usize; nodes];
     for s in sets {
@@ -333,14 +337,17 @@ fn estimate_bases(sets: &[Vec<u32>], n: usize, nodes: usize) -> Vec<Vec<usize>> 
             count[i as usize] += s.len() * n;
         }
     }
-    // next free position in each node's group
-    let mut next = Vec::with_capacity(nodes);
+    let mut groups = Vec::with_capacity(nodes + 1);
     let mut off = n * nodes;
     for c in count {
-        next.push(off);
+        groups.push(off);
         off += c;
     }
-    sets.iter()
+    groups.push(off);
+    // next free position in each node's group
+    let mut next = groups[..nodes].to_vec();
+    let bases = sets
+        .iter()
         .map(|s| {
             s.iter()
                 .map(|&i| {
@@ -350,7 +357,8 @@ fn estimate_bases(sets: &[Vec<u32>], n: usize, nodes: usize) -> Vec<Vec<usize>> 
                 })
                 .collect()
         })
-        .collect()
+        .collect();
+    (bases, groups)
 }
 
 fn mat_mul(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> faer::Mat<f64> {
@@ -420,7 +428,7 @@ impl ClosedLoop {
             k_rows[b.i].push(b);
         }
         let sets: Vec<Vec<u32>> = cover.sets().to_vec();
-        let est_base = estimate_bases(&sets, n, nodes);
+        let (est_base, est_groups) = estimate_layout(&sets, n, nodes);
         let dim = n * nodes + n * sets.iter().map(|s| s.len() * s.len()).sum::<usize>();
         let est = |p: usize, a: usize, b: usize| est_base[p][b] + a * n;
         // fused estimates: for agent l, sorted (j, index of x^_lj^(q))
@@ -620,6 +628,7 @@ impl ClosedLoop {
             nodes,
             sets,
             est_base,
+            est_groups,
             m,
             f,
             g: gm,
@@ -678,22 +687,47 @@ impl ClosedLoop {
     }
 
     /// `sum_i ||x^_li^(p) - x_i||^2` over every estimate.
+    ///
+    /// One pass over the estimates in state order (each node's are
+    /// contiguous), by chunks on the team's threads when there is one; the
+    /// chunks' sums are added in chunk order, so the bits do not depend on
+    /// the number of threads.
     pub fn observer_error_sq(&self, z: &[f64]) -> f64 {
-        let n = self.n;
-        let mut s = 0.0;
-        for (p, set) in self.sets.iter().enumerate() {
-            for a in 0..set.len() {
-                for (b, &i) in set.iter().enumerate() {
-                    let e = self.est(p, a, b);
-                    for c in 0..n {
-                        let d = z[e + c] - z[i as usize * n + c];
-                        s += d * d;
-                    }
-                }
+        let pd = self.plant_dim();
+        let mut sums = Vec::new();
+        crate::team::scan(self.dim() - pd, &mut sums, &|r| {
+            estimate_error_sq(z, self.n, &self.est_groups, pd + r.start..pd + r.end)
+        });
+        sums.iter().sum()
+    }
+}
+
+/// `sum (z_g - x_i,c)^2` over the estimate entries `g` in `range`, where
+/// node `i`'s estimates fill `groups[i]..groups[i + 1]` (`n` entries each,
+/// estimating `x_i = z[i n..(i + 1) n]`); `range` may start or end inside
+/// an estimate.
+fn estimate_error_sq(z: &[f64], n: usize, groups: &[usize], range: std::ops::Range<usize>) -> f64 {
+    let (mut g, hi) = (range.start, range.end);
+    // the node whose group holds `g`
+    let mut i = groups.partition_point(|&b| b <= g).saturating_sub(1);
+    let mut s = 0.0;
+    while g < hi {
+        let end = groups[i + 1].min(hi);
+        let x = &z[i * n..(i + 1) * n];
+        // the entry of x_i that `g` estimates
+        let mut c = (g - groups[i]) % n;
+        for &v in &z[g..end] {
+            let d = v - x[c];
+            s += d * d;
+            c += 1;
+            if c == n {
+                c = 0;
             }
         }
-        s
+        g = end;
+        i += 1;
     }
+    s
 }
 
 /// The closed loop as an ODE, with scratch for the saturation.
@@ -986,6 +1020,46 @@ pub fn centralized_matrix(sys: &BlockSystem, k: &[Block]) -> Csr {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Any range of the estimates, starting and ending inside an estimate
+    /// or a node's group, against the sum entry by entry (groups of 0, 1
+    /// and several estimates of 3 entries, one node without estimates).
+    #[test]
+    fn estimate_errors_over_any_range_add_up() {
+        let n = 3;
+        let per_node = [2usize, 0, 1, 4, 3];
+        let mut groups = vec![n * per_node.len()];
+        for c in per_node {
+            groups.push(groups.last().unwrap() + c * n);
+        }
+        let dim = *groups.last().unwrap();
+        let z: Vec<f64> = (0..dim)
+            .map(|k| (k as f64 * 0.7).sin() + 0.1 * k as f64)
+            .collect();
+        let direct = |lo: usize, hi: usize| -> f64 {
+            let mut s = 0.0;
+            for g in lo..hi {
+                let i = (0..per_node.len())
+                    .find(|&i| groups[i] <= g && g < groups[i + 1])
+                    .unwrap();
+                let d = z[g] - z[i * n + (g - groups[i]) % n];
+                s += d * d;
+            }
+            s
+        };
+        let start = groups[0];
+        for lo in start..dim {
+            for hi in lo..=dim {
+                let got = estimate_error_sq(&z, n, &groups, lo..hi);
+                let want = direct(lo, hi);
+                assert!(
+                    (got - want).abs() <= 1e-12 * want.max(1.0),
+                    "{lo}..{hi}: {got} vs {want}"
+                );
+            }
+        }
+        assert!(direct(start, dim) > 1.0);
+    }
 
     /// Rows of 0 to 9 entries, by a fixed rule.
     fn matrix(rows: usize) -> Csr {

@@ -88,6 +88,8 @@ struct Recorder<'a> {
     next: usize,
     out: SimulationResult,
     buf: Vec<f64>,
+    /// the plant at the Gauss–Legendre points of a step, one after the other
+    gl: Vec<f64>,
     w: Vec<f64>,
     /// the chunks' largest magnitudes
     scan: Vec<f64>,
@@ -113,11 +115,22 @@ impl StepObserver for Recorder<'_> {
     fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
         // performance index on the plant, 5-point Gauss–Legendre per step
         let (mid, half) = (0.5 * (t_old + t_new), 0.5 * (t_new - t_old));
-        let mut acc = 0.0;
         let pd = self.plant_dim;
-        for (x, w) in GL_X.iter().zip(GL_W) {
-            dense.eval(mid + half * x, 0..pd, &mut self.buf[..pd]);
-            acc += w * sum_of_squares(&self.buf[..pd]);
+        // the five points in one pass (by chunks on the team's threads),
+        // then the sums here, point by point (the same bits either way)
+        let (a, rest) = self.gl.split_at_mut(pd);
+        let (b, rest) = rest.split_at_mut(pd);
+        let (c, rest) = rest.split_at_mut(pd);
+        let (d, e) = rest.split_at_mut(pd);
+        crate::team::chunked([a, b, c, d, e], &mut self.scan, &|r, points| {
+            for (out, x) in points.into_iter().zip(GL_X) {
+                dense.eval(mid + half * x, r.clone(), out);
+            }
+            0.0
+        });
+        let mut acc = 0.0;
+        for (point, w) in self.gl.chunks_exact(pd.max(1)).zip(GL_W) {
+            acc += w * sum_of_squares(point);
         }
         self.out.i_x += half * acc;
         let n = y.len();
@@ -236,6 +249,7 @@ fn run(
             stats: IntegrationStats::default(),
         },
         buf: vec![0.0; z0.len()],
+        gl: vec![0.0; GL_X.len() * plant_dim],
         w: vec![0.0; cl.map_or(0, |c| c.saturated_count())],
         scan: Vec::new(),
         blowup: s.blowup,

@@ -241,3 +241,37 @@ fn a_team_of_threads_gives_the_same_bits_as_one_thread() {
     two.stats.threads = 1;
     assert_eq!(one, two);
 }
+
+/// The observer error is the sum over every estimate `x^_li^(p)` of its
+/// squared distance to `x_i`, with the same bits on one thread and on a
+/// team of two (the 100-node loop's estimates span two chunks).
+#[test]
+fn the_observer_error_sums_every_estimate() {
+    let sc = example(100, 0.85, CoverKind::Paper, 1).unwrap();
+    let cl = sc.assemble_for_tests(15.0);
+    assert!(cl.dim() - cl.plant_dim() > closed_loop::team::CHUNK);
+    let z: Vec<f64> = (0..cl.dim()).map(|k| (k as f64 * 0.37).sin()).collect();
+    let n = cl.n;
+    let mut direct = 0.0;
+    let mut count = 0;
+    for (p, set) in cl.sets.iter().enumerate() {
+        for &l in set {
+            for &i in set {
+                let e = cl.estimate_index(p, l, i).unwrap();
+                for c in 0..n {
+                    let d = z[e + c] - z[i as usize * n + c];
+                    direct += d * d;
+                }
+                count += n;
+            }
+        }
+    }
+    assert_eq!(count, cl.dim() - cl.plant_dim(), "every estimate once");
+    let one = closed_loop::team::scope_with(1, || cl.observer_error_sq(&z));
+    let two = closed_loop::team::scope_with(2, || cl.observer_error_sq(&z));
+    assert_eq!(one.to_bits(), two.to_bits());
+    assert!((one - direct).abs() <= 1e-12 * direct, "{one} vs {direct}");
+    // the plant at its own estimates: no error
+    let zero = cl.initial_state(&z[..cl.plant_dim()], &z[..cl.plant_dim()]);
+    assert_eq!(cl.observer_error_sq(&zero).to_bits(), 0.0f64.to_bits());
+}
