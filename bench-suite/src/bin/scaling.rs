@@ -14,9 +14,10 @@
 //!   1000 — cbdo's BDF and scipy's Radau each at several tolerances, their
 //!   errors against a tight reference (cbdo's BDF at rtol 1e-12) at 1,001
 //!   times, and the time ratio at equal accuracy (cbdo's time interpolated,
-//!   log-log, at each scipy run's error). cbdo's tolerances run in rounds
-//!   with one scipy run between rounds, and cbdo's time is the median over
-//!   the rounds. Needs python3 with numpy and scipy.
+//!   log-log, at each scipy run's error). Each round runs every cbdo
+//!   tolerance, then every scipy one (five rounds at 47 nodes, three at
+//!   1,000); the ratios are taken within each round and reported as the
+//!   median and range over the rounds. Needs python3 with numpy and scipy.
 //!
 //! * `scaling dense [--max n] [--scipy]`: dense Lyapunov and Riccati
 //!   solves at n = 200, 500, 1000, side by side with scipy's
@@ -441,6 +442,39 @@ fn time_at_error(points: &[(f64, f64)], e: f64) -> Option<f64> {
     })
 }
 
+/// Appends a run's time to its slot (keeping the run); `false` if it
+/// failed.
+fn record(
+    slot: &mut Option<(serde_json::Value, Vec<f64>)>,
+    run: Option<serde_json::Value>,
+) -> bool {
+    let Some(v) = run else { return false };
+    let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
+    match slot {
+        Some((_, ts)) => ts.push(t),
+        None => *slot = Some((v, vec![t])),
+    }
+    true
+}
+
+/// The middle value (the upper one of an even count).
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s.get(s.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// `median [min, max]` of ratios, or `n/a` if there are none.
+fn ratio_range(r: &[f64]) -> String {
+    if r.is_empty() {
+        return "        n/a         ".to_string();
+    }
+    let (lo, hi) = r
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+    format!("{:5.1}x [{:4.1}, {:4.1}]", median(r), lo, hi)
+}
+
 fn precision(max: usize) {
     const SAMPLES: usize = 1001;
     println!("work against accuracy: the example at theta = 15, 10 s; errors against cbdo's BDF at rtol 1e-12 (atol = rtol / 100 throughout)");
@@ -476,46 +510,49 @@ fn precision(max: usize) {
         };
         println!();
         println!("N = {n}:");
-        // cbdo's tolerances in rounds, with one scipy run between rounds,
-        // so that both tools are timed over the same stretch of the
-        // machine's drift; cbdo's time is the median over the rounds
-        let reps = if n <= 100 { 3 } else { 1 };
+        // rounds of every cbdo tolerance then every scipy tolerance: the
+        // ratios are taken within a round, between runs minutes apart at
+        // most, so that the machine's drift (it slows under sustained
+        // load, and its speed moves by tens of per cent from one minute to
+        // the next) enters each ratio once; the median and the range of
+        // the rounds' ratios are reported
+        let (reps, rounds) = if n <= 100 { (3, 5) } else { (1, 3) };
         let cbdo_tols = [1e-6, 1e-7, 1e-8, 1e-9, 1e-10];
         let scipy_tols = [1e-7, 1e-8, 1e-9];
-        let mut times: Vec<Vec<f64>> = vec![Vec::new(); cbdo_tols.len()];
-        let mut found: Vec<Option<serde_json::Value>> = vec![None; cbdo_tols.len()];
-        let mut theirs = Vec::new();
-        for round in 0..=scipy_tols.len() {
-            for (k, &rtol) in cbdo_tols.iter().enumerate() {
-                if let Some(v) = run(rtol, reps) {
-                    times[k].push(v["simulate_s"].as_f64().unwrap_or(f64::NAN));
-                    found[k] = Some(v);
-                }
+        // per tolerance: the run (errors and steps are the same every
+        // round) and its time in each round
+        let mut ours: Vec<Option<(serde_json::Value, Vec<f64>)>> = vec![None; cbdo_tols.len()];
+        let mut theirs: Vec<Option<(serde_json::Value, Vec<f64>)>> = vec![None; scipy_tols.len()];
+        let mut complete = 0;
+        for _ in 0..rounds {
+            let mut ok = true;
+            for (slot, &rtol) in ours.iter_mut().zip(&cbdo_tols) {
+                ok &= record(slot, run(rtol, reps));
             }
-            let Some(&rtol) = scipy_tols.get(round) else {
-                continue;
-            };
-            if let Some(v) = scipy_at(&d, rtol, SAMPLES) {
-                let (ex, ei) = errors(&v, &reference);
-                let t = v["simulate_s"].as_f64().unwrap_or(f64::NAN);
-                theirs.push((rtol, t, ex, ei, v["steps"].clone()));
+            for (slot, &rtol) in theirs.iter_mut().zip(&scipy_tols) {
+                ok &= record(slot, scipy_at(&d, rtol, SAMPLES));
             }
+            if !ok {
+                break;
+            }
+            complete += 1;
+        }
+        if complete == 0 {
+            println!("  (no complete round: a run failed)");
+            continue;
         }
         println!(
-            "{:>8} {:>8} {:>12} {:>7} {:>10} {:>10}",
-            "tool", "rtol", "time [ms]", "steps", "e_x", "e_I"
+            "{:>8} {:>8} {:>12} {:>7} {:>10} {:>10}   time in each of {complete} rounds [ms]",
+            "tool", "rtol", "median [ms]", "steps", "e_x", "e_I"
         );
-        let mut ours = Vec::new();
-        for ((&rtol, ts), v) in cbdo_tols.iter().zip(&mut times).zip(&found) {
-            let Some(v) = v else { continue };
+        let print_row = |tool: &str, rtol: f64, slot: &Option<(serde_json::Value, Vec<f64>)>| {
+            let Some((v, ts)) = slot else { return };
             let (ex, ei) = errors(v, &reference);
-            ts.sort_by(f64::total_cmp);
-            let t = ts[ts.len() / 2];
             println!(
-                "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}   (rounds: {})",
-                "cbdo",
+                "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}   {}",
+                tool,
                 rtol,
-                t * 1e3,
+                median(ts) * 1e3,
                 v["steps"],
                 ex,
                 ei,
@@ -524,32 +561,44 @@ fn precision(max: usize) {
                     .collect::<Vec<_>>()
                     .join(" ")
             );
-            ours.push((rtol, t, ex, ei));
+        };
+        for (slot, &rtol) in ours.iter().zip(&cbdo_tols) {
+            print_row("cbdo", rtol, slot);
         }
-        for (rtol, t, ex, ei, steps) in &theirs {
-            println!(
-                "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}",
-                "scipy",
-                rtol,
-                t * 1e3,
-                steps,
-                ex,
-                ei
-            );
+        for (slot, &rtol) in theirs.iter().zip(&scipy_tols) {
+            print_row("scipy", rtol, slot);
         }
-        let on_x: Vec<(f64, f64)> = ours.iter().map(|o| (o.2, o.1)).collect();
-        let on_i: Vec<(f64, f64)> = ours.iter().map(|o| (o.3, o.1)).collect();
-        for &(rtol, ts, ex, ei, _) in &theirs {
-            let same_tol = ours
+        // cbdo's (error, time) points of round `r`
+        let points = |r: usize, on_i: bool| -> Vec<(f64, f64)> {
+            ours.iter()
+                .flatten()
+                .map(|(v, ts)| {
+                    let (ex, ei) = errors(v, &reference);
+                    (if on_i { ei } else { ex }, ts[r])
+                })
+                .collect()
+        };
+        println!("  cbdo faster than scipy by (median of the rounds' ratios [min, max]):");
+        for (slot, &rtol) in theirs.iter().zip(&scipy_tols) {
+            let Some((v, ts)) = slot else { continue };
+            let (ex, ei) = errors(v, &reference);
+            let same_tol = cbdo_tols
                 .iter()
-                .find(|o| (o.0 / rtol - 1.0).abs() < 1e-9)
-                .map(|o| ts / o.1);
-            let fmt = |r: Option<f64>| r.map_or("   n/a".to_string(), |r| format!("{r:5.1}x"));
+                .position(|&o| (o / rtol - 1.0).abs() < 1e-9)
+                .and_then(|k| ours[k].as_ref());
+            let ratios = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<f64> {
+                (0..complete)
+                    .filter_map(|r| f(r).map(|t| ts[r] / t))
+                    .collect()
+            };
+            let by_tol = ratios(&|r| same_tol.map(|(_, ours)| ours[r]));
+            let by_x = ratios(&|r| time_at_error(&points(r, false), ex));
+            let by_i = ratios(&|r| time_at_error(&points(r, true), ei));
             println!(
-                "  scipy at rtol {rtol:.0e}: cbdo faster by {} at the same rtol, {} at the same e_x, {} at the same e_I",
-                fmt(same_tol),
-                fmt(time_at_error(&on_x, ex).map(|t| ts / t)),
-                fmt(time_at_error(&on_i, ei).map(|t| ts / t)),
+                "    scipy at rtol {rtol:.0e}: {} at the same rtol, {} at the same e_x, {} at the same e_I",
+                ratio_range(&by_tol),
+                ratio_range(&by_x),
+                ratio_range(&by_i),
             );
         }
     }
