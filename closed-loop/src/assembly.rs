@@ -714,15 +714,31 @@ fn estimate_error_sq(z: &[f64], n: usize, groups: &[usize], range: std::ops::Ran
     while g < hi {
         let end = groups[i + 1].min(hi);
         let x = &z[i * n..(i + 1) * n];
-        // the entry of x_i that `g` estimates
-        let mut c = (g - groups[i]) % n;
-        for &v in &z[g..end] {
-            let d = v - x[c];
+        // the entry of x_i that `g` estimates: the rest of a cut estimate
+        // first, then whole ones, then the start of a cut one
+        let c = (g - groups[i]) % n;
+        let head = if c == 0 { 0 } else { (n - c).min(end - g) };
+        for (&v, &xc) in z[g..g + head].iter().zip(&x[c..]) {
+            let d = v - xc;
             s += d * d;
-            c += 1;
-            if c == n {
-                c = 0;
+        }
+        let whole = z[g + head..end].chunks_exact(n);
+        let tail = whole.remainder();
+        // four sums over the estimates in turn (one would be a chain of
+        // dependent additions)
+        let mut lanes = [0.0; 4];
+        for (k, e) in whole.enumerate() {
+            let mut t = 0.0;
+            for (&v, &xc) in e.iter().zip(x) {
+                let d = v - xc;
+                t += d * d;
             }
+            lanes[k & 3] += t;
+        }
+        s += (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+        for (&v, &xc) in tail.iter().zip(x) {
+            let d = v - xc;
+            s += d * d;
         }
         g = end;
         i += 1;

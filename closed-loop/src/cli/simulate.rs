@@ -44,6 +44,13 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 201)]
     samples: usize,
     /// Relative tolerance of the BDF.
+    ///
+    /// It bounds the local error of each step. Over a long smooth decay
+    /// those errors add up: on the paper's example at 1e-8 the plant
+    /// state's error at 3 s is about 2e-7 of the state there (1e-8 of the
+    /// run's largest state). For relative accuracy late in the run,
+    /// tighten both tolerances: `--rtol 1e-10 --atol 1e-12` gives about
+    /// 2e-9 there, for two to three times the time.
     #[arg(long, default_value_t = 1e-8)]
     rtol: f64,
     /// Absolute tolerance of the BDF.
