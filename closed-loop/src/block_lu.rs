@@ -10,8 +10,9 @@
 //! by the pattern. A pivot that is not finite or is tiny next to its
 //! column is reported, and the caller falls back to a pivoting sparse LU.
 
-/// Larger blocks are not handled here: the ordering costs about `b^3 / 64`
-/// word operations per block and the dense scratch `b^2` values, and such
+/// Larger blocks are not handled here: the ordering costs about `b^2`
+/// plus `fill b / 64` word operations per block and the dense scratch
+/// `b^2` values, and such
 /// blocks (the traditional observer beyond 200 nodes) fill in so much that
 /// faer's sparse LU is the better tool.
 pub(crate) const MAX_BLOCK: usize = 400;
@@ -133,47 +134,50 @@ impl BlockLu {
                 local[g] = k;
             }
         }
-        // symmetrised local adjacency of each block
-        let mut adjacency: Vec<Vec<Vec<bool>>> = blocks
-            .iter()
-            .map(|b| vec![vec![false; b.len()]; b.len()])
-            .collect();
-        // the block's entries, by block
-        let mut entries: Vec<Vec<(usize, usize, usize)>> = vec![Vec::new(); blocks.len()];
-        for col in 0..n {
-            for (k, &row) in ri[cp[col]..cp[col + 1]].iter().enumerate() {
-                let bl = block_of[col] as usize;
-                if block_of[row] as usize == bl {
-                    entries[bl].push((cp[col] + k, row, col));
-                    if row != col {
-                        let a = &mut adjacency[bl];
-                        a[local[row]][local[col]] = true;
-                        a[local[col]][local[row]] = true;
-                    }
-                }
-            }
-        }
         let mut built = Vec::with_capacity(blocks.len());
         // position of every global index in elimination order
         let mut pos = vec![0usize; n];
-        for ((b, adj), ent) in blocks.iter().zip(adjacency).zip(&entries) {
-            let (order, filled) = minimum_degree(adj);
+        // scratch of a block: its symmetrised pattern as bit-set rows (then
+        // the filled one), its entries, the elimination order
+        let mut rows: Vec<u64> = Vec::new();
+        let mut entries: Vec<(usize, usize, usize)> = Vec::new();
+        let mut order = Vec::new();
+        for (bl, b) in blocks.iter().enumerate() {
             let size = b.len();
+            let w = size.div_ceil(64).max(1);
+            rows.clear();
+            rows.resize(size * w, 0);
+            entries.clear();
+            for &col in b {
+                for (k, &row) in ri[cp[col]..cp[col + 1]].iter().enumerate() {
+                    if block_of[row] as usize == bl {
+                        entries.push((cp[col] + k, row, col));
+                        if row != col {
+                            let (u, v) = (local[row], local[col]);
+                            rows[u * w + v / 64] |= 1 << (v % 64);
+                            rows[v * w + u / 64] |= 1 << (u % 64);
+                        }
+                    }
+                }
+            }
+            minimum_degree(&mut rows, size, &mut order);
             let idx: Vec<usize> = order.iter().map(|&k| b[k]).collect();
             for (k, &g) in idx.iter().enumerate() {
                 pos[g] = k;
             }
-            let mut adj_ptr = vec![0];
+            let mut adj_ptr = Vec::with_capacity(size + 1);
+            adj_ptr.push(0);
             let mut list = Vec::new();
             for k in 0..size {
-                for j in k + 1..size {
-                    if filled[order[k]][order[j]] {
+                let r = &rows[order[k] * w..order[k] * w + w];
+                for (j, &v) in order.iter().enumerate().skip(k + 1) {
+                    if r[v / 64] >> (v % 64) & 1 == 1 {
                         list.push(j as u16);
                     }
                 }
                 adj_ptr.push(list.len());
             }
-            let load = ent
+            let load = entries
                 .iter()
                 .map(|&(j, row, col)| (j, (pos[row] * size + pos[col]) as u32))
                 .collect();
@@ -292,9 +296,24 @@ impl Part {
             for k in 0..b.idx.len() {
                 src[b.adj_ptr[k]..b.adj_ptr[k + 1]].fill(k as u16);
             }
-            // the entries of U by column descending (rows ascending within)
-            let mut by_col: Vec<usize> = (0..m).collect();
-            by_col.sort_by_key(|&p| (std::cmp::Reverse(b.adj[p]), src[p]));
+            // the entries of U by column descending, rows ascending within
+            // (a counting sort: positions come by row ascending already)
+            let size = b.idx.len();
+            let mut next = vec![0usize; size];
+            for &j in &b.adj {
+                next[j as usize] += 1;
+            }
+            let mut at = 0;
+            for c in next.iter_mut().rev() {
+                let count = *c;
+                *c = at;
+                at += count;
+            }
+            let mut by_col = vec![0usize; m];
+            for (p, &j) in b.adj.iter().enumerate() {
+                by_col[next[j as usize]] = p;
+                next[j as usize] += 1;
+            }
             let mut back_at = vec![0u32; m];
             for (e, &p) in by_col.iter().enumerate() {
                 back_at[p] = e as u32;
@@ -496,65 +515,62 @@ impl Part {
     }
 }
 
-/// Minimum-degree elimination order of a small symmetric pattern and the
-/// filled pattern it produces (`filled[u][v]` for original positions;
-/// ties by the lower position, so the order is deterministic). Rows are
-/// bit sets, so the whole order costs about `b^3 / 64` word operations.
-fn minimum_degree(adj: Vec<Vec<bool>>) -> (Vec<usize>, Vec<Vec<bool>>) {
-    let b = adj.len();
+/// Minimum-degree elimination order of a small symmetric pattern, into
+/// `order`, with its fill: `rows` holds the pattern as bit sets (`b` rows
+/// of `b.div_ceil(64)` words, no diagonal bits) and is left holding the
+/// filled pattern (the original entries and every fill entry, both
+/// ways). Ties go to the lower position, so the order is deterministic.
+/// Degrees are kept up to date: eliminating `v` changes only those of its
+/// neighbours, so the order costs about `b^2` plus `fill * b / 64` word
+/// operations.
+fn minimum_degree(rows: &mut [u64], b: usize, order: &mut Vec<usize>) {
     let w = b.div_ceil(64).max(1);
-    let mut rows = vec![0u64; b * w];
-    for (u, r) in adj.iter().enumerate() {
-        for (v, &on) in r.iter().enumerate() {
-            if on && u != v {
-                rows[u * w + v / 64] |= 1 << (v % 64);
-            }
-        }
-    }
+    debug_assert_eq!(rows.len(), b * w);
     let mut alive = vec![0u64; w];
     for v in 0..b {
         alive[v / 64] |= 1 << (v % 64);
     }
-    let mut order = Vec::with_capacity(b);
+    let degree = |rows: &[u64], alive: &[u64], v: usize| -> u32 {
+        rows[v * w..v * w + w]
+            .iter()
+            .zip(alive)
+            .map(|(r, a)| (r & a).count_ones())
+            .sum()
+    };
+    let mut deg: Vec<u32> = (0..b).map(|v| degree(rows, &alive, v)).collect();
+    let mut eliminated = vec![false; b];
+    order.clear();
     let mut nbrs = vec![0u64; w];
     for _ in 0..b {
-        let degree = |v: usize| -> u32 {
-            rows[v * w..v * w + w]
-                .iter()
-                .zip(&alive)
-                .map(|(r, a)| (r & a).count_ones())
-                .sum()
-        };
-        let v = (0..b)
-            .filter(|&v| alive[v / 64] >> (v % 64) & 1 == 1)
-            .min_by_key(|&v| degree(v))
-            .expect("a node is left");
-        for (n, (r, a)) in nbrs
+        let mut v = usize::MAX;
+        for u in 0..b {
+            if !eliminated[u] && (v == usize::MAX || deg[u] < deg[v]) {
+                v = u;
+            }
+        }
+        for (nb, (r, a)) in nbrs
             .iter_mut()
             .zip(rows[v * w..v * w + w].iter().zip(&alive))
         {
-            *n = r & a;
-        }
-        // the neighbours become a clique
-        for x in 0..b {
-            if nbrs[x / 64] >> (x % 64) & 1 == 1 {
-                for (r, n) in rows[x * w..x * w + w].iter_mut().zip(&nbrs) {
-                    *r |= n;
-                }
-                rows[x * w + x / 64] &= !(1 << (x % 64));
-            }
+            *nb = r & a;
         }
         alive[v / 64] &= !(1 << (v % 64));
+        eliminated[v] = true;
         order.push(v);
+        // the neighbours become a clique
+        for (word, &bits) in nbrs.iter().enumerate() {
+            let mut bits = bits;
+            while bits != 0 {
+                let x = word * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                for (r, nb) in rows[x * w..x * w + w].iter_mut().zip(&nbrs) {
+                    *r |= nb;
+                }
+                rows[x * w + x / 64] &= !(1 << (x % 64));
+                deg[x] = degree(rows, &alive, x);
+            }
+        }
     }
-    let filled = (0..b)
-        .map(|u| {
-            (0..b)
-                .map(|v| rows[u * w + v / 64] >> (v % 64) & 1 == 1)
-                .collect()
-        })
-        .collect();
-    (order, filled)
 }
 
 #[cfg(test)]
@@ -751,12 +767,24 @@ mod tests {
                         }
                     }
                 }
-                let (o1, f1) = minimum_degree(adj.clone());
+                let w = b.div_ceil(64).max(1);
+                let mut rows = vec![0u64; b * w];
+                for (u, r) in adj.iter().enumerate() {
+                    for (v, &on) in r.iter().enumerate() {
+                        if on {
+                            rows[u * w + v / 64] |= 1 << (v % 64);
+                        }
+                    }
+                }
+                let mut o1 = Vec::new();
+                minimum_degree(&mut rows, b, &mut o1);
+                let f1 = |u: usize, v: usize| rows[u * w + v / 64] >> (v % 64) & 1 == 1;
                 let (o2, f2) = reference_minimum_degree(adj);
                 assert_eq!(o1, o2, "b = {b}, density {density}");
                 for k in 0..b {
                     for j in k + 1..b {
-                        assert_eq!(f1[o1[k]][o1[j]], f2[o2[k]][o2[j]], "b = {b}");
+                        assert_eq!(f1(o1[k], o1[j]), f2[o2[k]][o2[j]], "b = {b}");
+                        assert_eq!(f1(o1[k], o1[j]), f1(o1[j], o1[k]), "symmetric");
                     }
                 }
             }
