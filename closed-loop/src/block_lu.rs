@@ -12,9 +12,8 @@
 
 /// Larger blocks are not handled here: the ordering costs about `b^2`
 /// plus `fill b / 64` word operations per block and the dense scratch
-/// `b^2` values, and such
-/// blocks (the traditional observer beyond 200 nodes) fill in so much that
-/// faer's sparse LU is the better tool.
+/// `b^2` values, and such blocks (the traditional observer beyond 200
+/// nodes) fill in so much that faer's sparse LU is the better tool.
 pub(crate) const MAX_BLOCK: usize = 400;
 
 /// A pivot below this times the largest entry of its column (or not
