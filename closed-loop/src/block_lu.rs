@@ -537,13 +537,12 @@ fn minimum_degree(rows: &mut [u64], b: usize, order: &mut Vec<usize>) {
             .sum()
     };
     let mut deg: Vec<u32> = (0..b).map(|v| degree(rows, &alive, v)).collect();
-    let mut eliminated = vec![false; b];
     order.clear();
     let mut nbrs = vec![0u64; w];
     for _ in 0..b {
         let mut v = usize::MAX;
         for u in 0..b {
-            if !eliminated[u] && (v == usize::MAX || deg[u] < deg[v]) {
+            if alive[u / 64] >> (u % 64) & 1 == 1 && (v == usize::MAX || deg[u] < deg[v]) {
                 v = u;
             }
         }
@@ -554,7 +553,6 @@ fn minimum_degree(rows: &mut [u64], b: usize, order: &mut Vec<usize>) {
             *nb = r & a;
         }
         alive[v / 64] &= !(1 << (v % 64));
-        eliminated[v] = true;
         order.push(v);
         // the neighbours become a clique
         for (word, &bits) in nbrs.iter().enumerate() {

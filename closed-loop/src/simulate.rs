@@ -118,11 +118,10 @@ impl StepObserver for Recorder<'_> {
         let pd = self.plant_dim;
         // the five points in one pass (by chunks on the team's threads),
         // then the sums here, point by point (the same bits either way)
-        let (a, rest) = self.gl.split_at_mut(pd);
-        let (b, rest) = rest.split_at_mut(pd);
-        let (c, rest) = rest.split_at_mut(pd);
-        let (d, e) = rest.split_at_mut(pd);
-        crate::team::chunked([a, b, c, d, e], &mut self.scan, &|r, points| {
+        let mut parts = self.gl.chunks_exact_mut(pd.max(1));
+        let points: [&mut [f64]; GL_X.len()] =
+            std::array::from_fn(|_| parts.next().unwrap_or_default());
+        crate::team::chunked(points, &mut self.scan, &|r, points| {
             for (out, x) in points.into_iter().zip(GL_X) {
                 dense.eval(mid + half * x, r.clone(), out);
             }

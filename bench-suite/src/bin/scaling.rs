@@ -545,9 +545,22 @@ fn precision(max: usize) {
             "{:>8} {:>8} {:>12} {:>7} {:>10} {:>10}   time in each of {complete} rounds [ms]",
             "tool", "rtol", "median [ms]", "steps", "e_x", "e_I"
         );
-        let print_row = |tool: &str, rtol: f64, slot: &Option<(serde_json::Value, Vec<f64>)>| {
+        // each run's errors (the same every round), computed once
+        let errs = |slots: &[Option<(serde_json::Value, Vec<f64>)>]| -> Vec<(f64, f64)> {
+            slots
+                .iter()
+                .map(|s| {
+                    s.as_ref()
+                        .map_or((f64::NAN, f64::NAN), |(v, _)| errors(v, &reference))
+                })
+                .collect()
+        };
+        let (our_err, their_err) = (errs(&ours), errs(&theirs));
+        let print_row = |tool: &str,
+                         rtol: f64,
+                         slot: &Option<(serde_json::Value, Vec<f64>)>,
+                         (ex, ei): (f64, f64)| {
             let Some((v, ts)) = slot else { return };
-            let (ex, ei) = errors(v, &reference);
             println!(
                 "{:>8} {:>8.0e} {:>12.1} {:>7} {:>10.2e} {:>10.2e}   {}",
                 tool,
@@ -562,26 +575,25 @@ fn precision(max: usize) {
                     .join(" ")
             );
         };
-        for (slot, &rtol) in ours.iter().zip(&cbdo_tols) {
-            print_row("cbdo", rtol, slot);
+        for ((slot, &rtol), &e) in ours.iter().zip(&cbdo_tols).zip(&our_err) {
+            print_row("cbdo", rtol, slot, e);
         }
-        for (slot, &rtol) in theirs.iter().zip(&scipy_tols) {
-            print_row("scipy", rtol, slot);
+        for ((slot, &rtol), &e) in theirs.iter().zip(&scipy_tols).zip(&their_err) {
+            print_row("scipy", rtol, slot, e);
         }
         // cbdo's (error, time) points of round `r`
         let points = |r: usize, on_i: bool| -> Vec<(f64, f64)> {
             ours.iter()
-                .flatten()
-                .map(|(v, ts)| {
-                    let (ex, ei) = errors(v, &reference);
-                    (if on_i { ei } else { ex }, ts[r])
+                .zip(&our_err)
+                .filter_map(|(s, &(ex, ei))| {
+                    s.as_ref()
+                        .map(|(_, ts)| (if on_i { ei } else { ex }, ts[r]))
                 })
                 .collect()
         };
         println!("  cbdo faster than scipy by (median of the rounds' ratios [min, max]):");
-        for (slot, &rtol) in theirs.iter().zip(&scipy_tols) {
-            let Some((v, ts)) = slot else { continue };
-            let (ex, ei) = errors(v, &reference);
+        for ((slot, &rtol), &(ex, ei)) in theirs.iter().zip(&scipy_tols).zip(&their_err) {
+            let Some((_, ts)) = slot else { continue };
             let same_tol = cbdo_tols
                 .iter()
                 .position(|&o| (o / rtol - 1.0).abs() < 1e-9)
