@@ -1,0 +1,141 @@
+//! The closed loop against an independent implementation: scipy's Radau
+//! (rtol 1e-12) on the equations of MODEL.md §4–6 assembled in Python from
+//! the same design files (`tests/fixtures/scipy/`, made by
+//! `make_reference.py` there, which also says how the designs were made).
+//!
+//! A mistake in the assembly (a fused estimate, a coupling weight, a
+//! saturated input, the layout of the initial state) changes the
+//! trajectories by far more than the integrators' errors, so these tests
+//! check the equations as much as the integration. The bounds are about
+//! ten times the errors measured when they were written (at rtol 1e-10:
+//! 1e-10 to 3e-10 on the states and `I_xr`; at the defaults, 1.5e-8 and
+//! 2.2e-8). A 0.1 % change of the saturation level moves the 47-node
+//! states by 1.5e-6, a 0.1 % change of the coupling gain by 2e-9.
+
+use closed_loop::design_file::Design;
+use closed_loop::integrate::Bdf;
+use closed_loop::scenario::run_design;
+use closed_loop::simulate::Status;
+use std::path::Path;
+
+struct Reference {
+    i_xr: f64,
+    i_xc: f64,
+    observer_error_final: f64,
+    states: usize,
+    samples: Vec<Vec<f64>>,
+}
+
+fn fixture(name: &str) -> (Design, Reference) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/scipy");
+    let text = std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap();
+    let design = Design::parse(&text).unwrap();
+    let r: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join(format!("{name}.scipy.json"))).unwrap(),
+    )
+    .unwrap();
+    let num = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{name}: {k}"));
+    let samples = r["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| {
+            row.as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        })
+        .collect();
+    let reference = Reference {
+        i_xr: num("I_xr"),
+        i_xc: num("I_xc"),
+        observer_error_final: num("observer_error_final"),
+        states: r["states"].as_u64().unwrap() as usize,
+        samples,
+    };
+    (design, reference)
+}
+
+/// Simulates the design and returns (largest plant-state error over the
+/// samples relative to the largest reference state, relative error of
+/// `I_xr`, of `I_xc`).
+fn errors(name: &str, bdf: &Bdf) -> (f64, f64, f64) {
+    let (design, reference) = fixture(name);
+    let run = run_design(&design, bdf, reference.samples.len()).unwrap();
+    let d = &run.distributed;
+    assert_eq!(d.status, Status::Completed, "{name}");
+    assert_eq!(run.dim, reference.states, "{name}: closed-loop dimension");
+    assert_eq!(d.plant.len(), reference.samples.len(), "{name}");
+    let scale = reference
+        .samples
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut e_x = 0.0f64;
+    for (a, b) in d.plant.iter().zip(&reference.samples) {
+        assert_eq!(a.len(), b.len(), "{name}: plant dimension");
+        for (p, q) in a.iter().zip(b) {
+            e_x = e_x.max((p - q).abs() / scale);
+        }
+    }
+    // the estimates have converged at the end in both
+    let final_error = *d.observer_error.last().unwrap();
+    assert!(
+        final_error <= 1e-12 && reference.observer_error_final <= 1e-12,
+        "{name}: final observer error {final_error:e} (scipy {:e})",
+        reference.observer_error_final
+    );
+    let e_ixr = (d.i_x - reference.i_xr).abs() / reference.i_xr;
+    let e_ixc = (run.centralized.i_x - reference.i_xc).abs() / reference.i_xc;
+    eprintln!("{name}: e_x {e_x:.2e}, I_xr {e_ixr:.2e}, I_xc {e_ixc:.2e}");
+    (e_x, e_ixr, e_ixc)
+}
+
+fn tight() -> Bdf {
+    Bdf {
+        rtol: 1e-10,
+        atol: 1e-12,
+        ..Default::default()
+    }
+}
+
+/// The paper's example (47 nodes, theta = 15, saturation active early):
+/// at a tight tolerance the two implementations agree to the
+/// integrators' accuracy.
+#[test]
+fn paper_example_matches_scipy() {
+    let (e_x, e_ixr, e_ixc) = errors("paper47_theta15", &tight());
+    assert!(e_x <= 2e-9, "{e_x:e}");
+    assert!(e_ixr <= 2e-9, "{e_ixr:e}");
+    assert!(e_ixc <= 5e-9, "{e_ixc:e}");
+}
+
+/// The default tolerances (rtol 1e-8, atol 1e-10) on the same example:
+/// the accuracy the speed comparisons are made at.
+#[test]
+fn paper_example_at_default_tolerances() {
+    let (e_x, e_ixr, e_ixc) = errors("paper47_theta15", &Bdf::default());
+    assert!(e_x <= 2e-7, "{e_x:e}");
+    assert!(e_ixr <= 2e-7, "{e_ixr:e}");
+    assert!(e_ixc <= 2e-7, "{e_ixc:e}");
+}
+
+/// A small generated network at a moderate theta.
+#[test]
+fn small_network_matches_scipy() {
+    let (e_x, e_ixr, e_ixc) = errors("paper12_theta5", &tight());
+    assert!(e_x <= 2e-9, "{e_x:e}");
+    assert!(e_ixr <= 2e-9, "{e_ixr:e}");
+    assert!(e_ixc <= 5e-9, "{e_ixc:e}");
+}
+
+/// The traditional observer (one cover set of all nodes) through the same
+/// code.
+#[test]
+fn traditional_observer_matches_scipy() {
+    let (e_x, e_ixr, e_ixc) = errors("full12_theta7", &tight());
+    assert!(e_x <= 2e-9, "{e_x:e}");
+    assert!(e_ixr <= 2e-9, "{e_ixr:e}");
+    assert!(e_ixc <= 5e-9, "{e_ixc:e}");
+}
