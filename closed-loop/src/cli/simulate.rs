@@ -51,16 +51,16 @@ pub struct SimulateArgs {
     /// run's largest state). For relative accuracy late in the run,
     /// tighten both tolerances: `--rtol 1e-10 --atol 1e-12` gives about
     /// 2e-9 there, for two to three times the time.
-    #[arg(long, default_value_t = 1e-8)]
+    #[arg(long, default_value = "1e-8")]
     rtol: f64,
     /// Absolute tolerance of the BDF.
-    #[arg(long, default_value_t = 1e-10)]
+    #[arg(long, default_value = "1e-10")]
     atol: f64,
     /// Integrator: bdf (stiff, error-controlled) or rk4 (fixed step, for validation).
     #[arg(long, default_value = "bdf", value_parser = ["bdf", "rk4"])]
     method: String,
     /// Step of rk4.
-    #[arg(long, default_value_t = 1e-5)]
+    #[arg(long, default_value = "1e-5")]
     rk4_step: f64,
 }
 
