@@ -91,6 +91,32 @@ pub struct TrajectoryPanel<'a> {
     pub x_c: &'a [Vec<f64>],
 }
 
+/// A linear axis's tick label: as many decimals as ticks about `span / 8`
+/// apart need, and no sign on a zero (plotters' default prints a tick that
+/// lands a rounding error below zero as `-0.0`).
+fn tick(v: f64, span: f64) -> String {
+    let decimals = if span.is_finite() && span > 0.0 {
+        (-(span / 8.0).log10().floor()).clamp(0.0, 9.0) as usize
+    } else {
+        2
+    };
+    let s = format!("{v:.decimals$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
+        _ => s,
+    }
+}
+
+/// The label of a tick at `10^e` on a logarithmic axis: `1e-12` at whole
+/// decades, the value with one digit between them.
+fn decade(e: f64) -> String {
+    if (e - e.round()).abs() < 1e-9 {
+        format!("1e{}", e.round() as i64)
+    } else {
+        format!("{:.0e}", 10f64.powf(e))
+    }
+}
+
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -141,14 +167,18 @@ fn trajectories_draw<DB: DrawingBackend>(
         let mut chart = ChartBuilder::on(area)
             .caption(&p.title, ("sans-serif", 18))
             .margin(8)
+            .margin_right(20)
             .x_label_area_size(36)
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
             .map_err(|e| e.to_string())?;
+        let y_span = hi - lo + 2.0 * pad;
         chart
             .configure_mesh()
             .x_desc("time t [s]")
             .y_desc("state")
+            .x_label_formatter(&|x| tick(*x, t_end))
+            .y_label_formatter(&|y| tick(*y, y_span))
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(|e| e.to_string())?;
@@ -224,10 +254,13 @@ fn performance_draw<DB: DrawingBackend>(
         .y_label_area_size(80)
         .build_cartesian_2d(0.0..x_hi, (lo - pad)..(hi + pad))
         .map_err(|e| e.to_string())?;
+    let y_span = hi - lo + 2.0 * pad;
     chart
         .configure_mesh()
         .x_desc("observer gain theta")
         .y_desc("I_xr - I_xc  [state^2 s]")
+        .x_label_formatter(&|x| tick(*x, x_hi))
+        .y_label_formatter(&|y| tick(*y, y_span))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -292,12 +325,16 @@ fn dimensions_draw<DB: DrawingBackend>(
     title: &str,
 ) -> Result<(), String> {
     let nodes = series.iter().map(|s| s.1.len()).max().unwrap_or(0);
+    // room above the bars for the legend (about 20 px per entry of a plot
+    // area of about 460 px), so that it hides no bar
+    let legend_share = ((20 * series.len() + 24) as f64 / 460.0).min(0.6);
     let top = series
         .iter()
         .flat_map(|s| s.1.iter().copied())
         .max()
         .unwrap_or(1) as f64
-        * 1.1;
+        * 1.05
+        / (1.0 - legend_share);
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 20))
         .margin(12)
@@ -397,10 +434,13 @@ fn lines_draw<DB: DrawingBackend>(
         .y_label_area_size(70)
         .build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..y1.max(1e-9))
         .map_err(|e| e.to_string())?;
+    let (x_span, y_span) = (x1 - x0 + 2.0 * pad, y1.max(1e-9));
     chart
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
+        .x_label_formatter(&|x| tick(*x, x_span))
+        .y_label_formatter(&|y| tick(*y, y_span))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -476,19 +516,25 @@ fn log_lines_draw<DB: DrawingBackend>(
     if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
         return Err("no finite points to plot".into());
     }
-    let (y0, y1) = (y0 / 3.0, (y1 * 3.0).max(y0 * 10.0));
+    // the axis is linear in log10 of the value: plotters' logarithmic axis
+    // drops every tick below f64::EPSILON (it takes them for its zero),
+    // and observer errors fall to 1e-19
+    let (e0, e1) = ((y0 / 3.0).log10(), (y1 * 3.0).max(y0 * 10.0).log10());
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(44)
         .y_label_area_size(80)
-        .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0..y1).log_scale())
+        .build_cartesian_2d(x0..x1.max(x0 + 1e-9), e0..e1)
         .map_err(|e| e.to_string())?;
+    let x_span = x1.max(x0 + 1e-9) - x0;
     chart
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
-        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .x_label_formatter(&|x| tick(*x, x_span))
+        .y_labels(((e1 - e0).ceil() as usize + 1).clamp(2, 30))
+        .y_label_formatter(&|e| decade(*e))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -499,7 +545,7 @@ fn log_lines_draw<DB: DrawingBackend>(
             .points
             .iter()
             .filter(|(x, y)| x.is_finite() && y.is_finite())
-            .map(|&(x, y)| (x, y.max(LOG_FLOOR)));
+            .map(|&(x, y)| (x, y.max(LOG_FLOOR).log10()));
         let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 18, y)], col);
         if c.dashed {
             chart
@@ -538,6 +584,21 @@ pub fn log_lines(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tick_labels_fit_the_span_and_never_read_minus_zero() {
+        assert_eq!(tick(10.0, 10.0), "10");
+        assert_eq!(tick(2.0, 16.0), "2");
+        assert_eq!(tick(0.8, 2.1), "0.8");
+        assert_eq!(tick(-1e-17, 2.1), "0.0");
+        assert_eq!(tick(-0.0, 10.0), "0");
+        assert_eq!(tick(-0.2, 2.1), "-0.2");
+        assert_eq!(tick(0.004, 0.02), "0.004");
+        assert_eq!(tick(1.5, f64::NAN), "1.50");
+        assert_eq!(decade(-18.0), "1e-18");
+        assert_eq!(decade(2.0 + 1e-12), "1e2");
+        assert_eq!(decade(-0.5), "3e-1");
+    }
 
     #[test]
     fn line_plot_has_its_labels_and_refuses_nothing_to_draw() {
