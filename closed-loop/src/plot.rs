@@ -649,6 +649,11 @@ mod tests {
         ] {
             assert!(svg.contains(text), "{text} missing");
         }
+        // every decade down to the smallest value is labelled, also below
+        // f64::EPSILON (the exact zero is drawn at 1e-20)
+        for e in (-20..=0).step_by(2) {
+            assert!(svg.contains(&format!("\n1e{e}\n")), "1e{e} missing");
+        }
         assert!(log_lines(&dir.join("e.svg"), &[], "t", "x", "y").is_err());
     }
 }
