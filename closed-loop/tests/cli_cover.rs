@@ -106,7 +106,11 @@ fn bad_input_gives_file_line_and_exit_code_2() {
     std::fs::write(&disc, "0,1\n2,3\n").unwrap();
     let empty = d.join("empty.csv");
     std::fs::write(&empty, "# no edges\n").unwrap();
-    let cases: [(&Path, &Path, &str); 4] = [
+    // a stray large id: an error, not four billion nodes allocated
+    let stray = d.join("stray.csv");
+    std::fs::write(&stray, "0,1\n1,4000000000\n").unwrap();
+    let cases: [(&Path, &Path, &str); 5] = [
+        (&stray, &stray, "stray.csv: the communication network has 4000000001 nodes but only 2 edge(s)"),
         (&bad, &disc, "bad.csv:3: expected two node ids, found more: '1 2 3'"),
         (&empty, &empty, "no edges and no --nodes: the networks have no nodes"),
         (&disc, &disc, "not connected: it has 2 components (2 node(s) including node 0; 2 node(s) including node 2)"),

@@ -48,6 +48,17 @@ pub enum GraphError {
         /// The components, largest first (ties by lowest node id).
         components: Vec<ComponentInfo>,
     },
+    /// The communication network has more nodes than its edges can connect
+    /// (for more than a million nodes, checked before anything of the size
+    /// of the node count is made, so that a stray large id is an error, not
+    /// an allocation of billions of nodes).
+    #[error("the communication network has {nodes} nodes but only {edges} edge(s): a connected network on n nodes needs at least n - 1 (without --nodes the node count is the largest id + 1: are the ids 0-based and contiguous?)")]
+    TooFewEdges {
+        /// The node count.
+        nodes: usize,
+        /// The edges listed (repeats counted).
+        edges: usize,
+    },
     /// A node id is not below the node count.
     #[error("node id {id} is out of range: the network has {nodes} nodes (ids 0..{nodes})")]
     NodeOutOfRange {

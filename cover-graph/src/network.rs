@@ -2,6 +2,11 @@
 
 use crate::{ComponentInfo, EdgeList, GraphError};
 
+/// Above this many nodes, a communication network with fewer than
+/// `nodes - 1` edges is refused before anything of the node count's size is
+/// allocated ([`GraphError::TooFewEdges`]).
+const LARGE_NETWORK: usize = 1 << 20;
+
 /// Compressed sparse rows: the sorted, de-duplicated neighbour list of every
 /// node, without self-loops.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -205,7 +210,10 @@ impl CommNetwork {
     /// # Errors
     /// [`GraphError::SelfLoop`] naming the nodes with a self-loop,
     /// [`GraphError::Disconnected`] with every component's size and lowest
-    /// node, [`GraphError::NodeOutOfRange`].
+    /// node, [`GraphError::NodeOutOfRange`]; [`GraphError::TooFewEdges`]
+    /// instead of `Disconnected` when there are more than a million nodes
+    /// and fewer than `nodes - 1` edges (checked before anything of the
+    /// node count's size is made).
     ///
     /// # Example
     /// ```
@@ -217,6 +225,15 @@ impl CommNetwork {
     /// ```
     pub fn from_edges(nodes: usize, list: &EdgeList) -> Result<Self, GraphError> {
         check_range(list, nodes)?;
+        // too few edges to connect the nodes: below a million nodes the
+        // components are found and reported, above it (a stray large id)
+        // that report would be as large as the node count
+        if nodes > list.edges.len() + 1 && nodes > LARGE_NETWORK {
+            return Err(GraphError::TooFewEdges {
+                nodes,
+                edges: list.edges.len(),
+            });
+        }
         let mut loops: Vec<u32> = list
             .edges
             .iter()
@@ -369,5 +386,39 @@ pub fn node_count(lists: &[&EdgeList], requested: Option<usize>) -> Result<usize
         (Some(r), _) => Ok(r),
         (None, Some(m)) => Ok(m as usize + 1),
         (None, None) => Ok(0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn too_few_edges_for_a_huge_node_count_is_refused_before_allocating() {
+        let l = EdgeList {
+            edges: vec![(0, 1), (1, 4_000_000_000)],
+        };
+        let e = CommNetwork::from_edges(4_000_000_001, &l).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                GraphError::TooFewEdges {
+                    nodes: 4_000_000_001,
+                    edges: 2
+                }
+            ),
+            "{e}"
+        );
+        // below a million nodes the components are reported
+        let e = CommNetwork::from_edges(10, &l_small()).unwrap_err();
+        assert!(matches!(e, GraphError::Disconnected { .. }), "{e}");
+        // enough edges: connected
+        assert!(CommNetwork::from_edges(3, &l_small()).is_ok());
+    }
+
+    fn l_small() -> EdgeList {
+        EdgeList {
+            edges: vec![(0, 1), (1, 2)],
+        }
     }
 }

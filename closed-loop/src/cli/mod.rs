@@ -121,9 +121,11 @@ fn read_networks(
             comm.display()
         )));
     }
-    let phys = PhysicalNetwork::from_edges(n, &pl, directed)
-        .map_err(|e| CliError::input(format!("{}: {e}", physical.display())))?;
+    // the communication network first: it refuses a node count that its
+    // edges cannot connect before the physical one allocates it
     let comm_net = CommNetwork::from_edges(n, &cl)
         .map_err(|e| CliError::input(format!("{}: {e}", comm.display())))?;
+    let phys = PhysicalNetwork::from_edges(n, &pl, directed)
+        .map_err(|e| CliError::input(format!("{}: {e}", physical.display())))?;
     Ok((phys, comm_net))
 }
