@@ -132,6 +132,51 @@ fn bad_input_gives_file_line_and_exit_code_2() {
 }
 
 #[test]
+fn generate_refuses_or_warns_about_what_it_cannot_make() {
+    let d = tmp("gen-bad");
+    let prefix = d.join("net");
+    let run = |args: &[&str]| {
+        cbdo()
+            .arg("generate")
+            .args(args)
+            .arg("--out-prefix")
+            .arg(&prefix)
+            .output()
+            .unwrap()
+    };
+    for (args, msg) in [
+        (
+            &["--nodes", "5000000000"][..],
+            "--nodes must be at most 4294967295",
+        ),
+        (
+            &["--nodes", "50", "--mean-degree", "1"][..],
+            "--mean-degree must be at least 2",
+        ),
+        (
+            &["--nodes", "50", "--mean-degree", "NaN"][..],
+            "--mean-degree must be at least 2",
+        ),
+    ] {
+        let st = run(args);
+        assert_eq!(st.status.code(), Some(2), "{args:?}");
+        let e = String::from_utf8_lossy(&st.stderr);
+        assert!(e.contains(msg) && !e.contains("panicked"), "{e}");
+    }
+    // more than the generator reaches: written, with a warning and the
+    // mean degree reached
+    let st = run(&["--nodes", "5", "--mean-degree", "100"]);
+    assert!(st.status.success());
+    let e = String::from_utf8_lossy(&st.stderr);
+    assert!(
+        e.contains("warning: mean degree 2.80 instead of 100"),
+        "{e}"
+    );
+    let o = String::from_utf8_lossy(&st.stdout);
+    assert!(o.contains("mean degree 2.80"), "{o}");
+}
+
+#[test]
 fn generate_then_cover() {
     let d = tmp("gen");
     let prefix = d.join("net");

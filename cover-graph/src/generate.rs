@@ -15,9 +15,14 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::EdgeList;
 
+/// [`random_grid`] links a node only to nodes at most this many ids away
+/// (like a grid's buses, numbered along the feeders), which bounds the
+/// mean degree it reaches (about 22 on large networks, less on small ones).
+pub const GRID_WINDOW: usize = 16;
+
 /// A connected physical network of `nodes` nodes with mean degree close to
-/// `mean_degree` (at least 2, since it contains a spanning tree), seeded.
-/// Edges `u < v`, sorted, distinct.
+/// `mean_degree` (at least 2, since it contains a spanning tree; at most
+/// what [`GRID_WINDOW`] allows), seeded. Edges `u < v`, sorted, distinct.
 ///
 /// # Example
 /// ```
@@ -27,7 +32,7 @@ use crate::EdgeList;
 /// ```
 pub fn random_grid(nodes: usize, mean_degree: f64, seed: u64) -> EdgeList {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    const WINDOW: usize = 8;
+    const WINDOW: usize = GRID_WINDOW / 2;
     let mut edges: Vec<(u32, u32)> = Vec::with_capacity(nodes * 2);
     for k in 1..nodes {
         let lo = k.saturating_sub(WINDOW);

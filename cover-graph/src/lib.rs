@@ -41,5 +41,5 @@ mod network;
 pub use bfs::{bfs_tree, induced_connected, path_union, shortest_path, BfsScratch};
 pub use edgelist::EdgeList;
 pub use error::{ComponentInfo, GraphError};
-pub use generate::{random_grid, rewire_communication};
+pub use generate::{random_grid, rewire_communication, GRID_WINDOW};
 pub use network::{node_count, similarity, Adjacency, CommNetwork, PhysicalNetwork};

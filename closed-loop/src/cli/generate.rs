@@ -26,7 +26,8 @@ pub struct GenerateArgs {
     /// Target network similarity S_pc (0..=1).
     #[arg(long, default_value_t = 0.85)]
     similarity: f64,
-    /// Mean degree of the physical network (at least 2).
+    /// Mean degree of the physical network (at least 2; the generator
+    /// reaches about 22 at most, and warns when it falls short).
     #[arg(long, default_value_t = 3.0)]
     mean_degree: f64,
     /// Random seed.
@@ -41,10 +42,31 @@ pub fn run(a: GenerateArgs) -> Result<ExitCode, CliError> {
     if a.nodes < 2 {
         return Err(CliError::input("--nodes must be at least 2"));
     }
+    if a.nodes > u32::MAX as usize {
+        return Err(CliError::input(format!(
+            "--nodes must be at most {} (node ids are 32-bit)",
+            u32::MAX
+        )));
+    }
     if !(0.0..=1.0).contains(&a.similarity) {
         return Err(CliError::input("--similarity must be between 0 and 1"));
     }
+    if !(a.mean_degree >= 2.0 && a.mean_degree.is_finite()) {
+        return Err(CliError::input(
+            "--mean-degree must be at least 2 (the network contains a spanning tree)",
+        ));
+    }
     let phys = random_grid(a.nodes, a.mean_degree, a.seed);
+    let achieved = 2.0 * phys.edges.len() as f64 / a.nodes as f64;
+    if achieved < 0.95 * a.mean_degree {
+        eprintln!(
+            "warning: mean degree {achieved:.2} instead of {}: the generator, which links a node \
+             only to nodes at most {} ids away, reached no more on {} nodes",
+            a.mean_degree,
+            cover_graph::GRID_WINDOW,
+            a.nodes
+        );
+    }
     let comm = rewire_communication(a.nodes, &phys, a.similarity, a.seed.wrapping_add(1));
     let p = PhysicalNetwork::from_edges(a.nodes, &phys, false).map_err(CliError::other)?;
     let c = CommNetwork::from_edges(a.nodes, &comm).map_err(CliError::other)?;
@@ -76,7 +98,7 @@ pub fn run(a: GenerateArgs) -> Result<ExitCode, CliError> {
     )
     .map_err(CliError::input)?;
     say!(
-        "wrote {} ({} edges) and {} ({} edges), S_pc = {s:.4}",
+        "wrote {} ({} edges, mean degree {achieved:.2}) and {} ({} edges), S_pc = {s:.4}",
         pp.display(),
         phys.edges.len(),
         cp.display(),
