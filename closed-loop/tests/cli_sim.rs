@@ -334,3 +334,29 @@ fn the_restart_on_huge_pages_keeps_arguments_streams_exit_code_and_results() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no-such-design.json"));
 }
+
+/// A coupling gain beyond what double precision simulates efficiently is
+/// written, with a warning; the usual range gives none.
+#[test]
+fn huge_coupling_gain_is_warned_about() {
+    let d = tmp("huge-g");
+    let run = |theta: &str| {
+        cbdo()
+            .args(["design", "--physical"])
+            .arg(grids().join("case14.csv"))
+            .arg("--comm")
+            .arg(grids().join("case14.comm.csv"))
+            .args(["--theta", theta, "--out"])
+            .arg(d.join(format!("d{theta}.json")))
+            .output()
+            .unwrap()
+    };
+    let st = run("100000");
+    assert!(st.status.success());
+    let e = String::from_utf8_lossy(&st.stderr);
+    assert!(e.contains("warning: coupling gain g = 1.00e17"), "{e}");
+    let st = run("1000");
+    assert!(st.status.success());
+    let e = String::from_utf8_lossy(&st.stderr);
+    assert!(!e.contains("warning"), "{e}");
+}

@@ -90,6 +90,7 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
             "cover": a.cover,
         }),
     ));
+    super::warn_coupling(design.coupling);
     let json = design.to_json(&extra);
     let text = serde_json::to_string(&json).map_err(CliError::other)?;
     std::fs::write(&a.out, text)

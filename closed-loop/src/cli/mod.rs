@@ -102,6 +102,28 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
     }
 }
 
+/// Above this coupling gain `g`, rounding errors of the estimates
+/// (relative 2.2e-16), multiplied by `g` in the consensus terms, reach a
+/// tenth of the states' rate of change: the error control then sees noise
+/// and the steps shrink without end (measured: theta = 1e4 on a 3-node
+/// loop, g = 1e14, took 759 steps; theta = 1e5, g = 1e17, 9,302 steps with
+/// 4,331 rejected; theta = 1e6 over two million).
+const ILL_CONDITIONED_COUPLING: f64 = 0.1 / f64::EPSILON;
+
+/// Warns (on stderr) when the coupling gain is beyond what double
+/// precision can simulate efficiently.
+fn warn_coupling(g: f64) {
+    if g > ILL_CONDITIONED_COUPLING {
+        eprintln!(
+            "warning: coupling gain g = {g:.2e}: rounding errors of the estimates are amplified \
+             by g (g * 2.2e-16 = {:.1e}), so the integrator will need very small steps; \
+             g stays below {ILL_CONDITIONED_COUPLING:.1e} up to theta = 1e4 (g = 100 theta^3 in \
+             the example)",
+            g * f64::EPSILON
+        );
+    }
+}
+
 /// The (physical, communication) networks of two edge-list files, over
 /// `nodes` nodes if given (else the largest id + 1). Errors name the file
 /// (and line); two empty lists are an error, not an empty network.

@@ -77,6 +77,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
             "--rtol, --atol and --rk4-step must be positive",
         ));
     }
+    super::warn_coupling(design.coupling);
     std::fs::create_dir_all(&a.out)
         .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
     let bdf = Bdf {
