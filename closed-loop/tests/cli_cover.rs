@@ -256,6 +256,8 @@ fn bad_time_limits_are_input_errors_not_panics() {
             err.contains("--time-limit must be a positive number"),
             "{bad}: {err}"
         );
+        // the value as given, in a line of reasonable length
+        assert!(err.lines().all(|l| l.len() < 200), "{bad}: {err}");
     }
 }
 

@@ -226,8 +226,12 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         .filter(|d| !d.is_zero())
         .ok_or_else(|| {
             CliError::input(format!(
-                "--time-limit must be a positive number of seconds, got {}",
-                a.time_limit
+                "--time-limit must be a positive number of seconds (at most about 1.8e19), got {}",
+                if a.time_limit.abs() < 1e9 {
+                    a.time_limit.to_string()
+                } else {
+                    format!("{:e}", a.time_limit)
+                }
             ))
         })?;
     let exact = cover_solver::Exact {
