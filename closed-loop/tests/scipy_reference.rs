@@ -100,42 +100,43 @@ fn tight() -> Bdf {
     }
 }
 
+/// Simulates the design and checks its errors against the bounds on the
+/// states, on `I_xr` and on `I_xc`.
+fn check(name: &str, bdf: &Bdf, bounds: [f64; 3]) {
+    let (e_x, e_ixr, e_ixc) = errors(name, bdf);
+    let errs = [e_x, e_ixr, e_ixc];
+    for ((e, b), what) in errs.into_iter().zip(bounds).zip(["states", "I_xr", "I_xc"]) {
+        assert!(e <= b, "{name}: {what} error {e:e} above {b:e}");
+    }
+}
+
+/// The bounds at rtol 1e-10.
+const TIGHT: [f64; 3] = [2e-9, 2e-9, 5e-9];
+
 /// The paper's example (47 nodes, theta = 15, saturation active early):
 /// at a tight tolerance the two implementations agree to the
 /// integrators' accuracy.
 #[test]
 fn paper_example_matches_scipy() {
-    let (e_x, e_ixr, e_ixc) = errors("paper47_theta15", &tight());
-    assert!(e_x <= 2e-9, "{e_x:e}");
-    assert!(e_ixr <= 2e-9, "{e_ixr:e}");
-    assert!(e_ixc <= 5e-9, "{e_ixc:e}");
+    check("paper47_theta15", &tight(), TIGHT);
 }
 
 /// The default tolerances (rtol 1e-8, atol 1e-10) on the same example:
 /// the accuracy the speed comparisons are made at.
 #[test]
 fn paper_example_at_default_tolerances() {
-    let (e_x, e_ixr, e_ixc) = errors("paper47_theta15", &Bdf::default());
-    assert!(e_x <= 2e-7, "{e_x:e}");
-    assert!(e_ixr <= 2e-7, "{e_ixr:e}");
-    assert!(e_ixc <= 2e-7, "{e_ixc:e}");
+    check("paper47_theta15", &Bdf::default(), [2e-7; 3]);
 }
 
 /// A small generated network at a moderate theta.
 #[test]
 fn small_network_matches_scipy() {
-    let (e_x, e_ixr, e_ixc) = errors("paper12_theta5", &tight());
-    assert!(e_x <= 2e-9, "{e_x:e}");
-    assert!(e_ixr <= 2e-9, "{e_ixr:e}");
-    assert!(e_ixc <= 5e-9, "{e_ixc:e}");
+    check("paper12_theta5", &tight(), TIGHT);
 }
 
 /// The traditional observer (one cover set of all nodes) through the same
 /// code.
 #[test]
 fn traditional_observer_matches_scipy() {
-    let (e_x, e_ixr, e_ixc) = errors("full12_theta7", &tight());
-    assert!(e_x <= 2e-9, "{e_x:e}");
-    assert!(e_ixr <= 2e-9, "{e_ixr:e}");
-    assert!(e_ixc <= 5e-9, "{e_ixc:e}");
+    check("full12_theta7", &tight(), TIGHT);
 }
