@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
-use closed_loop::integrate::Bdf;
+use closed_loop::integrate::{Bdf, Reporting};
 use closed_loop::output::{write_observer_error_csv, write_trajectory_csv};
 use closed_loop::plot::{dimensions, log_lines, performance, trajectories, Curve, TrajectoryPanel};
 use closed_loop::scenario::{example_on, random_x0, CoverKind, Run, Scenario};
@@ -363,8 +363,33 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         None
     } else {
         let full = example_on(phys, comm, CoverKind::Full, a.seed).map_err(CliError::other)?;
+        // the traditional observer grows with N^2 (180,600 states and
+        // about 14 s at 300 nodes): show its progress in simulated time
+        let states = full.sys.n() * (full.sys.nodes() + full.cover.total());
+        let pb = ProgressBar::new((full.t_end * 1e3).ceil() as u64);
+        pb.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {msg} {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        pb.set_prefix(format!(
+            "traditional observer, {states} states (--no-baseline skips it)"
+        ));
+        let report = |t: f64| {
+            let p = (t * 1e3) as u64;
+            if p > pb.position() {
+                pb.set_position(p);
+                pb.set_message(format!("t = {t:.3} s"));
+            }
+        };
+        let reporting = Reporting {
+            inner: &bdf,
+            report: &report,
+        };
         let t0 = Instant::now();
-        let rf = full.run(15.0, &bdf, 201).map_err(CliError::other)?;
+        let rf = full.run(15.0, &reporting, 201);
+        pb.finish_and_clear();
+        let rf = rf.map_err(CliError::other)?;
         let tf = t0.elapsed().as_secs_f64();
         let rc = runs
             .iter()
