@@ -91,10 +91,14 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     // centralized reference that follows is short and leaves the bar full
     let pb = ProgressBar::new((design.t_end * 1e3).ceil() as u64);
     pb.set_style(
-        ProgressStyle::with_template("simulating [{bar:30}] {msg} {elapsed}")
+        ProgressStyle::with_template("{prefix} [{bar:30}] {msg} {elapsed}")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
+    pb.set_prefix(format!(
+        "simulating {} closed-loop states",
+        design.sys.n() * (design.sys.nodes() + design.cover.total())
+    ));
     let report = |t: f64| {
         let p = (t * 1e3) as u64;
         if p > pb.position() {
