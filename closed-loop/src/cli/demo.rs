@@ -366,22 +366,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         // the traditional observer grows with N^2 (180,600 states and
         // about 14 s at 300 nodes): show its progress in simulated time
         let states = full.sys.n() * (full.sys.nodes() + full.cover.total());
-        let pb = ProgressBar::new((full.t_end * 1e3).ceil() as u64);
-        pb.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {msg} {elapsed}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
+        let pb = super::time_bar(
+            full.t_end,
+            format!("traditional observer, {states} states (--no-baseline skips it)"),
         );
-        pb.set_prefix(format!(
-            "traditional observer, {states} states (--no-baseline skips it)"
-        ));
-        let report = |t: f64| {
-            let p = (t * 1e3) as u64;
-            if p > pb.position() {
-                pb.set_position(p);
-                pb.set_message(format!("t = {t:.3} s"));
-            }
-        };
+        let report = |t: f64| super::report_time(&pb, t);
         let reporting = Reporting {
             inner: &bdf,
             report: &report,

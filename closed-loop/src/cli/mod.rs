@@ -102,6 +102,28 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
     }
 }
 
+/// A progress bar in simulated milliseconds up to `t_end` (drawn only on
+/// a terminal), labelled `prefix`.
+fn time_bar(t_end: f64, prefix: String) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new((t_end * 1e3).ceil() as u64);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {msg} {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(prefix);
+    pb
+}
+
+/// Moves `pb` (a [`time_bar`]) to the simulated time `t`.
+fn report_time(pb: &indicatif::ProgressBar, t: f64) {
+    let p = (t * 1e3) as u64;
+    if p > pb.position() {
+        pb.set_position(p);
+        pb.set_message(format!("t = {t:.3} s"));
+    }
+}
+
 /// Above this coupling gain `g`, rounding errors of the estimates
 /// (relative 2.2e-16), multiplied by `g` in the consensus terms, reach a
 /// tenth of the states' rate of change: the error control then sees noise

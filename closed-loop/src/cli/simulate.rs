@@ -11,7 +11,6 @@ use closed_loop::output::{summary_json, write_observer_error_csv, write_trajecto
 use closed_loop::plot::{log_lines, trajectories, Curve, TrajectoryPanel};
 use closed_loop::scenario::{run_design, Run};
 use closed_loop::simulate::Status;
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliError;
 
@@ -89,23 +88,14 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     let integ: &dyn Integrator = if a.method == "rk4" { &rk4 } else { &bdf };
     // progress in simulated milliseconds (drawn only on a terminal); the
     // centralized reference that follows is short and leaves the bar full
-    let pb = ProgressBar::new((design.t_end * 1e3).ceil() as u64);
-    pb.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {msg} {elapsed}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+    let pb = super::time_bar(
+        design.t_end,
+        format!(
+            "simulating {} closed-loop states",
+            design.sys.n() * (design.sys.nodes() + design.cover.total())
+        ),
     );
-    pb.set_prefix(format!(
-        "simulating {} closed-loop states",
-        design.sys.n() * (design.sys.nodes() + design.cover.total())
-    ));
-    let report = |t: f64| {
-        let p = (t * 1e3) as u64;
-        if p > pb.position() {
-            pb.set_position(p);
-            pb.set_message(format!("t = {t:.3} s"));
-        }
-    };
+    let report = |t: f64| super::report_time(&pb, t);
     let reporting = Reporting {
         inner: integ,
         report: &report,
