@@ -361,6 +361,13 @@ fn estimate_layout(sets: &[Vec<u32>], n: usize, nodes: usize) -> (Vec<Vec<usize>
     (bases, groups)
 }
 
+/// The state dimension of the closed loop of `sys` under `cover`, before
+/// it is assembled: the plant `n N` plus every estimate, `n sum_p |O_p|^2`
+/// ([`ClosedLoop::dim`] once assembled).
+pub fn state_count(sys: &BlockSystem, cover: &Cover) -> usize {
+    sys.n() * (sys.nodes() + cover.total())
+}
+
 fn mat_mul(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> faer::Mat<f64> {
     a * b
 }

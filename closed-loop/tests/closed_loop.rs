@@ -1,6 +1,6 @@
 //! The cover-based closed loop on small networks.
 
-use closed_loop::assembly::{ClosedLoop, LoopOptions};
+use closed_loop::assembly::{state_count, ClosedLoop, LoopOptions};
 use closed_loop::design_file::Design;
 use closed_loop::integrate::Bdf;
 use closed_loop::scenario::{example, run_design, CoverKind};
@@ -274,4 +274,15 @@ fn the_observer_error_sums_every_estimate() {
     // the plant at its own estimates: no error
     let zero = cl.initial_state(&z[..cl.plant_dim()], &z[..cl.plant_dim()]);
     assert_eq!(cl.observer_error_sq(&zero).to_bits(), 0.0f64.to_bits());
+}
+
+/// The size known before assembly is the assembled loop's, for the cover
+/// and for the traditional observer.
+#[test]
+fn state_count_before_assembly_is_the_assembled_dimension() {
+    for kind in [CoverKind::Paper, CoverKind::Full] {
+        let sc = example(12, 0.85, kind, 5).unwrap();
+        let cl = sc.assemble_for_tests(5.0);
+        assert_eq!(state_count(&sc.sys, &sc.cover), cl.dim());
+    }
 }

@@ -365,7 +365,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         let full = example_on(phys, comm, CoverKind::Full, a.seed).map_err(CliError::other)?;
         // the traditional observer grows with N^2 (180,600 states and
         // about 14 s at 300 nodes): show its progress in simulated time
-        let states = full.sys.n() * (full.sys.nodes() + full.cover.total());
+        let states = closed_loop::assembly::state_count(&full.sys, &full.cover);
         let pb = super::time_bar(
             full.t_end,
             format!("traditional observer, {states} states (--no-baseline skips it)"),

@@ -95,7 +95,7 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
     let text = serde_json::to_string(&json).map_err(CliError::other)?;
     std::fs::write(&a.out, text)
         .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
-    let states: usize = design.sys.n() * (design.sys.nodes() + design.cover.total());
+    let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
     say!(
         "wrote {}: {} nodes, {} cover sets, {} closed-loop states, theta = {}, gamma = {:.4e}, g = {:.4e}",
         a.out.display(),

@@ -92,7 +92,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         design.t_end,
         format!(
             "simulating {} closed-loop states",
-            design.sys.n() * (design.sys.nodes() + design.cover.total())
+            closed_loop::assembly::state_count(&design.sys, &design.cover)
         ),
     );
     let report = |t: f64| super::report_time(&pb, t);
