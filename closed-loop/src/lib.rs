@@ -17,6 +17,7 @@ pub mod design_file;
 pub mod integrate;
 pub mod memory;
 pub mod output;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod scenario;
 pub mod simulate;

@@ -67,6 +67,12 @@ pub enum GraphError {
         /// The node count.
         nodes: usize,
     },
+    /// A graph with more nodes than 32-bit ids can number.
+    #[error("the graph has {nodes} nodes: node ids are 32-bit, at most 4294967295 nodes")]
+    TooManyNodes {
+        /// The graph's node count.
+        nodes: usize,
+    },
     /// The requested node count is smaller than the ids in the edge lists need.
     #[error("--nodes {requested} is too small: the edge lists use node id {max_id}")]
     TooFewNodes {

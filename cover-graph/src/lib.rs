@@ -16,6 +16,8 @@
 //! ([`induced_connected`]); both run in time proportional to what they
 //! visit, with a reusable [`BfsScratch`].
 //!
+//! Networks convert from and to petgraph graphs ([`interop`]).
+//!
 //! Edge lists are read and written by [`EdgeList`] (format in
 //! [`edgelist`]); seeded generators of grid-like networks at a chosen
 //! similarity are in [`generate`].
@@ -36,6 +38,7 @@ pub mod bfs;
 pub mod edgelist;
 mod error;
 pub mod generate;
+pub mod interop;
 mod network;
 
 pub use bfs::{bfs_tree, induced_connected, path_union, shortest_path, BfsScratch};

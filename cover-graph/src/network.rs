@@ -288,20 +288,6 @@ impl CommNetwork {
             })
             .collect()
     }
-
-    /// The network as a petgraph graph (node weights = ids), for use with
-    /// petgraph's algorithms.
-    pub fn to_petgraph(&self) -> petgraph::graph::UnGraph<u32, ()> {
-        let mut g =
-            petgraph::graph::UnGraph::<u32, ()>::with_capacity(self.nodes(), self.edge_count());
-        for i in 0..self.nodes() {
-            g.add_node(i as u32);
-        }
-        for (u, v) in self.edges() {
-            g.add_edge(u.into(), v.into(), ());
-        }
-        g
-    }
 }
 
 /// Connected components of an undirected adjacency, largest first, ties by

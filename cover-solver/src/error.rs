@@ -41,4 +41,7 @@ pub enum CoverError {
     /// The strategy does not offer what was asked.
     #[error("{0}")]
     Unsupported(String),
+    /// A network could not be built (from [`cover_graph::GraphError`]).
+    #[error(transparent)]
+    Graph(#[from] cover_graph::GraphError),
 }

@@ -54,6 +54,11 @@ mod paper;
 mod stats;
 mod strategy;
 
+// the network types this crate's API takes, so that a user needs no second
+// dependency to call it
+pub use cover_graph;
+pub use cover_graph::{node_count, similarity, CommNetwork, EdgeList, GraphError, PhysicalNetwork};
+
 pub use bounds::{lower_bounds, LowerBounds};
 pub use check::{pareto_check, prune, validate, ParetoMove, PruneReport, Violation};
 pub use cover::Cover;

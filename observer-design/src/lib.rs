@@ -38,6 +38,10 @@ pub mod place;
 pub mod riccati;
 mod system;
 
+// faer is the matrix type of this crate's API: re-exported so that a user
+// matches its version without naming it
+pub use faer;
+
 pub use control::{decoupling_gains, dense_gain, localized_lqr, truncated_lqr, TruncationReport};
 pub use dense::{eigenvalues, fro, spectral_abscissa};
 pub use error::DesignError;

@@ -1,4 +1,4 @@
-//! Command-line interface.
+//! `cbdo`: the command-line program of the cover-based distributed observer.
 
 /// `println!` that ignores a closed stdout (`cbdo ... | head`) instead of
 /// panicking on the broken pipe.
@@ -172,4 +172,17 @@ fn read_networks(
     let phys = PhysicalNetwork::from_edges(n, &pl, directed)
         .map_err(|e| CliError::input(format!("{}: {e}", physical.display())))?;
     Ok((phys, comm_net))
+}
+
+
+fn main() -> std::process::ExitCode {
+    closed_loop::memory::prefer_huge_pages();
+    let args = Cli::parse();
+    match run(args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::ExitCode::from(e.exit_code())
+        }
+    }
 }
