@@ -39,16 +39,28 @@ pub fn apply(pp: &[f64], z: &[f64], r: &[f64], out: &mut [f64]) {
     let d = z.len();
     for (row, o) in pp.chunks_exact(2 * d).zip(out.iter_mut()) {
         let (phi, psi) = row.split_at(d);
-        let mut a = 0.0;
-        let mut b = 0.0;
-        for (x, y) in phi.iter().zip(z) {
-            a += x * y;
-        }
-        for (x, y) in psi.iter().zip(r) {
-            b += x * y;
-        }
-        *o = a + b;
+        *o = dot(phi, z) + dot(psi, r);
     }
+}
+
+/// A dot product in eight fixed lanes (position `k` into lane `k mod 8`,
+/// the lanes added pairwise at the end): the compiler keeps the lanes in
+/// vector registers, and the order of the additions, so the bits, is the
+/// same on every machine and in every process.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
+        acc[l] += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
 }
 
 #[cfg(test)]

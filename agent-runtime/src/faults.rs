@@ -107,10 +107,16 @@ impl FaultModel {
     pub fn new(spec: &FaultSpec, h: f64, agents: usize) -> Result<Self, RuntimeError> {
         let input = |s: String| Err(RuntimeError::Input(s));
         if !(spec.delay.is_finite() && spec.delay >= 0.0) {
-            return input(format!("--delay {}: must be a finite number >= 0 (seconds)", spec.delay));
+            return input(format!(
+                "--delay {}: must be a finite number >= 0 (seconds)",
+                spec.delay
+            ));
         }
         if !(spec.jitter.is_finite() && spec.jitter >= 0.0) {
-            return input(format!("--jitter {}: must be a finite number >= 0 (seconds)", spec.jitter));
+            return input(format!(
+                "--jitter {}: must be a finite number >= 0 (seconds)",
+                spec.jitter
+            ));
         }
         if !(spec.loss >= 0.0 && spec.loss < 1.0) {
             return input(format!("--loss {}: must be in [0, 1)", spec.loss));
@@ -127,7 +133,12 @@ impl FaultModel {
                     agents.saturating_sub(1)
                 ));
             }
-            crashes.push((c.agent, samples(c.t1), samples(c.t2).max(samples(c.t1) + 1), c.warm));
+            crashes.push((
+                c.agent,
+                samples(c.t1),
+                samples(c.t2).max(samples(c.t1) + 1),
+                c.warm,
+            ));
         }
         crashes.sort_unstable_by_key(|&(a, k1, _, _)| (a, k1));
         for w in crashes.windows(2) {
@@ -257,7 +268,10 @@ mod tests {
         }
         let rate = lost as f64 / total as f64;
         // 4.5 standard deviations of a binomial rate at 200,000 draws
-        assert!((rate - 0.3).abs() < 4.5 * (0.3f64 * 0.7 / total as f64).sqrt(), "{rate}");
+        assert!(
+            (rate - 0.3).abs() < 4.5 * (0.3f64 * 0.7 / total as f64).sqrt(),
+            "{rate}"
+        );
         // jitter of 2 samples: 0, 1 and 2 extra samples equally often
         let kept = (total - lost) as f64;
         for e in extra {

@@ -110,8 +110,7 @@ impl AgentModel {
         let mut w = vec![0.0; self.input_dim()];
         for s in &self.inputs {
             let own = self.sets.iter().find(|a| a.p == s.p).expect("own set");
-            w[s.offset..s.offset + s.len]
-                .copy_from_slice(&self.z0[own.offset..own.offset + s.len]);
+            w[s.offset..s.offset + s.len].copy_from_slice(&self.z0[own.offset..own.offset + s.len]);
         }
         w
     }

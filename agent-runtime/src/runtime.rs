@@ -180,8 +180,14 @@ pub fn build(
         .into_iter()
         .map(|m| Agent::new(m, grid.h, design.saturation))
         .collect();
-    let neighbours = (0..nodes).map(|l| design.comm.neighbors(l).to_vec()).collect();
-    Ok((grid, AgentGroup::new(agents, neighbours, faults), Plant::new(design)))
+    let neighbours = (0..nodes)
+        .map(|l| design.comm.neighbors(l).to_vec())
+        .collect();
+    Ok((
+        grid,
+        AgentGroup::new(agents, neighbours, faults),
+        Plant::new(design),
+    ))
 }
 
 /// The observer error `sqrt(sum_l sum ||x^ - x||^2)`, agents in id order.

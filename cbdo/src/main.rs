@@ -13,6 +13,7 @@ mod cover;
 mod demo;
 mod design;
 mod generate;
+mod run;
 mod simulate;
 
 use std::path::Path;
@@ -52,6 +53,7 @@ enum Command {
     Cover(cover::CoverArgs),
     Design(design::DesignArgs),
     Simulate(simulate::SimulateArgs),
+    Run(run::RunArgs),
     Generate(generate::GenerateArgs),
 }
 
@@ -99,6 +101,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         Command::Generate(a) => generate::run(a),
         Command::Design(a) => design::run(a),
         Command::Simulate(a) => simulate::run(a),
+        Command::Run(a) => run::run(a),
     }
 }
 
@@ -173,7 +176,6 @@ fn read_networks(
         .map_err(|e| CliError::input(format!("{}: {e}", physical.display())))?;
     Ok((phys, comm_net))
 }
-
 
 fn main() -> std::process::ExitCode {
     closed_loop::memory::prefer_huge_pages();

@@ -151,7 +151,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
 /// `DIR/trajectory.svg`: `x_r` (dashed) and `x_c` (solid) for the (up to)
 /// two nodes where they differ most, first two components each;
 /// `DIR/observer_error.svg`: the observer error norm over time, log scale.
-fn plots(dir: &Path, run: &Run, n: usize, t_end: f64) -> Result<(), CliError> {
+pub(crate) fn plots(dir: &Path, run: &Run, n: usize, t_end: f64) -> Result<(), CliError> {
     let (d, c) = (&run.distributed, &run.centralized);
     let nodes = d.plant.first().map_or(0, Vec::len) / n.max(1);
     // largest deviation per node over the samples both runs share

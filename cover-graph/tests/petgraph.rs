@@ -118,5 +118,8 @@ fn a_ring_through_petgraph_has_the_ring_s_neighbours() {
     let g = c.to_ungraph();
     assert_eq!(g.node_count(), 5);
     assert_eq!(g.edge_count(), 5);
-    assert_eq!(CommNetwork::from_petgraph(&g).unwrap().neighbors(0), &[1, 4]);
+    assert_eq!(
+        CommNetwork::from_petgraph(&g).unwrap().neighbors(0),
+        &[1, 4]
+    );
 }

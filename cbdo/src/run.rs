@@ -1,0 +1,266 @@
+//! `cbdo run`: a design file as sampled-data agents exchanging messages.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use agent_runtime::{Crash, FaultSpec, InProcess, RunOutput, RunSettings, RunStatus};
+use clap::Args;
+use closed_loop::assembly::centralized_matrix;
+use closed_loop::design_file::Design;
+use closed_loop::integrate::{Bdf, IntegrationStats};
+use closed_loop::output::{write_observer_error_csv, write_trajectory_csv};
+use closed_loop::scenario::Run;
+use closed_loop::simulate::{simulate_linear, SimulationResult, SimulationSettings, Status};
+use serde_json::json;
+
+use super::CliError;
+
+/// Run a design file (MODEL.md §8) as agents that share nothing but
+/// messages (MODEL.md §9).
+///
+/// Every agent advances its own estimates at the samples t_k = k H by the
+/// exact zero-order-hold discretization of its local observer, holding its
+/// neighbours' newest usable messages; the plant is continuous with the
+/// inputs held between samples. Messages can be delayed, jittered and lost,
+/// and agents can crash and restart, all seeded: the same options and seed
+/// give the same bits.
+///
+/// Writes what `cbdo simulate` writes (trajectory.csv at --samples times,
+/// which must be multiples of H; observer_error.csv; trajectory.svg and
+/// observer_error.svg against the centralized law) and summary.json with
+/// status, t_stop, I_xr, I_xc, observer_error_final, messages_sent,
+/// messages_lost, bytes_sent, bytes_per_agent_per_second (max, mean),
+/// samples_per_second and memory_per_agent_bytes.
+///
+/// Exit codes: 0 success, 2 bad input or options, 3 the loop diverged.
+///
+/// Examples:
+///
+///   cbdo run design.json --period 1e-3 --out run1
+///
+///   cbdo run design.json --period 1e-3 --delay 5e-3 --loss 0.1 --crash 4@2..3:warm --seed 7
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The design file.
+    design: PathBuf,
+    /// Sampling period H in seconds; must divide the design's t_end.
+    #[arg(long, value_name = "H")]
+    period: f64,
+    /// Message delay in seconds, rounded to the nearest whole sample
+    /// (0: exchange, then update, at every sample).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "D",
+        allow_negative_numbers = true
+    )]
+    delay: f64,
+    /// Extra delay of each message, uniform on [0, J] seconds in whole samples.
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "J",
+        allow_negative_numbers = true
+    )]
+    jitter: f64,
+    /// Probability that a message is lost, in [0, 1), independently per message.
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "P",
+        allow_negative_numbers = true
+    )]
+    loss: f64,
+    /// Agent J is down on [T1, T2) seconds: it neither updates nor sends,
+    /// and the plant holds its last input; then it restarts with its
+    /// estimates reset to xhat0 (cold, the default) or kept (:warm).
+    /// Repeat for several crashes.
+    #[arg(long, value_name = "J@T1..T2[:warm]")]
+    crash: Vec<Crash>,
+    /// Seed of the loss and jitter draws.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Recorded samples, from 0 to t_end inclusive (each a multiple of H).
+    #[arg(long, default_value_t = 201)]
+    samples: usize,
+    /// Pace the samples by the clock at period H and count missed deadlines.
+    #[arg(long)]
+    realtime: bool,
+    /// Output folder.
+    #[arg(long, value_name = "DIR", default_value = "out")]
+    out: PathBuf,
+}
+
+pub fn run(a: RunArgs) -> Result<ExitCode, CliError> {
+    let text = std::fs::read_to_string(&a.design)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.design.display())))?;
+    let design = Design::parse(&text)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.design.display())))?;
+    let settings = RunSettings {
+        period: a.period,
+        samples: a.samples,
+        faults: FaultSpec {
+            delay: a.delay,
+            jitter: a.jitter,
+            loss: a.loss,
+            crashes: a.crash.clone(),
+            seed: a.seed,
+        },
+        blowup: 1e6,
+        realtime: a.realtime,
+    };
+    // every check of the options before anything runs or is written
+    agent_runtime::runtime::build(&design, &settings).map_err(CliError::input)?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    let pb = super::time_bar(
+        design.t_end,
+        format!("running {} agents", design.sys.nodes()),
+    );
+    let out = agent_runtime::run(&design, &settings, &mut InProcess, &mut |t| {
+        super::report_time(&pb, t)
+    });
+    pb.finish_and_clear();
+    let out = out.map_err(CliError::input)?;
+    let reference = centralized(&design, &out)?;
+    write_outputs(&a, &design, &out, reference)
+}
+
+/// The centralized law `u = K x` over the run's interval, sampled at its
+/// recorded times (the BDF of `cbdo simulate`, at its tolerances).
+fn centralized(design: &Design, out: &RunOutput) -> Result<SimulationResult, CliError> {
+    let s = SimulationSettings {
+        t_end: out.t_stop.max(f64::MIN_POSITIVE),
+        samples: out.times.len().max(2),
+        blowup: 1e6,
+    };
+    simulate_linear(
+        centralized_matrix(&design.sys, &design.k),
+        design.sys.n(),
+        &design.x0,
+        &s,
+        &Bdf::default(),
+    )
+    .map_err(|e| CliError::other(format!("the centralized reference: {e}")))
+}
+
+fn write_outputs(
+    a: &RunArgs,
+    design: &Design,
+    out: &RunOutput,
+    centralized: SimulationResult,
+) -> Result<ExitCode, CliError> {
+    let n = design.sys.n();
+    let csv = a.out.join("trajectory.csv");
+    write_trajectory_csv(&csv, n, &out.times, &out.plant)
+        .map_err(|e| CliError::input(format!("{}: {e}", csv.display())))?;
+    let ep = a.out.join("observer_error.csv");
+    write_observer_error_csv(&ep, &out.times, &out.observer_error)
+        .map_err(|e| CliError::input(format!("{}: {e}", ep.display())))?;
+    let summary = summary(a, design, out, centralized.i_x);
+    let sp = a.out.join("summary.json");
+    std::fs::write(
+        &sp,
+        serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
+    )
+    .map_err(|e| CliError::input(format!("{}: {e}", sp.display())))?;
+    let run = Run {
+        theta: f64::NAN,
+        gamma: f64::NAN,
+        distributed: as_simulation(out),
+        centralized,
+        dim: 0,
+    };
+    super::simulate::plots(&a.out, &run, n, design.t_end)?;
+    let t = &out.traffic;
+    say!(
+        "{} agents, {} samples of {} s in {:.1} ms ({:.0} samples/s); {} messages sent, {} lost",
+        design.sys.nodes(),
+        out.samples_done,
+        a.period,
+        out.elapsed_s * 1e3,
+        out.samples_done as f64 / out.elapsed_s.max(1e-12),
+        t.sent,
+        t.lost
+    );
+    say!(
+        "I_xr = {:.9}, I_xc = {:.9}, I_xr - I_xc = {:.4e}; observer error at t_stop = {:.3e}",
+        out.i_xr,
+        run.centralized.i_x,
+        out.i_xr - run.centralized.i_x,
+        out.observer_error.last().copied().unwrap_or(f64::NAN)
+    );
+    if a.realtime {
+        say!(
+            "real time: {} of {} samples missed their deadline",
+            out.missed_deadlines,
+            out.samples_done
+        );
+    }
+    say!(
+        "wrote {} and trajectory.csv, observer_error.csv, trajectory.svg, observer_error.svg",
+        sp.display()
+    );
+    if let RunStatus::Diverged { t } = out.status {
+        eprintln!(
+            "error: the loop diverged at t = {t:.6} s (a state beyond the blow-up level 1e6)"
+        );
+        return Ok(ExitCode::from(3));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The run in the shape of a simulation result, for the plots.
+fn as_simulation(out: &RunOutput) -> SimulationResult {
+    SimulationResult {
+        status: match out.status {
+            RunStatus::Completed => Status::Completed,
+            RunStatus::Diverged { t } => Status::Diverged {
+                t,
+                index: 0,
+                value: f64::INFINITY,
+            },
+        },
+        t_stop: out.t_stop,
+        times: out.times.clone(),
+        plant: out.plant.clone(),
+        observer_error: out.observer_error.clone(),
+        saturation_active: Vec::new(),
+        saturation_span: None,
+        i_x: out.i_xr,
+        stats: IntegrationStats::default(),
+    }
+}
+
+/// `summary.json` of a run.
+fn summary(a: &RunArgs, design: &Design, out: &RunOutput, i_xc: f64) -> serde_json::Value {
+    let t = &out.traffic;
+    let secs = out.t_stop.max(f64::MIN_POSITIVE);
+    let per_agent: Vec<f64> = t.bytes.iter().map(|&(_, b)| b as f64 / secs).collect();
+    let max = per_agent.iter().copied().fold(0.0, f64::max);
+    let mean = per_agent.iter().sum::<f64>() / per_agent.len().max(1) as f64;
+    json!({
+        "status": match out.status { RunStatus::Completed => "completed", RunStatus::Diverged { .. } => "diverged" },
+        "t_stop": out.t_stop,
+        "I_xr": out.i_xr,
+        "I_xc": i_xc,
+        "gap": out.i_xr - i_xc,
+        "observer_error_final": out.observer_error.last().copied().unwrap_or(f64::NAN),
+        "period": a.period,
+        "samples_done": out.samples_done,
+        "agents": design.sys.nodes(),
+        "transport": "local",
+        "processes": 1,
+        "messages_sent": t.sent,
+        "messages_lost": t.lost,
+        "messages_dropped_at_down_agents": t.dropped_down,
+        "bytes_sent": t.bytes.iter().map(|b| b.1).sum::<u64>(),
+        "bytes_per_agent_per_second": {"max": max, "mean": mean},
+        "samples_per_second": out.samples_done as f64 / out.elapsed_s.max(1e-12),
+        "elapsed_s": out.elapsed_s,
+        "missed_deadlines": out.missed_deadlines,
+        "memory_per_agent_bytes": {"max": out.memory_per_agent.0, "mean": out.memory_per_agent.1},
+        "faults": {"delay": a.delay, "jitter": a.jitter, "loss": a.loss, "seed": a.seed,
+                   "crashes": a.crash.iter().map(|c| json!({"agent": c.agent, "t1": c.t1, "t2": c.t2, "warm": c.warm})).collect::<Vec<_>>()},
+    })
+}
