@@ -244,6 +244,12 @@ impl AgentGroup {
         &self.traffic
     }
 
+    /// Puts back message counts taken earlier (a process that exchanged
+    /// a sample's messages before it learnt that the run had stopped there).
+    pub fn restore_traffic(&mut self, t: Traffic) {
+        self.traffic = t;
+    }
+
     /// Starts sample `k`: cold restarts happen now.
     pub fn begin(&mut self, k: u64) {
         for a in &mut self.agents {

@@ -37,6 +37,8 @@ pub mod faults;
 pub mod model;
 pub mod plant;
 pub mod runtime;
+#[cfg(feature = "zenoh")]
+pub mod zenoh_transport;
 
 pub use agent::{Agent, AgentGroup, Envelope, Traffic};
 pub use faults::{Crash, FaultModel, FaultSpec};

@@ -89,11 +89,7 @@ impl Plant {
 
     /// `y_i = C_i x_i`.
     pub fn output(&self, i: usize) -> Vec<f64> {
-        let c = &self.c[i];
-        let xi = &self.x[i * self.n..(i + 1) * self.n];
-        (0..c.nrows())
-            .map(|r| (0..self.n).map(|k| c[(r, k)] * xi[k]).sum())
-            .collect()
+        node_output(&self.c[i], &self.x[i * self.n..(i + 1) * self.n])
     }
 
     /// Holds `u_i` from now on.
@@ -173,3 +169,10 @@ impl Plant {
 /// The most Taylor terms of one substep (`tau ||A|| <= 1`: the terms fall
 /// below rounding after about 20).
 const MAX_TERMS: usize = 60;
+
+/// `y_i = C_i x_i` (the one product every process uses, so the bits agree).
+pub fn node_output(c: &Mat<f64>, xi: &[f64]) -> Vec<f64> {
+    (0..c.nrows())
+        .map(|r| (0..xi.len()).map(|k| c[(r, k)] * xi[k]).sum())
+        .collect()
+}

@@ -168,35 +168,49 @@ pub struct RunOutput {
 }
 
 /// Everything one run needs: the agents (in one group) and the plant.
+///
+/// # Errors
+/// As [`Grid::new`] and [`FaultModel::new`]; a design whose loop cannot be
+/// assembled.
 pub fn build(
     design: &Design,
     settings: &RunSettings,
 ) -> Result<(Grid, AgentGroup, Plant), RuntimeError> {
+    let (grid, group) = build_group(design, settings, 0..design.sys.nodes())?;
+    Ok((grid, group, Plant::new(design)))
+}
+
+/// The agents `hosted` (ascending ids) of a run, as one process's group.
+///
+/// # Errors
+/// As [`build`].
+pub fn build_group(
+    design: &Design,
+    settings: &RunSettings,
+    hosted: std::ops::Range<usize>,
+) -> Result<(Grid, AgentGroup), RuntimeError> {
     let grid = Grid::new(design.t_end, settings)?;
     let nodes = design.sys.nodes();
     let faults = FaultModel::new(&settings.faults, grid.h, nodes)?;
     let models = agent_models(design)?;
     let agents: Vec<Agent> = models
         .into_iter()
+        .filter(|m| hosted.contains(&m.id))
         .map(|m| Agent::new(m, grid.h, design.saturation))
         .collect();
-    let neighbours = (0..nodes)
-        .map(|l| design.comm.neighbors(l).to_vec())
-        .collect();
-    Ok((
-        grid,
-        AgentGroup::new(agents, neighbours, faults),
-        Plant::new(design),
-    ))
+    let neighbours = hosted.map(|l| design.comm.neighbors(l).to_vec()).collect();
+    Ok((grid, AgentGroup::new(agents, neighbours, faults)))
 }
 
 /// The observer error `sqrt(sum_l sum ||x^ - x||^2)`, agents in id order.
 pub fn observer_error(agents: &[Agent], x: &[f64]) -> f64 {
-    agents
-        .iter()
-        .map(|a| a.squared_error(x))
-        .sum::<f64>()
-        .sqrt()
+    combine_errors(agents.iter().map(|a| a.squared_error(x)))
+}
+
+/// `sqrt` of the agents' squared errors summed in the order given (every
+/// transport sums them in agent order, so the bits agree).
+pub fn combine_errors(squared: impl Iterator<Item = f64>) -> f64 {
+    squared.sum::<f64>().sqrt()
 }
 
 /// Runs `design` with every agent in this process, messages through

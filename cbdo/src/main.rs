@@ -13,6 +13,7 @@ mod cover;
 mod demo;
 mod design;
 mod generate;
+mod processes;
 mod run;
 mod simulate;
 
@@ -54,6 +55,8 @@ enum Command {
     Design(design::DesignArgs),
     Simulate(simulate::SimulateArgs),
     Run(run::RunArgs),
+    Agent(processes::AgentArgs),
+    Plant(processes::PlantArgs),
     Generate(generate::GenerateArgs),
 }
 
@@ -102,6 +105,8 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         Command::Design(a) => design::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Run(a) => run::run(a),
+        Command::Agent(a) => processes::agent(a),
+        Command::Plant(a) => processes::plant(a),
     }
 }
 

@@ -43,6 +43,27 @@ use super::CliError;
 pub struct RunArgs {
     /// The design file.
     design: PathBuf,
+    #[command(flatten)]
+    s: SampledArgs,
+    /// Where the agents' messages travel: local (this process, deterministic)
+    /// or zenoh (--processes agent processes and this one as the plant, on
+    /// loopback; the same bits as local).
+    #[arg(long, default_value = "local", value_parser = ["local", "zenoh"])]
+    transport: String,
+    /// Agent processes of the zenoh transport (the agents split evenly).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=64))]
+    processes: u16,
+    /// Seconds to wait for a process (to appear, or for a sample's frame).
+    #[arg(long, default_value_t = 10.0)]
+    timeout: f64,
+    /// Output folder.
+    #[arg(long, value_name = "DIR", default_value = "out")]
+    out: PathBuf,
+}
+
+/// The sampling and fault options every process of a run shares.
+#[derive(Debug, Args, Clone)]
+pub struct SampledArgs {
     /// Sampling period H in seconds; must divide the design's t_end.
     #[arg(long, value_name = "H")]
     period: f64,
@@ -86,49 +107,102 @@ pub struct RunArgs {
     /// Pace the samples by the clock at period H and count missed deadlines.
     #[arg(long)]
     realtime: bool,
-    /// Output folder.
-    #[arg(long, value_name = "DIR", default_value = "out")]
-    out: PathBuf,
+}
+
+impl SampledArgs {
+    pub(crate) fn settings(&self) -> RunSettings {
+        RunSettings {
+            period: self.period,
+            samples: self.samples,
+            faults: FaultSpec {
+                delay: self.delay,
+                jitter: self.jitter,
+                loss: self.loss,
+                crashes: self.crash.clone(),
+                seed: self.seed,
+            },
+            blowup: 1e6,
+            realtime: self.realtime,
+        }
+    }
+
+    /// The options as arguments of another `cbdo` process.
+    pub(crate) fn to_args(&self) -> Vec<String> {
+        let mut v = vec![
+            format!("--period={:e}", self.period),
+            format!("--delay={:e}", self.delay),
+            format!("--jitter={:e}", self.jitter),
+            format!("--loss={:e}", self.loss),
+            format!("--seed={}", self.seed),
+            format!("--samples={}", self.samples),
+        ];
+        for c in &self.crash {
+            v.push(format!(
+                "--crash={}@{:e}..{:e}:{}",
+                c.agent,
+                c.t1,
+                c.t2,
+                if c.warm { "warm" } else { "cold" }
+            ));
+        }
+        if self.realtime {
+            v.push("--realtime".into());
+        }
+        v
+    }
+}
+
+/// Reads and checks a design file.
+pub(crate) fn read_design(path: &std::path::Path) -> Result<Design, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+    Design::parse(&text).map_err(|e| CliError::input(format!("{}: {e}", path.display())))
 }
 
 pub fn run(a: RunArgs) -> Result<ExitCode, CliError> {
-    let text = std::fs::read_to_string(&a.design)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.design.display())))?;
-    let design = Design::parse(&text)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.design.display())))?;
-    let settings = RunSettings {
-        period: a.period,
-        samples: a.samples,
-        faults: FaultSpec {
-            delay: a.delay,
-            jitter: a.jitter,
-            loss: a.loss,
-            crashes: a.crash.clone(),
-            seed: a.seed,
-        },
-        blowup: 1e6,
-        realtime: a.realtime,
-    };
+    let design = read_design(&a.design)?;
+    let settings = a.s.settings();
     // every check of the options before anything runs or is written
-    agent_runtime::runtime::build(&design, &settings).map_err(CliError::input)?;
+    agent_runtime::runtime::build_group(&design, &settings, 0..0).map_err(CliError::input)?;
+    if !(a.timeout.is_finite() && a.timeout > 0.0 && a.timeout < 1e6) {
+        return Err(CliError::input(format!(
+            "--timeout {}: must be a positive number of seconds below 1e6",
+            a.timeout
+        )));
+    }
     std::fs::create_dir_all(&a.out)
         .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
     let pb = super::time_bar(
         design.t_end,
         format!("running {} agents", design.sys.nodes()),
     );
-    let out = agent_runtime::run(&design, &settings, &mut InProcess, &mut |t| {
-        super::report_time(&pb, t)
-    });
+    let mut report = |t| super::report_time(&pb, t);
+    let out = if a.transport == "zenoh" {
+        super::processes::run_zenoh(
+            &a.design,
+            &design,
+            &a.s,
+            a.processes as usize,
+            a.timeout,
+            &mut report,
+        )
+    } else {
+        agent_runtime::run(&design, &settings, &mut InProcess, &mut report).map_err(CliError::input)
+    };
     pb.finish_and_clear();
-    let out = out.map_err(CliError::input)?;
+    let out = out?;
     let reference = centralized(&design, &out)?;
-    write_outputs(&a, &design, &out, reference)
+    let procs = if a.transport == "zenoh" {
+        a.processes as usize + 1
+    } else {
+        1
+    };
+    write_outputs(&a.out, &a.transport, procs, &a.s, &design, &out, reference)
 }
 
 /// The centralized law `u = K x` over the run's interval, sampled at its
 /// recorded times (the BDF of `cbdo simulate`, at its tolerances).
-fn centralized(design: &Design, out: &RunOutput) -> Result<SimulationResult, CliError> {
+pub(crate) fn centralized(design: &Design, out: &RunOutput) -> Result<SimulationResult, CliError> {
     let s = SimulationSettings {
         t_end: out.t_stop.max(f64::MIN_POSITIVE),
         samples: out.times.len().max(2),
@@ -144,21 +218,24 @@ fn centralized(design: &Design, out: &RunOutput) -> Result<SimulationResult, Cli
     .map_err(|e| CliError::other(format!("the centralized reference: {e}")))
 }
 
-fn write_outputs(
-    a: &RunArgs,
+pub(crate) fn write_outputs(
+    dir: &std::path::Path,
+    transport: &str,
+    processes: usize,
+    a: &SampledArgs,
     design: &Design,
     out: &RunOutput,
     centralized: SimulationResult,
 ) -> Result<ExitCode, CliError> {
     let n = design.sys.n();
-    let csv = a.out.join("trajectory.csv");
+    let csv = dir.join("trajectory.csv");
     write_trajectory_csv(&csv, n, &out.times, &out.plant)
         .map_err(|e| CliError::input(format!("{}: {e}", csv.display())))?;
-    let ep = a.out.join("observer_error.csv");
+    let ep = dir.join("observer_error.csv");
     write_observer_error_csv(&ep, &out.times, &out.observer_error)
         .map_err(|e| CliError::input(format!("{}: {e}", ep.display())))?;
-    let summary = summary(a, design, out, centralized.i_x);
-    let sp = a.out.join("summary.json");
+    let summary = summary(a, transport, processes, design, out, centralized.i_x);
+    let sp = dir.join("summary.json");
     std::fs::write(
         &sp,
         serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
@@ -171,7 +248,7 @@ fn write_outputs(
         centralized,
         dim: 0,
     };
-    super::simulate::plots(&a.out, &run, n, design.t_end)?;
+    super::simulate::plots(dir, &run, n, design.t_end)?;
     let t = &out.traffic;
     say!(
         "{} agents, {} samples of {} s in {:.1} ms ({:.0} samples/s); {} messages sent, {} lost",
@@ -233,7 +310,14 @@ fn as_simulation(out: &RunOutput) -> SimulationResult {
 }
 
 /// `summary.json` of a run.
-fn summary(a: &RunArgs, design: &Design, out: &RunOutput, i_xc: f64) -> serde_json::Value {
+fn summary(
+    a: &SampledArgs,
+    transport: &str,
+    processes: usize,
+    design: &Design,
+    out: &RunOutput,
+    i_xc: f64,
+) -> serde_json::Value {
     let t = &out.traffic;
     let secs = out.t_stop.max(f64::MIN_POSITIVE);
     let per_agent: Vec<f64> = t.bytes.iter().map(|&(_, b)| b as f64 / secs).collect();
@@ -249,8 +333,8 @@ fn summary(a: &RunArgs, design: &Design, out: &RunOutput, i_xc: f64) -> serde_js
         "period": a.period,
         "samples_done": out.samples_done,
         "agents": design.sys.nodes(),
-        "transport": "local",
-        "processes": 1,
+        "transport": transport,
+        "processes": processes,
         "messages_sent": t.sent,
         "messages_lost": t.lost,
         "messages_dropped_at_down_agents": t.dropped_down,
