@@ -139,6 +139,12 @@ impl Agent {
         }
     }
 
+    /// The stamp of the message held from `from` for set `p` (`None`: none
+    /// yet, or no such neighbour).
+    pub fn held_stamp(&self, p: usize, from: u32) -> Option<u64> {
+        self.slot_index(p, from).and_then(|k| self.stamps[k])
+    }
+
     fn slot_index(&self, p: usize, from: u32) -> Option<usize> {
         self.model
             .inputs

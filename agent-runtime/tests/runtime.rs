@@ -115,3 +115,103 @@ fn a_seeded_run_repeats_to_the_bit_and_another_seed_differs() {
     let c = run(&design, &s, &mut InProcess, &mut |_| {}).unwrap();
     assert_ne!(a.i_xr.to_bits(), c.i_xr.to_bits());
 }
+
+/// Steps a group and plant by hand through a crash of agent `j` on
+/// `[k1, k2)`: its neighbours keep its last message, and a cold restart
+/// puts its estimates back at their initial values.
+#[test]
+fn a_crashed_agent_s_neighbours_hold_its_last_message_and_a_cold_restart_resets_it() {
+    let design = fixture("paper12_theta5.json");
+    let h = 1e-2;
+    let (k1, k2) = (20u64, 40u64);
+    let j = 3usize;
+    let mut s = settings(h, 11);
+    s.faults.crashes = vec![format!("{j}@{}..{}", k1 as f64 * h, k2 as f64 * h)
+        .parse::<Crash>()
+        .unwrap()];
+    let (_, mut group, mut plant) = agent_runtime::runtime::build(&design, &s).unwrap();
+    // a neighbour of j sharing a set with it
+    let (l, p) = design
+        .comm
+        .neighbors(j)
+        .iter()
+        .find_map(|&l| {
+            design
+                .cover
+                .memberships(j)
+                .iter()
+                .find(|&&p| design.cover.set(p as usize).binary_search(&l).is_ok())
+                .map(|&p| (l as usize, p as usize))
+        })
+        .expect("a neighbour in a shared set");
+    let z0 = group.agents()[j].model().z0.clone();
+    for k in 0..=k2 {
+        group.begin(k);
+        if k == k2 {
+            assert_eq!(group.agents()[j].state(), &z0[..], "cold restart");
+            break;
+        }
+        for (a, u) in group.controls(k) {
+            plant.set_input(a, &u);
+        }
+        let out = group.outgoing(k);
+        assert_eq!(
+            out.iter().any(|e| e.from as usize == j),
+            k < k1,
+            "sample {k}"
+        );
+        group.deliver(k, out);
+        let before = group.agents()[j].state().to_vec();
+        group.update(k, &|a| plant.output(a));
+        if k >= k1 {
+            assert_eq!(group.agents()[j].state(), &before[..], "frozen at {k}");
+        }
+        plant.advance(h);
+        let held = group.agents()[l].held_stamp(p, j as u32);
+        assert_eq!(held, Some(k.min(k1 - 1)), "sample {k}");
+    }
+}
+
+#[test]
+fn bad_settings_are_refused_with_the_option_named() {
+    let design = fixture("paper12_theta5.json");
+    let cases: Vec<(RunSettings, &str)> = vec![
+        (settings(0.0, 11), "--period"),
+        (settings(3e-3, 11), "does not divide"),
+        (settings(1e-2, 7), "--samples"),
+        (
+            RunSettings {
+                faults: FaultSpec {
+                    loss: 1.0,
+                    ..FaultSpec::default()
+                },
+                ..settings(1e-2, 11)
+            },
+            "--loss",
+        ),
+        (
+            RunSettings {
+                faults: FaultSpec {
+                    delay: -1e-3,
+                    ..FaultSpec::default()
+                },
+                ..settings(1e-2, 11)
+            },
+            "--delay",
+        ),
+        (
+            RunSettings {
+                faults: FaultSpec {
+                    crashes: vec!["12@1..2".parse().unwrap()],
+                    ..FaultSpec::default()
+                },
+                ..settings(1e-2, 11)
+            },
+            "12 agents",
+        ),
+    ];
+    for (s, want) in cases {
+        let e = run(&design, &s, &mut InProcess, &mut |_| {}).unwrap_err();
+        assert!(e.to_string().contains(want), "{e} (wanted {want})");
+    }
+}

@@ -1,4 +1,6 @@
 //! What the command-line tests share: the program, the shipped grids and
+// each test binary uses some of these helpers, not all
+#![allow(dead_code)]
 //! a scratch folder per test.
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,143 @@
+//! `cbdo run`: the in-process and the Zenoh transports give the same bits;
+//! bad options exit 2; no process is left behind.
+
+mod common;
+
+use common::{cbdo, tmp};
+use std::path::{Path, PathBuf};
+
+fn design(dir: &Path) -> PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../closed-loop/tests/fixtures/scipy/paper12_theta5.json");
+    let d = dir.join("design.json");
+    std::fs::copy(src, &d).unwrap();
+    d
+}
+
+fn run(dir: &Path, d: &Path, out: &str, extra: &[&str]) -> std::process::Output {
+    cbdo()
+        .arg("run")
+        .arg(d)
+        .args(["--period", "1e-2", "--samples", "11", "--out"])
+        .arg(dir.join(out))
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// The processes whose command line names `needle`.
+fn processes_naming(needle: &str) -> Vec<String> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
+            let c = String::from_utf8_lossy(&c).replace('\0', " ");
+            if c.contains(needle) && c.contains(" agent ") {
+                v.push(c);
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn zenoh_in_two_and_three_processes_equals_the_in_process_run_bit_for_bit() {
+    let dir = tmp("run", "zenoh");
+    let d = design(&dir);
+    for faults in [
+        &[][..],
+        &["--loss", "0.2", "--delay", "2e-2", "--seed", "5"][..],
+    ] {
+        let local = run(&dir, &d, "local", faults);
+        assert!(
+            local.status.success(),
+            "{}",
+            String::from_utf8_lossy(&local.stderr)
+        );
+        for procs in ["2", "3"] {
+            let mut args = faults.to_vec();
+            args.extend(["--transport", "zenoh", "--processes", procs]);
+            let z = run(&dir, &d, "zenoh", &args);
+            assert!(z.status.success(), "{}", String::from_utf8_lossy(&z.stderr));
+            for f in ["trajectory.csv", "observer_error.csv"] {
+                let a = std::fs::read(dir.join("local").join(f)).unwrap();
+                let b = std::fs::read(dir.join("zenoh").join(f)).unwrap();
+                assert!(
+                    a == b,
+                    "{f} differs with {procs} processes, faults {faults:?}"
+                );
+            }
+            let s = |o: &str| -> serde_json::Value {
+                serde_json::from_str(
+                    &std::fs::read_to_string(dir.join(o).join("summary.json")).unwrap(),
+                )
+                .unwrap()
+            };
+            let (a, b) = (s("local"), s("zenoh"));
+            for k in [
+                "I_xr",
+                "messages_sent",
+                "messages_lost",
+                "bytes_sent",
+                "observer_error_final",
+            ] {
+                assert_eq!(a[k], b[k], "{k}");
+            }
+            assert_eq!(b["processes"], procs.parse::<u64>().unwrap() + 1);
+        }
+    }
+    assert!(processes_naming(&dir.to_string_lossy()).is_empty());
+}
+
+#[test]
+fn bad_run_options_exit_2_naming_the_option() {
+    let dir = tmp("run", "bad");
+    let d = design(&dir);
+    for (args, want) in [
+        (&["--delay", "-1"][..], "--delay"),
+        (&["--loss", "1"][..], "--loss"),
+        (&["--crash", "99@1..2"][..], "agents"),
+        (&["--crash", "1@1..3", "--crash", "1@2..4"][..], "overlap"),
+        (&["--crash", "1@3..2"][..], "T1 < T2"),
+        (&["--samples", "7"][..], "--samples"),
+    ] {
+        let o = run(&dir, &d, "bad", args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    let o = cbdo()
+        .arg("run")
+        .arg(&d)
+        .args(["--period", "3e-3"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does not divide"));
+}
+
+#[test]
+fn an_agent_whose_peers_never_come_times_out_naming_them() {
+    let dir = tmp("run", "unreachable");
+    let d = design(&dir);
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let t0 = std::time::Instant::now();
+    let o = cbdo()
+        .arg("agent")
+        .arg(&d)
+        .args(["--period", "1e-2", "--index", "1", "--processes", "1"])
+        .args(["--listen", "tcp/127.0.0.1:0", "--timeout", "1"])
+        .arg(format!("--connect=tcp/127.0.0.1:{port}"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("time-out of 1.0 s") && err.contains("process 0"),
+        "{err}"
+    );
+    assert!(t0.elapsed().as_secs_f64() < 30.0);
+}
