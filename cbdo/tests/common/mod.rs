@@ -1,7 +1,8 @@
 //! What the command-line tests share: the program, the shipped grids and
+//! a scratch folder per test.
+
 // each test binary uses some of these helpers, not all
 #![allow(dead_code)]
-//! a scratch folder per test.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
