@@ -40,6 +40,10 @@ pub mod runtime;
 #[cfg(feature = "zenoh")]
 pub mod zenoh_transport;
 
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
+
 pub use agent::{Agent, AgentGroup, Envelope, Traffic};
 pub use faults::{Crash, FaultModel, FaultSpec};
 pub use model::{agent_models, AgentModel};

@@ -1,5 +1,5 @@
 //! Closed-loop assembly and simulation of the cover-based distributed
-//! observer, and the `cbdo` command-line program.
+//! observer (the command-line program is the crate `cbdo`).
 //!
 //! * [`assembly`]: the closed loop of MODEL.md §4–6 (plant plus every
 //!   estimate `x^_li^(p)`) as `z' = M z + G sat_M(F z)` with sparse `M`,
@@ -26,3 +26,7 @@ pub mod team;
 #[cfg(doctest)]
 #[doc = include_str!("../../README.md")]
 struct ReadmeDoctests;
+
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct CrateReadmeDoctests;
