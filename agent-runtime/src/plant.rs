@@ -15,7 +15,7 @@
 //! end and at its three Gauss-Legendre points, where `||x||^2` is
 //! integrated (order 6 in `tau`). Every product is a sparse one with `A`.
 
-use closed_loop::assembly::Csr;
+use closed_loop::assembly::{centralized_matrix, Csr};
 use closed_loop::design_file::Design;
 use faer::Mat;
 
@@ -47,19 +47,8 @@ impl Plant {
         let sys = &design.sys;
         let n = sys.n();
         let dim = n * sys.nodes();
-        let mut t = Vec::new();
-        for blk in sys.a_blocks() {
-            for r in 0..n {
-                for c in 0..n {
-                    t.push((
-                        (blk.i * n + r) as u32,
-                        (blk.j * n + c) as u32,
-                        blk.value[(r, c)],
-                    ));
-                }
-            }
-        }
-        let a = Csr::from_triplets(dim, dim, t);
+        // the plant alone: the centralized loop without its gains
+        let a = centralized_matrix(sys, &[]);
         let a_norm = (0..dim)
             .map(|r| a.row(r).1.iter().map(|v| v.abs()).sum::<f64>())
             .fold(0.0, f64::max);

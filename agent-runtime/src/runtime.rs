@@ -167,6 +167,44 @@ pub struct RunOutput {
     pub memory_per_agent: (usize, f64),
 }
 
+impl RunOutput {
+    /// A run that has not started (status completed, nothing recorded).
+    pub(crate) fn new() -> Self {
+        RunOutput {
+            status: RunStatus::Completed,
+            t_stop: 0.0,
+            times: Vec::new(),
+            plant: Vec::new(),
+            observer_error: Vec::new(),
+            i_xr: 0.0,
+            traffic: Traffic::default(),
+            samples_done: 0,
+            missed_deadlines: 0,
+            elapsed_s: 0.0,
+            memory_per_agent: (0, 0.0),
+        }
+    }
+
+    /// The largest and the mean of the agents' run-time data.
+    pub(crate) fn set_memory(&mut self, bytes: &[usize]) {
+        self.memory_per_agent = (
+            bytes.iter().copied().max().unwrap_or(0),
+            bytes.iter().sum::<usize>() as f64 / bytes.len().max(1) as f64,
+        );
+    }
+
+    /// Real-time mode: waits until `deadline` seconds after `start`, or
+    /// counts a missed deadline if it has passed.
+    pub(crate) fn pace(&mut self, deadline: f64, start: Instant) {
+        let now = start.elapsed().as_secs_f64();
+        if now > deadline {
+            self.missed_deadlines += 1;
+        } else {
+            std::thread::sleep(std::time::Duration::from_secs_f64(deadline - now));
+        }
+    }
+}
+
 /// Everything one run needs: the agents (in one group) and the plant.
 ///
 /// # Errors
@@ -230,22 +268,8 @@ pub fn run(
     let (grid, mut group, mut plant) = build(design, settings)?;
     let mem: Vec<usize> = group.agents().iter().map(Agent::memory_bytes).collect();
     let start = Instant::now();
-    let mut out = RunOutput {
-        status: RunStatus::Completed,
-        t_stop: 0.0,
-        times: Vec::new(),
-        plant: Vec::new(),
-        observer_error: Vec::new(),
-        i_xr: 0.0,
-        traffic: Traffic::default(),
-        samples_done: 0,
-        missed_deadlines: 0,
-        elapsed_s: 0.0,
-        memory_per_agent: (
-            mem.iter().copied().max().unwrap_or(0),
-            mem.iter().sum::<usize>() as f64 / mem.len().max(1) as f64,
-        ),
-    };
+    let mut out = RunOutput::new();
+    out.set_memory(&mem);
     for k in 0..=grid.steps {
         group.begin(k);
         let t = grid.time(k);
@@ -275,13 +299,7 @@ pub fn run(
         plant.advance(grid.h);
         out.samples_done = k + 1;
         if settings.realtime {
-            let deadline = grid.time(k + 1);
-            let now = start.elapsed().as_secs_f64();
-            if now > deadline {
-                out.missed_deadlines += 1;
-            } else {
-                std::thread::sleep(std::time::Duration::from_secs_f64(deadline - now));
-            }
+            out.pace(grid.time(k + 1), start);
         }
         if k % 1024 == 0 {
             progress(t);

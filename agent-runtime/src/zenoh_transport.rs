@@ -36,7 +36,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
-use crate::agent::{Envelope, Traffic};
+use crate::agent::Envelope;
 use crate::plant::{node_output, Plant};
 use crate::runtime::{
     build_group, combine_errors, plant_largest, Grid, RunOutput, RunSettings, RunStatus,
@@ -438,19 +438,7 @@ pub fn plant_process(
     let mut link = Link::open(z, 0, procs)?;
     let nodes = design.sys.nodes();
     let start = Instant::now();
-    let mut out = RunOutput {
-        status: RunStatus::Completed,
-        t_stop: 0.0,
-        times: Vec::new(),
-        plant: Vec::new(),
-        observer_error: Vec::new(),
-        i_xr: 0.0,
-        traffic: Traffic::default(),
-        samples_done: 0,
-        missed_deadlines: 0,
-        elapsed_s: 0.0,
-        memory_per_agent: (0, 0.0),
-    };
+    let mut out = RunOutput::new();
     let mut k_stop = 0;
     for k in 0..=grid.steps {
         let mut b = Buf::default();
@@ -496,13 +484,7 @@ pub fn plant_process(
         plant.advance(grid.h);
         out.samples_done = k + 1;
         if settings.realtime {
-            let deadline = grid.time(k + 1);
-            let now = start.elapsed().as_secs_f64();
-            if now > deadline {
-                out.missed_deadlines += 1;
-            } else {
-                std::thread::sleep(Duration::from_secs_f64(deadline - now));
-            }
+            out.pace(grid.time(k + 1), start);
         }
         if k % 1024 == 0 {
             progress(t);
@@ -527,9 +509,6 @@ pub fn plant_process(
     }
     out.traffic.bytes.sort_by_key(|b| b.0);
     out.i_xr = plant.performance_index();
-    out.memory_per_agent = (
-        mem.iter().copied().max().unwrap_or(0),
-        mem.iter().sum::<usize>() as f64 / mem.len().max(1) as f64,
-    );
+    out.set_memory(&mem);
     Ok(out)
 }
