@@ -12,8 +12,8 @@
 //! summed until the terms are below the rounding of `x` (so to rounding,
 //! tighter than the tolerance of `cbdo simulate`), on substeps of length
 //! `tau` with `tau ||A||_inf <= 1`. One series gives `x` at the substep's
-//! end and at its three Gauss-Legendre points, where `||x||^2` is
-//! integrated (order 6 in `tau`). Every product is a sparse one with `A`.
+//! end and at its five Gauss-Legendre points, where `||x||^2` is
+//! integrated (order 10 in `tau`). Every product is a sparse one with `A`.
 
 use closed_loop::assembly::{centralized_matrix, Csr};
 use closed_loop::design_file::Design;
@@ -34,11 +34,19 @@ pub struct Plant {
     scratch: [Vec<f64>; 4],
 }
 
-/// Gauss-Legendre points and weights on `[0, 1]`.
-const GL: [(f64, f64); 3] = [
-    (0.5 - 0.387_298_334_620_741_7, 5.0 / 18.0),
-    (0.5, 8.0 / 18.0),
-    (0.5 + 0.387_298_334_620_741_7, 5.0 / 18.0),
+/// Gauss-Legendre points and weights on `[0, 1]`, five points (order 10).
+///
+/// `||x||^2` carries twice the plant's fastest rate, so with
+/// `tau ||A||_inf` up to 1 three points (order 6) left a relative error of
+/// 1.7e-7 in `I_x` on the 12-node fixture at h = 10 ms (against the exact
+/// Van Loan integral of `agent-runtime/tests/fixtures`); five points leave
+/// rounding.
+const GL: [(f64, f64); 5] = [
+    (0.5 - 0.453_089_922_969_332_2, 0.118_463_442_528_094_54),
+    (0.5 - 0.269_234_655_052_841_6, 0.239_314_335_249_683_23),
+    (0.5, 0.284_444_444_444_444_45),
+    (0.5 + 0.269_234_655_052_841_6, 0.239_314_335_249_683_23),
+    (0.5 + 0.453_089_922_969_332_2, 0.118_463_442_528_094_54),
 ];
 
 impl Plant {
@@ -122,10 +130,10 @@ impl Plant {
             *t = tau * (*t + bv);
         }
         ends.copy_from_slice(&self.x);
-        let mut gl: [Vec<f64>; 3] = std::array::from_fn(|_| self.x.clone());
+        let mut gl: [Vec<f64>; 5] = std::array::from_fn(|_| self.x.clone());
         let inf = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
         let scale = inf(&self.x) + inf(term);
-        let mut power = [GL[0].0, GL[1].0, GL[2].0];
+        let mut power = GL.map(|(c, _)| c);
         let mut previous = f64::INFINITY;
         for q in 1..=MAX_TERMS {
             let size = inf(term);
