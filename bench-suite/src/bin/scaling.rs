@@ -33,6 +33,15 @@
 //!   networks of N nodes (default 200); `docs/cover-quality.svg` is its
 //!   plot.
 //!
+//! * `scaling runtime [--max N]`: the agent runtime (MODEL.md §9) on the
+//!   paper's example at theta = 15, h = 1 ms, 10 s (10,000 samples), for
+//!   N = 47, 300, 1000: in-process time, samples per second, real-time
+//!   factor, memory and bytes per agent; the traditional observer's
+//!   bandwidth beside the cover's (run at 47 nodes, counted at the others:
+//!   its agents would hold N n states each); and, where
+//!   `target/release/cbdo` is built, the same 47-node run over Zenoh in 3
+//!   agent processes, side by side with the in-process one.
+//!
 //! The harness, like `cbdo`, starts itself again with its heap on
 //! transparent huge pages (`closed_loop::memory`); the cases it runs
 //! inherit that. scipy runs in the environment the harness was started
@@ -902,6 +911,7 @@ fn main() {
                 .map(String::as_str),
         ),
         Some("precision") => precision(max.unwrap_or(1000)),
+        Some("runtime") => runtime(max.unwrap_or(1000)),
         Some("simulate-tol") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let rtol = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(1e-8);
@@ -944,4 +954,145 @@ mod tests {
         assert!(time_at_error(&runs, 1e-10).is_none());
         assert!(time_at_error(&runs, 1e-5).is_none());
     }
+}
+
+/// One in-process run of the agent runtime: (seconds, output).
+fn runtime_case(design: &closed_loop::design_file::Design) -> (f64, agent_runtime::RunOutput) {
+    let settings = agent_runtime::RunSettings {
+        period: 1e-3,
+        samples: 11,
+        ..agent_runtime::RunSettings::default()
+    };
+    let t0 = Instant::now();
+    let out = agent_runtime::run(
+        design,
+        &settings,
+        &mut agent_runtime::InProcess,
+        &mut |_| {},
+    )
+    .expect("the runtime runs");
+    (t0.elapsed().as_secs_f64(), out)
+}
+
+/// Bytes per agent per second (max, mean) of a run.
+fn bandwidth(out: &agent_runtime::RunOutput) -> (f64, f64) {
+    let per: Vec<f64> = out
+        .traffic
+        .bytes
+        .iter()
+        .map(|b| b.1 as f64 / out.t_stop)
+        .collect();
+    (
+        per.iter().copied().fold(0.0, f64::max),
+        per.iter().sum::<f64>() / per.len() as f64,
+    )
+}
+
+fn runtime(max: usize) {
+    use closed_loop::scenario::{example, CoverKind};
+    println!("agent runtime, theta = 15, h = 1 ms, 10 s (10,000 samples), in-process");
+    println!(
+        "{:>6} {:>10} {:>11} {:>10} {:>14} {:>22} {:>26}",
+        "agents",
+        "time [s]",
+        "samples/s",
+        "x real",
+        "peak [MiB]",
+        "mem/agent max/mean kB",
+        "bytes/agent/s max/mean MB"
+    );
+    let dir = std::env::temp_dir().join(format!("cbdo-runtime-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    for nodes in [47usize, 300, 1000].into_iter().filter(|&n| n <= max) {
+        let sc = example(nodes, 0.85, CoverKind::Paper, 1).expect("example builds");
+        let (design, extra) = sc.design_file(15.0, None).expect("design");
+        let (t, out) = runtime_case(&design);
+        let (bmax, bmean) = bandwidth(&out);
+        println!(
+            "{nodes:>6} {t:>10.3} {:>11.0} {:>10.2} {:>14.1} {:>10.1} / {:>9.1} {:>12.3} / {:>11.3}",
+            out.samples_done as f64 / t,
+            10.0 / t,
+            peak_mib(),
+            out.memory_per_agent.0 as f64 / 1e3,
+            out.memory_per_agent.1 / 1e3,
+            bmax / 1e6,
+            bmean / 1e6
+        );
+        // the traditional observer: every agent sends its n N estimates to
+        // every communication neighbour at every sample
+        let n = design.sys.n() as f64;
+        let degs: Vec<f64> = (0..nodes)
+            .map(|l| design.comm.neighbors(l).len() as f64)
+            .collect();
+        let trad = |d: f64| 8.0 * n * nodes as f64 * d / 1e-3;
+        let tmax = degs.iter().copied().fold(0.0, f64::max);
+        let tmean = degs.iter().sum::<f64>() / nodes as f64;
+        if nodes == 47 {
+            let full = example(nodes, 0.85, CoverKind::Full, 1).expect("example builds");
+            let (fd, _) = full.design_file(15.0, None).expect("design");
+            let (tf, fo) = runtime_case(&fd);
+            let (fmax, fmean) = bandwidth(&fo);
+            println!(
+                "{:>6} traditional observer, run: {tf:.3} s, bytes/agent/s max {:.3} / mean {:.3} MB (counted: {:.3} / {:.3}); cover-based {:.1}x / {:.1}x less",
+                "", fmax / 1e6, fmean / 1e6, trad(tmax) / 1e6, trad(tmean) / 1e6, fmax / bmax, fmean / bmean
+            );
+            let path = dir.join("d47.json");
+            std::fs::write(&path, design.to_json(&extra).to_string()).expect("write design");
+            zenoh_side_by_side(&path, t);
+        } else {
+            println!(
+                "{:>6} traditional observer, counted: bytes/agent/s max {:.3} / mean {:.3} MB; cover-based {:.1}x / {:.1}x less",
+                "", trad(tmax) / 1e6, trad(tmean) / 1e6, trad(tmax) / bmax, trad(tmean) / bmean
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The 47-node run over Zenoh (3 agent processes) with the built `cbdo`.
+fn zenoh_side_by_side(design: &std::path::Path, in_process_s: f64) {
+    let exe = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/release/cbdo");
+    if !exe.exists() {
+        println!(
+            "{:>6} zenoh: build `cargo build --release` first to compare",
+            ""
+        );
+        return;
+    }
+    let out = design.with_file_name("zenoh");
+    let st = Command::new(&exe)
+        .arg("run")
+        .arg(design)
+        .args([
+            "--period",
+            "1e-3",
+            "--samples",
+            "11",
+            "--transport",
+            "zenoh",
+            "--processes",
+            "3",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .expect("cbdo runs");
+    if !st.status.success() {
+        println!(
+            "{:>6} zenoh failed: {}",
+            "",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        return;
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+            .expect("json");
+    let z = s["elapsed_s"].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "{:>6} zenoh, 3 agent processes + plant, lock-step: {z:.3} s, {:.0} samples/s ({:.1}x the in-process time)",
+        "",
+        s["samples_per_second"].as_f64().unwrap_or(f64::NAN),
+        z / in_process_s
+    );
 }
