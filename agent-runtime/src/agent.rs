@@ -23,6 +23,16 @@ pub struct Envelope {
     pub values: Vec<f64>,
 }
 
+/// How an agent's continuous observer becomes a sampled one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ObserverKind {
+    /// MODEL.md §9: the exact zero-order hold of the continuous observer.
+    #[default]
+    Emulation,
+    /// MODEL.md §9a: a correction step, then the model's exact prediction.
+    Discrete,
+}
+
 /// One running agent: its model, `[Phi | Psi]`, its estimates `z_l` and
 /// the newest message held from each neighbour and set (`w_l`).
 #[derive(Debug, Clone)]
@@ -41,8 +51,13 @@ pub struct Agent {
 
 impl Agent {
     /// The agent of `model` sampled at period `h`, at its initial state.
-    pub fn new(model: AgentModel, h: f64, saturation: f64) -> Self {
-        let pp = discrete::zoh(&model.f, h);
+    pub fn new(model: AgentModel, h: f64, saturation: f64, observer: ObserverKind) -> Self {
+        let pp = match observer {
+            ObserverKind::Emulation => discrete::zoh(&model.f, h),
+            ObserverKind::Discrete => {
+                discrete::redesign(&model.f, &model.f_input, &model.f_correction, h)
+            }
+        };
         let d = model.dim();
         let w = model.initial_input();
         Agent {

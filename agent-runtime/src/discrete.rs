@@ -34,6 +34,48 @@ pub fn zoh(f: &Mat<f64>, h: f64) -> Vec<f64> {
     out
 }
 
+/// `[Phi' | Psi']` of the sampled-data redesign (MODEL.md §9a). With
+/// `F = F_0 + U + C` (the model, the control estimates, the corrections'
+/// own-state terms), one period is a correction step, then a prediction:
+///
+/// ```text
+/// z_c = exp(C h) z + Psi_C r,            Psi_C = integral_0^h exp(C s) ds,
+/// z+  = (exp(F_0 h) + Psi_0 U) z_c,      Psi_0 = integral_0^h exp(F_0 s) ds,
+/// ```
+///
+/// with `r = G w + H y` the neighbours' and the sensor's terms. The
+/// correction step is the corrections' own flow over the period (output
+/// injection and consensus relaxing towards the held values); its fixed
+/// points are the estimates whose innovations are zero. The prediction is
+/// the model's exact flow with the control estimates held as the plant
+/// holds its input. So `Phi' = M exp(C h)`, `Psi' = M Psi_C`,
+/// `M = exp(F_0 h) + Psi_0 U`.
+pub fn redesign(f: &Mat<f64>, f_input: &Mat<f64>, f_correction: &Mat<f64>, h: f64) -> Vec<f64> {
+    let d = f.nrows();
+    let f0 = f - f_input - f_correction;
+    let model = zoh(&f0, h);
+    let corr = zoh(f_correction, h);
+    let at = |m: &[f64], r: usize, c: usize| m[r * 2 * d + c];
+    // M = exp(F_0 h) + Psi_0 U
+    let mut mm = Mat::<f64>::zeros(d, d);
+    for r in 0..d {
+        for c in 0..d {
+            let mut v = at(&model, r, c);
+            for k in 0..d {
+                v += at(&model, r, d + k) * f_input[(k, c)];
+            }
+            mm[(r, c)] = v;
+        }
+    }
+    let mut out = vec![0.0; 2 * d * d];
+    for r in 0..d {
+        for c in 0..2 * d {
+            out[r * 2 * d + c] = (0..d).map(|k| mm[(r, k)] * at(&corr, k, c)).sum();
+        }
+    }
+    out
+}
+
 /// `out = [Phi | Psi] [z; r]` for the row-major `d x 2d` matrix `pp`.
 pub fn apply(pp: &[f64], z: &[f64], r: &[f64], out: &mut [f64]) {
     let d = z.len();

@@ -44,7 +44,7 @@ pub mod zenoh_transport;
 #[doc = include_str!("../README.md")]
 struct ReadmeDoctests;
 
-pub use agent::{Agent, AgentGroup, Envelope, Traffic};
+pub use agent::{Agent, AgentGroup, Envelope, ObserverKind, Traffic};
 pub use faults::{Crash, FaultModel, FaultSpec};
 pub use model::{agent_models, AgentModel};
 pub use plant::Plant;

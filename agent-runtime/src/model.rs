@@ -83,6 +83,12 @@ pub struct AgentModel {
     pub m_in: usize,
     /// The initial state `z_l(0)` (every estimate of node `i` at `xhat0_i`).
     pub z0: Vec<f64>,
+    /// The corrections' own-state part of `F_l` (MODEL.md §9a): the
+    /// leader's `-L_l C_l` and the consensus self terms `-g deg W`.
+    pub f_correction: Mat<f64>,
+    /// The control estimates' part of `F_l`: `B_i K_ij / N_{j,l}` on the
+    /// agent's estimates of `j` (the observers' `u^_li`).
+    pub f_input: Mat<f64>,
 }
 
 impl AgentModel {
@@ -235,6 +241,8 @@ fn cut_agent(
         control: Vec::new(),
         m_in: design.sys.m(),
         z0: Vec::new(),
+        f_correction: Mat::zeros(dim, dim),
+        f_input: Mat::zeros(dim, dim),
     };
     let mut rows: Vec<(usize, usize)> = Vec::with_capacity(dim); // (global, local)
     for s in &model.sets {
@@ -281,6 +289,7 @@ fn cut_agent(
     model.g.sort_unstable_by_key(|&(r, c, _)| (r, c));
     model.control = control_terms(design, &model);
     model.z0 = initial_state(design, &model);
+    split_f(design, &mut model);
     Ok(model)
 }
 
@@ -316,4 +325,70 @@ fn initial_state(design: &Design, model: &AgentModel) -> Vec<f64> {
         }
     }
     z
+}
+
+/// `F_l`'s parts for the sampled-data redesign (MODEL.md §9a), from the
+/// design's gains as §4 writes them: the corrections acting on the agent's
+/// own estimates (`-L_l C_l` on its estimates of itself, `-g deg W` on every
+/// estimate, `W = Pt_l^{-1}` for the leader, `I` otherwise) and the control
+/// estimates `u^_li = sum_j K_ij x-_lj` (`B_i K_ij / N_{j,l}` on each of its
+/// estimates of `j`).
+fn split_f(design: &Design, model: &mut AgentModel) {
+    let (n, l) = (model.n, model.id);
+    let g = design.coupling;
+    let lc = &design.gains[l].l * design.sys.c(l);
+    let eye = Mat::<f64>::identity(n, n);
+    let mut corr = Mat::<f64>::zeros(model.dim(), model.dim());
+    let mut inp = Mat::<f64>::zeros(model.dim(), model.dim());
+    for s in &model.sets {
+        let deg = design
+            .comm
+            .neighbors(l)
+            .iter()
+            .filter(|j| s.members.binary_search(j).is_ok())
+            .count() as f64;
+        for (b, &i) in s.members.iter().enumerate() {
+            let r0 = s.offset + b * n;
+            let leader = i as usize == l;
+            let w = if leader {
+                &design.gains[l].pt_inv
+            } else {
+                &eye
+            };
+            for r in 0..n {
+                for c in 0..n {
+                    corr[(r0 + r, r0 + c)] -= g * deg * w[(r, c)];
+                    if leader {
+                        corr[(r0 + r, r0 + c)] -= lc[(r, c)];
+                    }
+                }
+            }
+            for blk in design.k.iter().filter(|k| k.i == i as usize) {
+                let est: Vec<usize> = model
+                    .sets
+                    .iter()
+                    .filter_map(|q| {
+                        q.members
+                            .binary_search(&(blk.j as u32))
+                            .ok()
+                            .map(|bj| q.offset + bj * n)
+                    })
+                    .collect();
+                if est.is_empty() {
+                    continue;
+                }
+                let bk = design.sys.b(i as usize) * &blk.value;
+                let wt = 1.0 / est.len() as f64;
+                for &e in &est {
+                    for r in 0..n {
+                        for c in 0..n {
+                            inp[(r0 + r, e + c)] += wt * bk[(r, c)];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    model.f_correction = corr;
+    model.f_input = inp;
 }

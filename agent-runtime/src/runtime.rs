@@ -55,6 +55,8 @@ pub struct RunSettings {
     pub blowup: f64,
     /// Samples paced by the clock at period `h` (real-time mode).
     pub realtime: bool,
+    /// Emulation (MODEL.md §9) or the sampled-data redesign (§9a).
+    pub observer: crate::agent::ObserverKind,
 }
 
 impl Default for RunSettings {
@@ -65,6 +67,7 @@ impl Default for RunSettings {
             faults: FaultSpec::default(),
             blowup: 1e6,
             realtime: false,
+            observer: crate::agent::ObserverKind::Emulation,
         }
     }
 }
@@ -234,7 +237,7 @@ pub fn build_group(
     let agents: Vec<Agent> = models
         .into_iter()
         .filter(|m| hosted.contains(&m.id))
-        .map(|m| Agent::new(m, grid.h, design.saturation))
+        .map(|m| Agent::new(m, grid.h, design.saturation, settings.observer))
         .collect();
     let neighbours = hosted.map(|l| design.comm.neighbors(l).to_vec()).collect();
     Ok((grid, AgentGroup::new(agents, neighbours, faults)))

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use agent_runtime::{Crash, FaultSpec, InProcess, RunOutput, RunSettings, RunStatus};
+use agent_runtime::{Crash, FaultSpec, InProcess, ObserverKind, RunOutput, RunSettings, RunStatus};
 use clap::Args;
 use closed_loop::assembly::centralized_matrix;
 use closed_loop::design_file::Design;
@@ -107,6 +107,12 @@ pub struct SampledArgs {
     /// Pace the samples by the clock at period H and count missed deadlines.
     #[arg(long)]
     realtime: bool,
+    /// How the continuous observer is sampled: emulation (MODEL.md §9, the
+    /// exact zero-order hold of the continuous observer, an O(H) bias) or
+    /// discrete (§9a: a correction step, then the model's exact prediction
+    /// with the control estimates held; no sampling bias in the estimates).
+    #[arg(long, default_value = "emulation", value_parser = ["emulation", "discrete"])]
+    observer: String,
 }
 
 impl SampledArgs {
@@ -123,6 +129,11 @@ impl SampledArgs {
             },
             blowup: 1e6,
             realtime: self.realtime,
+            observer: if self.observer == "discrete" {
+                ObserverKind::Discrete
+            } else {
+                ObserverKind::Emulation
+            },
         }
     }
 
@@ -148,6 +159,7 @@ impl SampledArgs {
         if self.realtime {
             v.push("--realtime".into());
         }
+        v.push(format!("--observer={}", self.observer));
         v
     }
 }
@@ -331,6 +343,7 @@ fn summary(
         "gap": out.i_xr - i_xc,
         "observer_error_final": out.observer_error.last().copied().unwrap_or(f64::NAN),
         "period": a.period,
+        "observer": a.observer,
         "samples_done": out.samples_done,
         "agents": design.sys.nodes(),
         "transport": transport,

@@ -45,7 +45,16 @@ fn zenoh_in_two_and_three_processes_equals_the_in_process_run_bit_for_bit() {
     let d = design(&dir);
     for faults in [
         &[][..],
-        &["--loss", "0.2", "--delay", "2e-2", "--seed", "5"][..],
+        &[
+            "--loss",
+            "0.2",
+            "--delay",
+            "2e-2",
+            "--seed",
+            "5",
+            "--observer",
+            "discrete",
+        ][..],
     ] {
         let local = run(&dir, &d, "local", faults);
         assert!(
