@@ -169,7 +169,7 @@ pub struct IntegrationStats {
     /// Whether the block-Jacobi Newton solver had to give way to the sparse LU.
     pub solver_fallback: bool,
     /// Threads the integration's large passes were shared among (the
-    /// calling thread's [`team`](crate::team); the result does not depend
+    /// calling thread's [`team`]; the result does not depend
     /// on it).
     pub threads: usize,
 }

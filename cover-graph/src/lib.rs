@@ -46,3 +46,7 @@ pub use edgelist::EdgeList;
 pub use error::{ComponentInfo, GraphError};
 pub use generate::{random_grid, rewire_communication, GRID_WINDOW};
 pub use network::{node_count, similarity, Adjacency, CommNetwork, PhysicalNetwork};
+
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

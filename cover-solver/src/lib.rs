@@ -70,3 +70,7 @@ pub use pairs::{PairMerge, PairMergeSettings};
 pub use paper::{MergeRecord, PaperGreedy, PaperGreedySettings};
 pub use stats::CoverStats;
 pub use strategy::{CoverProblem, CoverSolution, CoverStrategy, SolveInfo};
+
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

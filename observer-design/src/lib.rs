@@ -57,3 +57,7 @@ pub use place::{
 };
 pub use riccati::{lqr, solve_care, CareInfo, CareSettings};
 pub use system::{microgrid_system, Block, BlockSystem, MicrogridParameters};
+
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
