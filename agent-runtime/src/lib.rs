@@ -48,7 +48,9 @@ pub use agent::{Agent, AgentGroup, Envelope, ObserverKind, Traffic};
 pub use faults::{Crash, FaultModel, FaultSpec};
 pub use model::{agent_models, AgentModel};
 pub use plant::Plant;
-pub use runtime::{run, Grid, InProcess, RunOutput, RunSettings, RunStatus, Transport};
+pub use runtime::{
+    run, Grid, InProcess, RealtimeReport, RunOutput, RunSettings, RunStatus, Transport,
+};
 
 /// Why a run could not be done.
 #[derive(Debug, thiserror::Error)]

@@ -168,6 +168,27 @@ pub struct RunOutput {
     pub elapsed_s: f64,
     /// The largest agent's run-time data, and the mean (bytes).
     pub memory_per_agent: (usize, f64),
+    /// Real-time mode over a message layer: what the clock did to the run.
+    pub realtime: Option<RealtimeReport>,
+}
+
+/// What real-time mode measured (MODEL.md §9: whatever has arrived is used,
+/// and the measured latency is the delay).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RealtimeReport {
+    /// Messages received (from other processes and the own one).
+    pub messages: u64,
+    /// Their mean latency in samples (the sample they were used from minus
+    /// their stamp).
+    pub mean_latency_samples: f64,
+    /// The largest latency in samples.
+    pub max_latency_samples: u64,
+    /// Samples at which an agent process had no plant output in time (it
+    /// used the previous one).
+    pub late_outputs: u64,
+    /// Samples at which the plant had no control from an agent process in
+    /// time (it held the previous one).
+    pub late_controls: u64,
 }
 
 impl RunOutput {
@@ -185,6 +206,7 @@ impl RunOutput {
             missed_deadlines: 0,
             elapsed_s: 0.0,
             memory_per_agent: (0, 0.0),
+            realtime: None,
         }
     }
 

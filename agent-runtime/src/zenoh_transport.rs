@@ -21,6 +21,17 @@
 //!    batch, possibly empty: loss and delay stay per message), waits for
 //!    theirs, holds the usable ones and updates its agents.
 //!
+//! In real-time mode (`RunSettings::realtime`) the plant sends a start
+//! signal `T`, and every process paces sample `k` at `k h` after it: the
+//! plant waits for controls until `0.8 h` into the sample (a late process
+//! keeps its previous inputs), an agent process for the plant's output until
+//! `0.5 h` (else it uses the previous one) and for its peers' messages until
+//! `0.9 h`; a message is usable from the sample it arrived in, so its
+//! measured latency is its delay (on top of the fault model's). Such a run
+//! depends on timing, by design; [`RealtimeReport`] says what happened. On
+//! several machines the start signal's own latency shifts each process's
+//! clock by that much.
+//!
 //! At the end (`t_end`, or divergence at `k`) the plant sends `S(k)`; an
 //! agent process that had already exchanged sample `k`'s messages takes
 //! back their counts (the in-process run stops before them) and answers
@@ -36,10 +47,11 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
-use crate::agent::Envelope;
+use crate::agent::{AgentGroup, Envelope};
 use crate::plant::{node_output, Plant};
 use crate::runtime::{
-    build_group, combine_errors, plant_largest, Grid, RunOutput, RunSettings, RunStatus,
+    build_group, combine_errors, plant_largest, Grid, RealtimeReport, RunOutput, RunSettings,
+    RunStatus,
 };
 use crate::RuntimeError;
 
@@ -66,6 +78,7 @@ const TAG_U: u8 = b'U';
 const TAG_M: u8 = b'M';
 const TAG_S: u8 = b'S';
 const TAG_F: u8 = b'F';
+const TAG_T: u8 = b'T';
 
 /// One frame: tag, sender process, sample, body.
 struct Frame {
@@ -296,7 +309,115 @@ fn get_envelopes(r: &mut Rd<'_>) -> Result<Vec<Envelope>, RuntimeError> {
     Ok(v)
 }
 
-/// Runs agent process `q` (`1..=procs`) of a run until the plant stops it.
+/// The `U(k)` body of a group: its largest estimate, its agents' squared
+/// errors against `x(t_k)`, and the controls of the agents that are up.
+fn u_body(group: &AgentGroup, k: u64, x: &[f64]) -> Vec<u8> {
+    let mut b = Buf::default();
+    let largest = group
+        .agents()
+        .iter()
+        .map(|a| a.largest())
+        .fold(0.0, f64::max);
+    b.0.extend_from_slice(&largest.to_le_bytes());
+    let sq: Vec<f64> = group.agents().iter().map(|a| a.squared_error(x)).collect();
+    b.f64s(&sq);
+    let controls = group.controls(k);
+    b.u32(controls.len() as u32);
+    for (l, u) in &controls {
+        b.u32(*l as u32);
+        b.f64s(u);
+    }
+    b.0
+}
+
+/// Reads a `U` body of the process hosting `agents` into the plant's tallies.
+fn read_u(
+    body: &[u8],
+    agents: std::ops::Range<usize>,
+    largest: &mut f64,
+    sq: &mut [f64],
+    controls: &mut Vec<(usize, Vec<f64>)>,
+) -> Result<(), RuntimeError> {
+    let mut r = Rd(body);
+    *largest = largest.max(f64::from_le_bytes(r.take(8)?.try_into().expect("8")));
+    for (l, e) in agents.zip(r.f64s()?) {
+        sq[l] = e;
+    }
+    for _ in 0..r.u32()? {
+        let l = r.u32()? as usize;
+        controls.push((l, r.f64s()?));
+    }
+    Ok(())
+}
+
+/// Sends the group's messages stamped `k` to the other agent processes
+/// (one batch each, possibly empty) and returns those for its own agents.
+fn send_messages(
+    link: &Link,
+    group: &mut AgentGroup,
+    k: u64,
+    procs: usize,
+    owner: &dyn Fn(usize) -> usize,
+) -> Result<Vec<Envelope>, RuntimeError> {
+    let mut by_proc: Vec<Vec<Envelope>> = vec![Vec::new(); procs + 1];
+    for e in group.outgoing(k) {
+        by_proc[owner(e.to as usize)].push(e);
+    }
+    for (r, envs) in by_proc.iter().enumerate() {
+        if r != 0 && r != link.me {
+            let mut b = Buf::default();
+            put_envelopes(&mut b, envs);
+            link.send(r, TAG_M, k, &b.0)?;
+        }
+    }
+    Ok(std::mem::take(&mut by_proc[link.me]))
+}
+
+/// The `F` body: message counts, memory and the real-time measurements.
+fn f_body(group: &AgentGroup, rt: &RealtimeReport, latency_sum: u64) -> Vec<u8> {
+    let t = group.traffic();
+    let mut b = Buf::default();
+    b.u64(t.sent);
+    b.u64(t.lost);
+    b.u64(t.dropped_down);
+    b.u32(t.bytes.len() as u32);
+    for (a, (id, bytes)) in group.agents().iter().zip(&t.bytes) {
+        b.u32(*id as u32);
+        b.u64(*bytes);
+        b.u64(a.memory_bytes() as u64);
+    }
+    b.u64(rt.messages);
+    b.u64(latency_sum);
+    b.u64(rt.max_latency_samples);
+    b.u64(rt.late_outputs);
+    b.0
+}
+
+/// Adds an `F` body to the plant's output; returns the latency sum.
+fn read_f(
+    body: &[u8],
+    out: &mut RunOutput,
+    mem: &mut Vec<usize>,
+    rt: &mut RealtimeReport,
+) -> Result<u64, RuntimeError> {
+    let mut r = Rd(body);
+    out.traffic.sent += r.u64()?;
+    out.traffic.lost += r.u64()?;
+    out.traffic.dropped_down += r.u64()?;
+    for _ in 0..r.u32()? {
+        let id = r.u32()? as usize;
+        out.traffic.bytes.push((id, r.u64()?));
+        mem.push(r.u64()? as usize);
+    }
+    rt.messages += r.u64()?;
+    let sum = r.u64()?;
+    rt.max_latency_samples = rt.max_latency_samples.max(r.u64()?);
+    rt.late_outputs += r.u64()?;
+    Ok(sum)
+}
+
+/// Runs agent process `q` (`1..=procs`) of a run until the plant stops it:
+/// lock-step, or paced by the clock in real-time mode.
 ///
 /// # Errors
 /// Bad settings, an unreachable or dead peer.
@@ -314,8 +435,30 @@ pub fn agent_process(
     }
     let nodes = design.sys.nodes();
     let (grid, mut group) = build_group(design, settings, hosted(nodes, q, procs))?;
-    let owner = |agent: usize| (1..=procs).find(|&r| hosted(nodes, r, procs).contains(&agent));
+    let owner = |agent: usize| {
+        (1..=procs)
+            .find(|&r| hosted(nodes, r, procs).contains(&agent))
+            .expect("an owner")
+    };
     let mut link = Link::open(z, q, procs)?;
+    let (rt, latency_sum) = if settings.realtime {
+        agent_realtime(&mut link, design, &grid, &mut group, procs, &owner)?
+    } else {
+        agent_lock_step(&mut link, design, &grid, &mut group, procs, &owner)?;
+        (RealtimeReport::default(), 0)
+    };
+    link.send(0, TAG_F, grid.steps, &f_body(&group, &rt, latency_sum))
+}
+
+/// The lock-step loop of an agent process (see the module documentation).
+fn agent_lock_step(
+    link: &mut Link,
+    design: &Design,
+    grid: &Grid,
+    group: &mut AgentGroup,
+    procs: usize,
+    owner: &dyn Fn(usize) -> usize,
+) -> Result<(), RuntimeError> {
     let n = design.sys.n();
     let mut before = group.traffic().clone();
     let mut exchanged = None;
@@ -323,52 +466,23 @@ pub fn agent_process(
         let f = link.wait_plant()?;
         if f.tag == TAG_S {
             if exchanged == Some(f.k) {
-                group.restore_traffic(before.clone());
+                group.restore_traffic(before);
             }
-            break;
+            return Ok(());
         }
         let k = f.k;
         let x = Rd(&f.body).f64s()?;
         group.begin(k);
-        let mut b = Buf::default();
-        let largest = group
-            .agents()
-            .iter()
-            .map(|a| a.largest())
-            .fold(0.0, f64::max);
-        b.0.extend_from_slice(&largest.to_le_bytes());
-        let sq: Vec<f64> = group.agents().iter().map(|a| a.squared_error(&x)).collect();
-        b.f64s(&sq);
-        let controls = group.controls(k);
-        b.u32(controls.len() as u32);
-        for (l, u) in &controls {
-            b.u32(*l as u32);
-            b.f64s(u);
-        }
-        link.send(0, TAG_U, k, &b.0)?;
+        link.send(0, TAG_U, k, &u_body(group, k, &x))?;
         if k == grid.steps {
             continue;
         }
         before = group.traffic().clone();
-        let out = group.outgoing(k);
-        let mut by_proc: Vec<Vec<Envelope>> = vec![Vec::new(); procs + 1];
-        for e in out {
-            let r = owner(e.to as usize).expect("an owner");
-            by_proc[r].push(e);
-        }
-        for (r, envs) in by_proc.iter().enumerate() {
-            if r != 0 && r != q {
-                let mut b = Buf::default();
-                put_envelopes(&mut b, envs);
-                link.send(r, TAG_M, k, &b.0)?;
-            }
-        }
-        let mut incoming = std::mem::take(&mut by_proc[q]);
-        for r in 1..=procs {
-            if r != q {
-                let f = link.wait(TAG_M, r, Some(k))?;
-                incoming.extend(get_envelopes(&mut Rd(&f.body))?);
-            }
+        let mut incoming = send_messages(link, group, k, procs, owner)?;
+        let me = link.me;
+        for r in (1..=procs).filter(|&r| r != me) {
+            let f = link.wait(TAG_M, r, Some(k))?;
+            incoming.extend(get_envelopes(&mut Rd(&f.body))?);
         }
         group.deliver(k, incoming);
         group.update(k, &|l| {
@@ -376,21 +490,101 @@ pub fn agent_process(
         });
         exchanged = Some(k);
     }
-    let t = group.traffic();
-    let mut b = Buf::default();
-    b.u64(t.sent);
-    b.u64(t.lost);
-    b.u64(t.dropped_down);
-    b.u32(t.bytes.len() as u32);
-    for (a, (id, bytes)) in group.agents().iter().zip(&t.bytes) {
-        b.u32(*id as u32);
-        b.u64(*bytes);
-        b.u64(a.memory_bytes() as u64);
+}
+
+/// The real-time loop of an agent process (MODEL.md §9): sample `k` starts
+/// at `k h` after the plant's start signal; the plant's output is awaited
+/// until half the period (else the previous one is used), the peers'
+/// messages until nine tenths of it; a message is usable from the sample it
+/// arrived in (its measured latency is its delay, on top of the fault
+/// model's). Returns the measurements and the latency sum.
+fn agent_realtime(
+    link: &mut Link,
+    design: &Design,
+    grid: &Grid,
+    group: &mut AgentGroup,
+    procs: usize,
+    owner: &dyn Fn(usize) -> usize,
+) -> Result<(RealtimeReport, u64), RuntimeError> {
+    let n = design.sys.n();
+    link.wait(TAG_T, 0, None)?;
+    let epoch = Instant::now();
+    let at = |s: f64| epoch + Duration::from_secs_f64(s * grid.h);
+    let mut x = design.x0.clone();
+    let mut rt = RealtimeReport::default();
+    let mut latency_sum = 0u64;
+    let mut stopped = false;
+    for k in 0..=grid.steps {
+        if link
+            .take_until(Instant::now(), &|f| f.from == 0 && f.tag == TAG_S)?
+            .is_some()
+        {
+            stopped = true;
+            break;
+        }
+        let y = link.take_until(at(k as f64 + 0.5), &|f| {
+            f.from == 0 && f.tag == TAG_Y && f.k == k
+        })?;
+        match y {
+            Some(f) => x = Rd(&f.body).f64s()?,
+            None => rt.late_outputs += 1,
+        }
+        link.stash.retain(|f| !(f.tag == TAG_Y && f.k <= k));
+        group.begin(k);
+        link.send(0, TAG_U, k, &u_body(group, k, &x))?;
+        if k == grid.steps {
+            break;
+        }
+        let mut incoming = send_messages(link, group, k, procs, owner)?;
+        let until = at(k as f64 + 0.9);
+        while let Some(f) = link.take_until(until, &|f| f.tag == TAG_M)? {
+            incoming.extend(get_envelopes(&mut Rd(&f.body))?);
+        }
+        for e in &mut incoming {
+            let latency = k - e.stamp.min(k);
+            rt.messages += 1;
+            latency_sum += latency;
+            rt.max_latency_samples = rt.max_latency_samples.max(latency);
+            e.usable = e.usable.max(k);
+        }
+        group.deliver(k, incoming);
+        group.update(k, &|l| {
+            node_output(&design.sys.c_all()[l], &x[l * n..(l + 1) * n])
+        });
     }
-    link.send(0, TAG_F, grid.steps, &b.0)
+    if !stopped {
+        link.wait(TAG_S, 0, None)?;
+    }
+    Ok((rt, latency_sum))
 }
 
 impl Link {
+    /// The next frame that `fits` (from the stash first), waiting until
+    /// `deadline`; `None` if none came by then. Other frames are stashed.
+    fn take_until(
+        &mut self,
+        deadline: Instant,
+        fits: &dyn Fn(&Frame) -> bool,
+    ) -> Result<Option<Frame>, RuntimeError> {
+        if let Some(pos) = self.stash.iter().position(fits) {
+            return Ok(self.stash.remove(pos));
+        }
+        loop {
+            let Some(s) = self
+                .sub
+                .recv_deadline(deadline)
+                .map_err(|e| zerr("receive", e))?
+            else {
+                return Ok(None);
+            };
+            let f = parse_frame(&s.payload().to_bytes())?;
+            if fits(&f) {
+                return Ok(Some(f));
+            }
+            self.stash.push_back(f);
+        }
+    }
+
     /// The plant's next `Y` or `S` frame.
     fn wait_plant(&mut self) -> Result<Frame, RuntimeError> {
         if let Some(pos) = self
@@ -420,8 +614,34 @@ impl Link {
     }
 }
 
+/// Records sample `k` (as [`crate::run`] does) and says whether the run
+/// stops there (diverged, or `t_end`).
+fn record(
+    out: &mut RunOutput,
+    grid: &Grid,
+    k: u64,
+    x: &[f64],
+    largest: f64,
+    sq: &[f64],
+    blowup: f64,
+) -> bool {
+    let t = grid.time(k);
+    let diverged = plant_largest(x) > blowup || largest > blowup;
+    if k % grid.stride == 0 || k == grid.steps || diverged {
+        out.times.push(t);
+        out.plant.push(x.to_vec());
+        out.observer_error.push(combine_errors(sq.iter().copied()));
+    }
+    out.t_stop = t;
+    if diverged {
+        out.status = RunStatus::Diverged { t };
+    }
+    diverged || k == grid.steps
+}
+
 /// Runs the plant process (process 0) of a run with `procs` agent
-/// processes, and collects the results, as [`crate::run`] gives them.
+/// processes, and collects the results, as [`crate::run`] gives them
+/// (lock-step), or paced by the clock in real-time mode.
 ///
 /// # Errors
 /// Bad settings, an unreachable or dead peer.
@@ -437,9 +657,54 @@ pub fn plant_process(
     let mut plant = Plant::new(design);
     let mut link = Link::open(z, 0, procs)?;
     let nodes = design.sys.nodes();
-    let start = Instant::now();
     let mut out = RunOutput::new();
-    let mut k_stop = 0;
+    let start = Instant::now();
+    let mut rt = RealtimeReport::default();
+    let k_stop = if settings.realtime {
+        for q in 1..=procs {
+            link.send(q, TAG_T, 0, &[])?;
+        }
+        plant_realtime(
+            &mut link, &grid, settings, &mut plant, procs, nodes, &mut out, &mut rt, progress,
+        )?
+    } else {
+        plant_lock_step(
+            &mut link, &grid, settings, &mut plant, procs, nodes, &mut out, progress,
+        )?
+    };
+    out.elapsed_s = start.elapsed().as_secs_f64();
+    for q in 1..=procs {
+        link.send(q, TAG_S, k_stop, &[])?;
+    }
+    let mut mem = Vec::new();
+    let mut latency_sum = 0;
+    for q in 1..=procs {
+        let f = link.wait(TAG_F, q, None)?;
+        latency_sum += read_f(&f.body, &mut out, &mut mem, &mut rt)?;
+    }
+    out.traffic.bytes.sort_by_key(|b| b.0);
+    out.i_xr = plant.performance_index();
+    out.set_memory(&mem);
+    if settings.realtime {
+        rt.mean_latency_samples = latency_sum as f64 / rt.messages.max(1) as f64;
+        out.realtime = Some(rt);
+    }
+    Ok(out)
+}
+
+/// The plant's lock-step loop; returns the last sample.
+#[allow(clippy::too_many_arguments)]
+fn plant_lock_step(
+    link: &mut Link,
+    grid: &Grid,
+    settings: &RunSettings,
+    plant: &mut Plant,
+    procs: usize,
+    nodes: usize,
+    out: &mut RunOutput,
+    progress: &mut dyn FnMut(f64),
+) -> Result<u64, RuntimeError> {
+    let mut sq = vec![0.0; nodes];
     for k in 0..=grid.steps {
         let mut b = Buf::default();
         b.f64s(plant.state());
@@ -447,35 +712,19 @@ pub fn plant_process(
             link.send(q, TAG_Y, k, &b.0)?;
         }
         let mut largest = 0.0f64;
-        let mut sq = vec![0.0; nodes];
         let mut controls: Vec<(usize, Vec<f64>)> = Vec::new();
         for q in 1..=procs {
             let f = link.wait(TAG_U, q, Some(k))?;
-            let mut r = Rd(&f.body);
-            largest = largest.max(f64::from_le_bytes(r.take(8)?.try_into().expect("8")));
-            for (l, e) in hosted(nodes, q, procs).zip(r.f64s()?) {
-                sq[l] = e;
-            }
-            for _ in 0..r.u32()? {
-                let l = r.u32()? as usize;
-                controls.push((l, r.f64s()?));
-            }
+            read_u(
+                &f.body,
+                hosted(nodes, q, procs),
+                &mut largest,
+                &mut sq,
+                &mut controls,
+            )?;
         }
-        let t = grid.time(k);
-        let diverged = plant_largest(plant.state()) > settings.blowup || largest > settings.blowup;
-        if k % grid.stride == 0 || k == grid.steps || diverged {
-            out.times.push(t);
-            out.plant.push(plant.state().to_vec());
-            out.observer_error.push(combine_errors(sq.iter().copied()));
-        }
-        out.t_stop = t;
-        k_stop = k;
-        if diverged {
-            out.status = RunStatus::Diverged { t };
-            break;
-        }
-        if k == grid.steps {
-            break;
+        if record(out, grid, k, plant.state(), largest, &sq, settings.blowup) {
+            return Ok(k);
         }
         controls.sort_by_key(|c| c.0);
         for (l, u) in &controls {
@@ -483,32 +732,74 @@ pub fn plant_process(
         }
         plant.advance(grid.h);
         out.samples_done = k + 1;
-        if settings.realtime {
-            out.pace(grid.time(k + 1), start);
+        if k % 1024 == 0 {
+            progress(grid.time(k));
+        }
+    }
+    Ok(grid.steps)
+}
+
+/// The plant's real-time loop: sample `k` at `k h` after the start signal;
+/// the agent processes' controls are awaited until eight tenths of the
+/// period (a process that is late keeps its previous inputs); a sample whose
+/// work ends after its period is a missed deadline. Returns the last sample.
+#[allow(clippy::too_many_arguments)]
+fn plant_realtime(
+    link: &mut Link,
+    grid: &Grid,
+    settings: &RunSettings,
+    plant: &mut Plant,
+    procs: usize,
+    nodes: usize,
+    out: &mut RunOutput,
+    rt: &mut RealtimeReport,
+    progress: &mut dyn FnMut(f64),
+) -> Result<u64, RuntimeError> {
+    let epoch = Instant::now();
+    let at = |s: f64| epoch + Duration::from_secs_f64(s * grid.h);
+    let mut sq = vec![0.0; nodes];
+    for k in 0..=grid.steps {
+        std::thread::sleep(at(k as f64).saturating_duration_since(Instant::now()));
+        let mut b = Buf::default();
+        b.f64s(plant.state());
+        for q in 1..=procs {
+            link.send(q, TAG_Y, k, &b.0)?;
+        }
+        let mut largest = 0.0f64;
+        let mut controls: Vec<(usize, Vec<f64>)> = Vec::new();
+        let mut got = vec![false; procs + 1];
+        let until = at(k as f64 + 0.8);
+        while got[1..].iter().any(|g| !g) {
+            match link.take_until(until, &|f| f.tag == TAG_U)? {
+                Some(f) if f.k == k => {
+                    read_u(
+                        &f.body,
+                        hosted(nodes, f.from, procs),
+                        &mut largest,
+                        &mut sq,
+                        &mut controls,
+                    )?;
+                    got[f.from] = true;
+                }
+                Some(_) => {} // a control of an earlier sample, too late
+                None => break,
+            }
+        }
+        rt.late_controls += got[1..].iter().filter(|g| !**g).count() as u64;
+        if record(out, grid, k, plant.state(), largest, &sq, settings.blowup) {
+            return Ok(k);
+        }
+        for (l, u) in &controls {
+            plant.set_input(*l, u);
+        }
+        plant.advance(grid.h);
+        out.samples_done = k + 1;
+        if Instant::now() > at(k as f64 + 1.0) {
+            out.missed_deadlines += 1;
         }
         if k % 1024 == 0 {
-            progress(t);
+            progress(grid.time(k));
         }
     }
-    out.elapsed_s = start.elapsed().as_secs_f64();
-    for q in 1..=procs {
-        link.send(q, TAG_S, k_stop, &[])?;
-    }
-    let mut mem = Vec::new();
-    for q in 1..=procs {
-        let f = link.wait(TAG_F, q, None)?;
-        let mut r = Rd(&f.body);
-        out.traffic.sent += r.u64()?;
-        out.traffic.lost += r.u64()?;
-        out.traffic.dropped_down += r.u64()?;
-        for _ in 0..r.u32()? {
-            let id = r.u32()? as usize;
-            out.traffic.bytes.push((id, r.u64()?));
-            mem.push(r.u64()? as usize);
-        }
-    }
-    out.traffic.bytes.sort_by_key(|b| b.0);
-    out.i_xr = plant.performance_index();
-    out.set_memory(&mem);
-    Ok(out)
+    Ok(grid.steps)
 }

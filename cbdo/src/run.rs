@@ -105,6 +105,10 @@ pub struct SampledArgs {
     #[arg(long, default_value_t = 201)]
     samples: usize,
     /// Pace the samples by the clock at period H and count missed deadlines.
+    /// Over Zenoh the processes then stop waiting for each other: whatever
+    /// has arrived by its deadline is used, a message's measured latency
+    /// becomes its delay, and summary.json reports the latencies (the run
+    /// then depends on timing, by design).
     #[arg(long)]
     realtime: bool,
     /// How the continuous observer is sampled: emulation (MODEL.md §9, the
@@ -279,6 +283,12 @@ pub(crate) fn write_outputs(
         out.i_xr - run.centralized.i_x,
         out.observer_error.last().copied().unwrap_or(f64::NAN)
     );
+    if let Some(r) = &out.realtime {
+        say!(
+            "real time over the message layer: mean latency {:.3} samples (max {}), {} late plant outputs, {} late controls",
+            r.mean_latency_samples, r.max_latency_samples, r.late_outputs, r.late_controls
+        );
+    }
     if a.realtime {
         say!(
             "real time: {} of {} samples missed their deadline",
@@ -357,6 +367,13 @@ fn summary(
         "elapsed_s": out.elapsed_s,
         "missed_deadlines": out.missed_deadlines,
         "memory_per_agent_bytes": {"max": out.memory_per_agent.0, "mean": out.memory_per_agent.1},
+        "realtime": out.realtime.as_ref().map(|r| json!({
+            "messages": r.messages,
+            "mean_latency_samples": r.mean_latency_samples,
+            "max_latency_samples": r.max_latency_samples,
+            "late_outputs": r.late_outputs,
+            "late_controls": r.late_controls,
+        })),
         "faults": {"delay": a.delay, "jitter": a.jitter, "loss": a.loss, "seed": a.seed,
                    "crashes": a.crash.iter().map(|c| json!({"agent": c.agent, "t1": c.t1, "t2": c.t2, "warm": c.warm})).collect::<Vec<_>>()},
     })

@@ -150,3 +150,43 @@ fn an_agent_whose_peers_never_come_times_out_naming_them() {
     );
     assert!(t0.elapsed().as_secs_f64() < 30.0);
 }
+
+/// Real time over Zenoh: paced by the clock, whatever has arrived is used
+/// and the measured latency is reported; the run still completes and its
+/// estimates converge.
+#[test]
+fn realtime_over_zenoh_is_paced_and_reports_its_latencies() {
+    let dir = tmp("run", "realtime");
+    let d = design(&dir);
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&d).unwrap()).unwrap();
+    v["t_end"] = serde_json::json!(0.5);
+    std::fs::write(&d, v.to_string()).unwrap();
+    let t0 = std::time::Instant::now();
+    let o = run(
+        &dir,
+        &d,
+        "rt",
+        &["--transport", "zenoh", "--processes", "2", "--realtime"],
+    );
+    let wall = t0.elapsed().as_secs_f64();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("rt").join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["samples_done"], 50);
+    let r = &s["realtime"];
+    // each message is received once, and on loopback nearly all in time
+    // (one arriving after the last sample's window is never used)
+    let (got, sent) = (
+        r["messages"].as_u64().unwrap(),
+        s["messages_sent"].as_u64().unwrap(),
+    );
+    assert!(got <= sent && 10 * got >= 9 * sent, "{got} of {sent}");
+    assert!(r["mean_latency_samples"].as_f64().unwrap() >= 0.0);
+    // paced: 50 samples of 10 ms cannot take less than half a second
+    assert!(wall >= 0.5, "{wall}");
+    assert!(processes_naming(&dir.to_string_lossy()).is_empty());
+}

@@ -934,28 +934,6 @@ fn main() {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::time_at_error;
-
-    /// On a power law `t = e^-0.25` the log-log interpolation is exact
-    /// inside the runs' range and refuses outside it.
-    #[test]
-    fn time_at_error_interpolates_log_log() {
-        let law = |e: f64| e.powf(-0.25);
-        let runs: Vec<(f64, f64)> = [1e-6, 1e-8, 1e-7, 1e-9]
-            .iter()
-            .map(|&e| (e, law(e)))
-            .collect();
-        for e in [3e-9, 2e-8, 5e-7] {
-            let t = time_at_error(&runs, e).expect("inside");
-            assert!((t / law(e) - 1.0).abs() < 1e-12, "{e}: {t}");
-        }
-        assert!(time_at_error(&runs, 1e-10).is_none());
-        assert!(time_at_error(&runs, 1e-5).is_none());
-    }
-}
-
 /// One in-process run of the agent runtime: (seconds, output).
 fn runtime_case(design: &closed_loop::design_file::Design) -> (f64, agent_runtime::RunOutput) {
     let settings = agent_runtime::RunSettings {
@@ -1095,4 +1073,26 @@ fn zenoh_side_by_side(design: &std::path::Path, in_process_s: f64) {
         s["samples_per_second"].as_f64().unwrap_or(f64::NAN),
         z / in_process_s
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::time_at_error;
+
+    /// On a power law `t = e^-0.25` the log-log interpolation is exact
+    /// inside the runs' range and refuses outside it.
+    #[test]
+    fn time_at_error_interpolates_log_log() {
+        let law = |e: f64| e.powf(-0.25);
+        let runs: Vec<(f64, f64)> = [1e-6, 1e-8, 1e-7, 1e-9]
+            .iter()
+            .map(|&e| (e, law(e)))
+            .collect();
+        for e in [3e-9, 2e-8, 5e-7] {
+            let t = time_at_error(&runs, e).expect("inside");
+            assert!((t / law(e) - 1.0).abs() < 1e-12, "{e}: {t}");
+        }
+        assert!(time_at_error(&runs, 1e-10).is_none());
+        assert!(time_at_error(&runs, 1e-5).is_none());
+    }
 }
