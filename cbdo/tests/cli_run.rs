@@ -190,3 +190,61 @@ fn realtime_over_zenoh_is_paced_and_reports_its_latencies() {
     assert!(wall >= 0.5, "{wall}");
     assert!(processes_naming(&dir.to_string_lossy()).is_empty());
 }
+
+/// An agent process killed mid-run: the run names it, stops the others,
+/// exits non-zero and leaves no process behind.
+#[test]
+fn an_agent_process_that_dies_mid_run_is_named_and_the_others_stopped() {
+    let dir = tmp("run", "dies");
+    let d = design(&dir);
+    // 100,000 samples: long enough to be killed in the middle
+    let child = cbdo()
+        .arg("run")
+        .arg(&d)
+        .args(["--period", "1e-4", "--samples", "11", "--timeout", "2"])
+        .args(["--transport", "zenoh", "--processes", "2", "--out"])
+        .arg(dir.join("dies"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // wait for the agent processes to run, then kill the second one
+    let needle = dir.to_string_lossy().to_string();
+    let t0 = std::time::Instant::now();
+    let victim = loop {
+        let pids = agent_pids(&needle, "--index=2");
+        if let Some(&p) = pids.first() {
+            break p;
+        }
+        assert!(t0.elapsed().as_secs() < 30, "no agent process appeared");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let killed = std::process::Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("agent process 2"), "{err}");
+    assert!(processes_naming(&needle).is_empty());
+}
+
+/// The pids of the agent processes whose command line names `needle` and `arg`.
+fn agent_pids(needle: &str, arg: &str) -> Vec<u32> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
+            let c = String::from_utf8_lossy(&c).replace('\0', " ");
+            if c.contains(needle) && c.contains(" agent ") && c.contains(arg) {
+                v.push(pid);
+            }
+        }
+    }
+    v
+}
