@@ -25,18 +25,26 @@ fn run(dir: &Path, d: &Path, out: &str, extra: &[&str]) -> std::process::Output 
         .unwrap()
 }
 
-/// The processes whose command line names `needle`.
-fn processes_naming(needle: &str) -> Vec<String> {
+/// The agent processes whose command line names `needle`: pid and command line.
+fn agents_naming(needle: &str) -> Vec<(u32, String)> {
     let mut v = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
         if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
             let c = String::from_utf8_lossy(&c).replace('\0', " ");
             if c.contains(needle) && c.contains(" agent ") {
-                v.push(c);
+                v.push((pid, c));
             }
         }
     }
     v
+}
+
+/// The command lines of the agent processes that name `needle`.
+fn processes_naming(needle: &str) -> Vec<String> {
+    agents_naming(needle).into_iter().map(|p| p.1).collect()
 }
 
 #[test]
@@ -234,17 +242,9 @@ fn an_agent_process_that_dies_mid_run_is_named_and_the_others_stopped() {
 
 /// The pids of the agent processes whose command line names `needle` and `arg`.
 fn agent_pids(needle: &str, arg: &str) -> Vec<u32> {
-    let mut v = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
-            let c = String::from_utf8_lossy(&c).replace('\0', " ");
-            if c.contains(needle) && c.contains(" agent ") && c.contains(arg) {
-                v.push(pid);
-            }
-        }
-    }
-    v
+    agents_naming(needle)
+        .into_iter()
+        .filter(|p| p.1.contains(arg))
+        .map(|p| p.0)
+        .collect()
 }
