@@ -208,6 +208,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     std::fs::write(a.out.join("sweep.csv"), csv).map_err(CliError::other)?;
     let (mut mean, mut lo, mut hi) = (vec![], vec![], vec![]);
     let mut table = Vec::new();
+    let mut theta_min = None;
     for (ti, &th) in THETAS.iter().enumerate() {
         let rs: Vec<&Run> = runs.iter().filter(|r| r.0 == ti).map(|r| &r.2).collect();
         let done: Vec<f64> = rs
@@ -251,8 +252,12 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         mean.push(m);
         lo.push(if mn.is_finite() { mn } else { f64::NAN });
         hi.push(if mx.is_finite() { mx } else { f64::NAN });
+        let bound = sc.theorem1(th, None).map_err(CliError::other)?;
+        let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
+        theta_min = finite(bound.theta_min);
         table.push(json!({"theta": th, "runs": rs.len(), "diverged": diverged, "gap_mean": m, "gap_min": mn, "gap_max": mx,
-            "observer_error_final_max": err, "steady_state_error": ss}));
+            "observer_error_final_max": err, "steady_state_error": ss,
+            "gamma_min": finite(bound.gamma_min), "gamma_margin": finite(bound.gamma_margin)}));
     }
     // trajectories for theta = 2, 7, 15 (first initial state)
     let pick = |th: f64| {
@@ -401,6 +406,16 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             row["steady_state_error"].as_f64().unwrap_or(f64::NAN),
         );
     }
+    let converged: Vec<String> = table
+        .iter()
+        .filter(|r| r["diverged"].as_u64() == Some(0))
+        .map(|r| r["theta"].to_string())
+        .collect();
+    say!(
+        "Theorem 1's condition (sufficient, not necessary) first holds at theta_min = {}; every run converged at theta = {}",
+        theta_min.map_or("none up to 1e8".to_string(), |t| format!("{t:.4e}")),
+        if converged.is_empty() { "none".to_string() } else { converged.join(", ") }
+    );
     let mut base_json = json!(null);
     if let Some((rf, tf, Some((dim_c, tc, gap_c)))) = &baseline {
         say!(
@@ -423,7 +438,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
                   "merged": {"max": s2.max_dim, "mean": s2.mean_dim, "min": s2.min_dim, "sets": s2.sets_count},
                   "pair_merge": {"max": s3.max_dim, "mean": s3.mean_dim, "min": s3.min_dim, "sets": s3.sets_count},
                   "traditional": n * a.nodes, "paper": {"max": PAPER.0, "mean": PAPER.1, "min": PAPER.2}},
-        "sweep": table, "sweep_time_s": sweep_s, "baseline_theta15": base_json,
+        "sweep": table, "theta_min": theta_min, "sweep_time_s": sweep_s, "baseline_theta15": base_json,
         "total_time_s": t_all.elapsed().as_secs_f64(),
     });
     std::fs::write(

@@ -19,6 +19,12 @@ use super::CliError;
 /// M = 5 and a 10 s horizon. The file (JSON, format cbdo-design/1, MODEL.md
 /// §8) holds every number a simulation needs; `cbdo simulate` runs it.
 ///
+/// It also reports Theorem 1's condition (MODEL.md §4): theta_min, the least
+/// theta for which some gamma satisfies it, and at --theta gamma_min and the
+/// margin gamma / gamma_min (keys theta_min, gamma_min, gamma_margin and
+/// theorem1 in the file). The condition is sufficient, not necessary: the
+/// example converges at theta = 2, while its theta_min is about 1e6.
+///
 /// Example:
 ///
 ///   cbdo design --physical data/grids/case57.csv --comm data/grids/case57.comm.csv --theta 15 --out design.json
@@ -106,5 +112,31 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
         a.gamma.unwrap_or(100.0 * a.theta * a.theta),
         design.coupling
     );
+    say!("{}", theorem1_line(&extra));
     Ok(ExitCode::SUCCESS)
+}
+
+/// Theorem 1's condition (MODEL.md §4) in one sentence, from the design
+/// file's extra keys.
+pub fn theorem1_line(extra: &closed_loop::scenario::ExtraKeys) -> String {
+    let key = |k: &str| {
+        extra
+            .iter()
+            .find(|(name, _)| *name == k)
+            .and_then(|(_, v)| v.as_f64())
+    };
+    let at = match (key("gamma_min"), key("gamma_margin")) {
+        (Some(g), Some(m)) => {
+            format!("holds for gamma > {g:.4e} here (margin gamma / gamma_min = {m:.3})")
+        }
+        _ => "cannot hold at this theta for any gamma".to_string(),
+    };
+    let min = match key("theta_min") {
+        Some(t) => format!("theta_min = {t:.4e}"),
+        None => format!(
+            "no theta up to {:e} satisfies it",
+            observer_design::THETA_SEARCH_MAX
+        ),
+    };
+    format!("Theorem 1's condition (sufficient, not necessary): {min}; it {at}")
 }

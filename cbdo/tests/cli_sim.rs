@@ -360,3 +360,62 @@ fn huge_coupling_gain_is_warned_about() {
     let e = String::from_utf8_lossy(&st.stderr);
     assert!(!e.contains("warning"), "{e}");
 }
+
+/// `cbdo design` writes Theorem 1's condition (MODEL.md §4) into the design
+/// file and prints it: on the 47-node fixture networks, the values of the
+/// independent scipy computation (closed-loop/tests/fixtures/scipy/
+/// theorem1.py), `gamma_min` null because `D(15) < 0`.
+#[test]
+fn design_reports_theorem_1s_bound() {
+    let dir = tmp("theorem1");
+    let fx = Path::new(env!("CARGO_MANIFEST_DIR")).join("../closed-loop/tests/fixtures/scipy");
+    let out = dir.join("d.json");
+    let o = common::cbdo()
+        .args(["design", "--physical"])
+        .arg(fx.join("demo47.csv"))
+        .arg("--comm")
+        .arg(fx.join("demo47.comm.csv"))
+        .args(["--theta", "15", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let r: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fx.join("paper47_theta15.theorem1.json")).unwrap(),
+    )
+    .unwrap();
+    let (ours, theirs) = (
+        d["theta_min"].as_f64().unwrap(),
+        r["theta_min"].as_f64().unwrap(),
+    );
+    assert!((ours - theirs).abs() <= 1e-8 * theirs, "{ours} {theirs}");
+    assert!(d["gamma_min"].is_null() && d["gamma_margin"].is_null());
+    assert!(d["theorem1"]["d"].as_f64().unwrap() < 0.0);
+    assert!(
+        stdout.contains(&format!("theta_min = {ours:.4e}"))
+            && stdout.contains("sufficient, not necessary"),
+        "{stdout}"
+    );
+    // above theta_min the condition holds, and the margin is reported
+    let o = common::cbdo()
+        .args(["design", "--physical"])
+        .arg(fx.join("demo47.csv"))
+        .arg("--comm")
+        .arg(fx.join("demo47.comm.csv"))
+        .args(["--theta", "3e6", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let (g, gm) = (
+        d["gamma"].as_f64().unwrap(),
+        d["gamma_min"].as_f64().unwrap(),
+    );
+    assert!(g > gm && (d["gamma_margin"].as_f64().unwrap() - g / gm).abs() <= 1e-9 * g / gm);
+    let _ = std::fs::remove_dir_all(&dir);
+}

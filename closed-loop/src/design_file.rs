@@ -20,7 +20,8 @@
 //! | `t_end` | horizon |
 //!
 //! Extra keys written by `cbdo design` (ignored by readers that do not know
-//! them): `theta`, `gamma`, `lambda_op`, `provenance`.
+//! them): `theta`, `gamma`, `lambda_op`, `theta_min`, `gamma_min`,
+//! `gamma_margin`, `theorem1` (MODEL.md §4, §8), `provenance`.
 //!
 //! Reading checks everything and names the key of the first problem:
 //! missing keys, wrong shapes, non-finite numbers, indices out of range, a

@@ -4,8 +4,9 @@
 use cover_graph::{random_grid, rewire_communication, CommNetwork, PhysicalNetwork};
 use cover_solver::{Cover, CoverProblem, CoverStrategy, PairMerge, PaperGreedy};
 use observer_design::{
-    decoupling_gains, design_nodes, lambda_op, microgrid_system, Block, BlockSystem, DesignError,
-    HighGainSettings, MicrogridParameters, NodeDesign,
+    decoupling_gains, design_nodes, microgrid_system, theorem1_bound, Block, BlockSystem,
+    DesignError, HighGainSettings, MicrogridParameters, NodeDesign, Theorem1Bound,
+    THETA_SEARCH_MAX,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -181,8 +182,9 @@ impl Scenario {
         Ok((d, s.coupling(self.sys.n())))
     }
 
-    /// The complete design at `theta` (MODEL.md §8), with `lambda_Op` and
-    /// the design parameters as extra keys.
+    /// The complete design at `theta` (MODEL.md §8), with the design
+    /// parameters and Theorem 1's condition ([`theorem1_keys`]) as extra
+    /// keys.
     ///
     /// # Errors
     /// Design errors.
@@ -191,6 +193,37 @@ impl Scenario {
         theta: f64,
         gamma: Option<f64>,
     ) -> Result<(Design, ExtraKeys), ScenarioError> {
+        let design = self.complete_design(theta, gamma)?;
+        let mut extra = vec![
+            ("theta", serde_json::json!(theta)),
+            (
+                "gamma",
+                serde_json::json!(self.settings(theta, gamma).gamma()),
+            ),
+        ];
+        extra.extend(theorem1_keys(&self.theorem1(theta, gamma)?));
+        Ok((design, extra))
+    }
+
+    /// Theorem 1's condition at `theta` (MODEL.md §4).
+    ///
+    /// # Errors
+    /// Design errors.
+    pub fn theorem1(&self, theta: f64, gamma: Option<f64>) -> Result<Theorem1Bound, DesignError> {
+        let settings = self.settings(theta, gamma);
+        theorem1_bound(&self.sys, &self.k, &self.comm, self.cover.sets(), &settings)
+    }
+
+    fn settings(&self, theta: f64, gamma: Option<f64>) -> HighGainSettings {
+        HighGainSettings {
+            theta,
+            gamma,
+            ..Default::default()
+        }
+    }
+
+    /// The design file's content at `theta`, without the extra keys.
+    fn complete_design(&self, theta: f64, gamma: Option<f64>) -> Result<Design, ScenarioError> {
         let (d, g) = self.design(theta, gamma)?;
         let gains: Vec<LeaderGains> = d
             .into_iter()
@@ -199,30 +232,18 @@ impl Scenario {
                 pt_inv: d.pt_inv,
             })
             .collect();
-        let gamma = gamma.unwrap_or(100.0 * theta * theta);
-        let extra = vec![
-            ("theta", serde_json::json!(theta)),
-            ("gamma", serde_json::json!(gamma)),
-            (
-                "lambda_op",
-                serde_json::json!(lambda_op(&self.comm, self.cover.sets())),
-            ),
-        ];
-        Ok((
-            Design {
-                sys: self.sys.clone(),
-                k: self.k.clone(),
-                comm: self.comm.clone(),
-                cover: self.cover.clone(),
-                gains,
-                coupling: g,
-                saturation: self.saturation,
-                x0: self.x0.clone(),
-                xhat0: self.xhat0.clone(),
-                t_end: self.t_end,
-            },
-            extra,
-        ))
+        Ok(Design {
+            sys: self.sys.clone(),
+            k: self.k.clone(),
+            comm: self.comm.clone(),
+            cover: self.cover.clone(),
+            gains,
+            coupling: g,
+            saturation: self.saturation,
+            x0: self.x0.clone(),
+            xhat0: self.xhat0.clone(),
+            t_end: self.t_end,
+        })
     }
 
     /// The assembled closed loop at `theta` (gamma = 100 theta^2).
@@ -232,7 +253,7 @@ impl Scenario {
     /// good scenarios; use [`Scenario::design_file`] and
     /// [`ClosedLoop::new`] to handle errors).
     pub fn assemble_for_tests(&self, theta: f64) -> ClosedLoop {
-        let (d, _) = self.design_file(theta, None).expect("design");
+        let d = self.complete_design(theta, None).expect("design");
         let opt = LoopOptions {
             saturation: d.saturation,
             coupling: d.coupling,
@@ -251,12 +272,40 @@ impl Scenario {
         integrator: &dyn Integrator,
         samples: usize,
     ) -> Result<Run, ScenarioError> {
-        let (design, _) = self.design_file(theta, None)?;
+        let design = self.complete_design(theta, None)?;
         let mut r = run_design(&design, integrator, samples)?;
         r.theta = theta;
         r.gamma = 100.0 * theta * theta;
         Ok(r)
     }
+}
+
+/// Theorem 1's condition as extra keys of a design file (MODEL.md §4, §8):
+/// `lambda_op`, `theta_min`, `gamma_min`, `gamma_margin` (`null` where
+/// there is none) and `theorem1`, the constants.
+pub fn theorem1_keys(b: &Theorem1Bound) -> ExtraKeys {
+    let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
+    let c = &b.constants;
+    vec![
+        ("lambda_op", serde_json::json!(c.lam_o)),
+        ("theta_min", serde_json::json!(finite(b.theta_min))),
+        ("gamma_min", serde_json::json!(finite(b.gamma_min))),
+        ("gamma_margin", serde_json::json!(finite(b.gamma_margin))),
+        (
+            "theorem1",
+            serde_json::json!({
+                "lam_o": c.lam_o,
+                "lam_a": c.lam_a,
+                "lam_bar": c.lam_bar,
+                "norm_a": c.norm_a,
+                "norm_b": c.norm_b,
+                "rho": c.rho,
+                "lam_p1": finite(Some(b.lam_p1)),
+                "d": finite(Some(b.d)),
+                "theta_search_max": THETA_SEARCH_MAX,
+            }),
+        ),
+    ]
 }
 
 /// Simulates a design: the distributed loop and the centralized reference

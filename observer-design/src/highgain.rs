@@ -144,25 +144,25 @@ pub fn design_node(
     }
 }
 
-fn single_output(
-    node: usize,
-    a: &Mat<f64>,
-    c: &Mat<f64>,
-    s: &HighGainSettings,
-    gamma: f64,
-) -> Result<NodeDesign, DesignError> {
+/// `Lam_i(theta)` of a single-output node in the coordinates `z = T x`
+/// (MODEL.md §4), with what the design maps back by.
+pub(crate) struct ChainLam {
+    /// `Lam = theta^-1 Gamma (A_z - L_z C_z) Gamma^-1`.
+    pub lam: Mat<f64>,
+    /// The diagonal of `Gamma`.
+    pub gam: Vec<f64>,
+    /// `L_z = diag(theta, ..., theta^n) Hbar`.
+    pub lz: Mat<f64>,
+    /// The observability matrix `T`.
+    pub t: Mat<f64>,
+    /// `T^-1`, `None` when `T = I`.
+    pub tinv: Option<Mat<f64>>,
+}
+
+/// `Lam_i(theta)` of a single-output node, `poles` the nominal chain's.
+pub(crate) fn chain_lam(a: &Mat<f64>, c: &Mat<f64>, theta: f64, poles: &[f64]) -> ChainLam {
     let n = a.nrows();
-    let theta = s.theta;
-    let poles: Vec<f64> = s
-        .chain_poles
-        .clone()
-        .unwrap_or_else(|| (1..=n).map(|k| -(k as f64)).collect());
-    if poles.len() != n || poles.iter().any(|&p| p.is_nan() || p >= 0.0) {
-        return Err(DesignError::InvalidParameter(format!(
-            "need {n} negative chain poles, got {poles:?}"
-        )));
-    }
-    let hbar = chain_gain(&poles);
+    let hbar = chain_gain(poles);
     // observability matrix T: z = T x puts (A, C) in observability canonical form
     let mut t = Mat::<f64>::zeros(n, n);
     let mut row = c.clone();
@@ -189,6 +189,40 @@ fn single_output(
         ez[(k, 0)] -= lz[(k, 0)];
     }
     let lam = Mat::from_fn(n, n, |i, j| gam[i] * ez[(i, j)] / gam[j] / theta);
+    ChainLam {
+        lam,
+        gam,
+        lz,
+        t,
+        tinv,
+    }
+}
+
+fn single_output(
+    node: usize,
+    a: &Mat<f64>,
+    c: &Mat<f64>,
+    s: &HighGainSettings,
+    gamma: f64,
+) -> Result<NodeDesign, DesignError> {
+    let n = a.nrows();
+    let theta = s.theta;
+    let poles: Vec<f64> = s
+        .chain_poles
+        .clone()
+        .unwrap_or_else(|| (1..=n).map(|k| -(k as f64)).collect());
+    if poles.len() != n || poles.iter().any(|&p| p.is_nan() || p >= 0.0) {
+        return Err(DesignError::InvalidParameter(format!(
+            "need {n} negative chain poles, got {poles:?}"
+        )));
+    }
+    let ChainLam {
+        lam,
+        gam,
+        lz,
+        t,
+        tinv,
+    } = chain_lam(a, c, theta, &poles);
     let lam_abscissa = spectral_abscissa(lam.as_ref());
     if lam_abscissa.is_nan() || lam_abscissa >= 0.0 {
         return Err(DesignError::NotHurwitz {

@@ -16,7 +16,8 @@
 //!   the paper's microgrid example ([`microgrid_system`]);
 //! * [`design_node`] / [`design_nodes`]: the per-node high-gain design of
 //!   MODEL.md §4 (`L_i`, `Pt_i^{-1}`, `g = gamma theta^{n-1}`), and
-//!   [`lambda_op`] for Theorem 1;
+//!   [`lambda_op`] and [`theorem1_bound`] (Theorem 1's `theta_min`,
+//!   `gamma_min` and the margin, MODEL.md §4);
 //! * controller gains: [`decoupling_gains`] (the example's), [`truncated_lqr`]
 //!   (centralized LQR truncated to the physical neighbourhoods, with its
 //!   cost), [`localized_lqr`] (small Riccati problems on `k`-hop
@@ -37,6 +38,7 @@ pub mod lyapunov;
 pub mod place;
 pub mod riccati;
 mod system;
+mod theorem1;
 
 // faer is the matrix type of this crate's API: re-exported so that a user
 // matches its version without naming it
@@ -57,6 +59,10 @@ pub use place::{
 };
 pub use riccati::{lqr, solve_care, CareInfo, CareSettings};
 pub use system::{microgrid_system, Block, BlockSystem, MicrogridParameters};
+pub use theorem1::{
+    lam_p1, theorem1_bound, theorem1_constants, theorem1_d, theta_min, Theorem1Bound,
+    Theorem1Constants, THETA_SEARCH_MAX,
+};
 
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]
