@@ -13,6 +13,7 @@ use cover_solver::{
 };
 use serde::Serialize;
 
+use super::output::Staging;
 use super::CliError;
 
 /// Compute the cover of a network pair and report its quality.
@@ -41,8 +42,8 @@ pub struct CoverArgs {
     /// Node count (default: the largest id in either file + 1).
     #[arg(long, value_name = "N")]
     nodes: Option<usize>,
-    /// State dimension of each subsystem, for the statistics.
-    #[arg(long = "n", value_name = "DIM", default_value_t = 2)]
+    /// State dimension of each subsystem, for the statistics, in [1, 1000].
+    #[arg(long = "n", value_name = "DIM", default_value_t = 2, value_parser = super::ranges::dimension)]
     n: usize,
     /// Stop after phase 1 (no merging), as the paper's "before merging".
     #[arg(long)]
@@ -185,7 +186,7 @@ fn multi_start<S: CoverStrategy + Sync>(
     pb.set_prefix(m.name().to_string());
     let sol = m.solve_reporting(problem, &|k| pb.set_position(k as u64));
     pb.finish_and_clear();
-    Ok((m.name().to_string(), sol.map_err(CliError::other)?))
+    Ok((m.name().to_string(), sol.map_err(CliError::input)?))
 }
 
 pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
@@ -257,7 +258,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         "pair-merge" if a.restarts > 0 => multi_start(pair, starts, &problem)?,
         "pair-merge" => (
             pair.name().to_string(),
-            pair.solve(&problem).map_err(CliError::other)?,
+            pair.solve(&problem).map_err(CliError::input)?,
         ),
         "exact" => {
             let s = exact.search(&problem).map_err(CliError::input)?;
@@ -273,7 +274,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         _ if a.restarts > 0 => multi_start(paper, starts, &problem)?,
         _ => (
             paper.name().to_string(),
-            paper.solve(&problem).map_err(CliError::other)?,
+            paper.solve(&problem).map_err(CliError::input)?,
         ),
     };
     let pruned = a.prune.then(|| prune(&problem, &mut sol.cover));
@@ -310,12 +311,15 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
             messages: cost.messages,
             lower_bound_improved: &lb.improved,
         };
-        let f = std::fs::File::create(path)
-            .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+        let mut files = Staging::files();
+        let tmp = files.stage(path.clone());
+        let f = std::fs::File::create(&tmp).map_err(|e| Staging::failed(path, e))?;
         let mut w = std::io::BufWriter::new(f);
         serde_json::to_writer(&mut w, &j)
-            .map_err(CliError::other)
-            .and_then(|_| w.flush().map_err(CliError::other))?;
+            .map_err(|e| Staging::failed(path, e))
+            .and_then(|_| w.flush().map_err(|e| Staging::failed(path, e)))?;
+        drop(w);
+        files.commit()?;
     }
 
     let out = std::io::stdout();
@@ -456,7 +460,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         let _ = writeln!(o, "  violation: {v}");
     }
     if !violations.is_empty() {
-        return Err(CliError::other(format!(
+        return Err(CliError::input(format!(
             "the cover is not valid ({} violations)",
             violations.len()
         )));

@@ -18,6 +18,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde_json::json;
 
+use super::output::Staging;
 use super::CliError;
 
 const THETAS: [f64; 7] = [2.0, 3.0, 5.0, 7.0, 9.0, 12.0, 15.0];
@@ -42,11 +43,11 @@ const PAPER: (usize, f64, usize) = (20, 10.81, 4);
 ///   cbdo demo --nodes 47 --similarity 0.85 --seed 1 --out out
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Number of microgrids.
-    #[arg(long, default_value_t = 47)]
+    /// Number of microgrids, in [1, 10^7].
+    #[arg(long, default_value_t = 47, value_parser = super::ranges::nodes)]
     nodes: usize,
-    /// Network similarity S_pc of the communication network.
-    #[arg(long, default_value_t = 0.85)]
+    /// Network similarity S_pc of the communication network, in [0, 1].
+    #[arg(long, default_value_t = 0.85, value_parser = super::ranges::fraction, allow_negative_numbers = true)]
     similarity: f64,
     /// Seed of the networks and of the system parameters.
     #[arg(long, default_value_t = 1)]
@@ -83,36 +84,37 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         return Err(CliError::input("--initial-states must be at least 1"));
     }
     let t_all = Instant::now();
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    let mut files = Staging::in_dir(&a.out)?;
     let pe = random_grid(a.nodes, 3.0, a.seed);
     let ce = rewire_communication(a.nodes, &pe, a.similarity, a.seed.wrapping_add(7));
-    let phys = PhysicalNetwork::from_edges(a.nodes, &pe, false).map_err(CliError::other)?;
-    let comm = CommNetwork::from_edges(a.nodes, &ce).map_err(CliError::other)?;
-    pe.write(a.out.join("physical.csv"), &["cbdo demo: physical network"])
-        .map_err(CliError::other)?;
+    let phys = PhysicalNetwork::from_edges(a.nodes, &pe, false).map_err(CliError::input)?;
+    let comm = CommNetwork::from_edges(a.nodes, &ce).map_err(CliError::input)?;
+    let pp = a.out.join("physical.csv");
+    pe.write(files.stage(pp.clone()), &["cbdo demo: physical network"])
+        .map_err(|e| Staging::failed(&pp, e))?;
+    let cp = a.out.join("comm.csv");
     ce.write(
-        a.out.join("comm.csv"),
+        files.stage(cp.clone()),
         &["cbdo demo: communication network"],
     )
-    .map_err(CliError::other)?;
+    .map_err(|e| Staging::failed(&cp, e))?;
     let spc = similarity(&phys, &comm);
-    let problem = CoverProblem::new(&phys, &comm).map_err(CliError::other)?;
+    let problem = CoverProblem::new(&phys, &comm).map_err(CliError::numerical)?;
     let p1 = PaperGreedy::new(PaperGreedySettings {
         phase1_only: true,
         ..Default::default()
     })
     .solve(&problem)
-    .map_err(CliError::other)?;
+    .map_err(CliError::numerical)?;
     let sc: Scenario = example_on(phys.clone(), comm.clone(), CoverKind::Paper, a.seed)
-        .map_err(CliError::other)?;
+        .map_err(CliError::numerical)?;
     let n = sc.sys.n();
     let s1 = CoverStats::new(&problem, &p1.cover, n);
     let s2 = CoverStats::new(&problem, &sc.cover, n);
     // this library's better cover, for comparison (the sweep uses the paper's)
     let pm = PairMerge::default()
         .solve(&problem)
-        .map_err(CliError::other)?;
+        .map_err(CliError::numerical)?;
     let s3 = CoverStats::new(&problem, &pm.cover, n);
     say!(
         "network: {} microgrids, {} physical and {} communication edges, S_pc = {:.4}",
@@ -176,7 +178,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     let sweep_s = t_sweep.elapsed().as_secs_f64();
     let mut runs = Vec::new();
     for r in results {
-        runs.push(r.map_err(CliError::other)?);
+        runs.push(r.map_err(CliError::numerical)?);
     }
     // sweep table and CSV
     let mut csv = String::from(
@@ -205,7 +207,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             el * 1e3
         ));
     }
-    std::fs::write(a.out.join("sweep.csv"), csv).map_err(CliError::other)?;
+    files.write(a.out.join("sweep.csv"), csv)?;
     let (mut mean, mut lo, mut hi) = (vec![], vec![], vec![]);
     let mut table = Vec::new();
     let mut theta_min = None;
@@ -252,7 +254,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         mean.push(m);
         lo.push(if mn.is_finite() { mn } else { f64::NAN });
         hi.push(if mx.is_finite() { mx } else { f64::NAN });
-        let bound = sc.theorem1(th, None).map_err(CliError::other)?;
+        let bound = sc.theorem1(th, None).map_err(CliError::numerical)?;
         let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
         theta_min = finite(bound.theta_min);
         table.push(json!({"theta": th, "runs": rs.len(), "diverged": diverged, "gap_mean": m, "gap_min": mn, "gap_max": mx,
@@ -270,12 +272,17 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     for th in [2.0, 7.0, 15.0] {
         if let Some(r) = pick(th) {
             let path = a.out.join(format!("trajectory_theta{th}.csv"));
-            write_trajectory_csv(&path, n, &r.distributed.times, &r.distributed.plant)
-                .map_err(CliError::other)?;
+            write_trajectory_csv(
+                &files.stage(path.clone()),
+                n,
+                &r.distributed.times,
+                &r.distributed.plant,
+            )
+            .map_err(|e| Staging::failed(&path, e))?;
             let d = &r.distributed;
             let path = a.out.join(format!("observer_error_theta{th}.csv"));
-            write_observer_error_csv(&path, &d.times, &d.observer_error)
-                .map_err(CliError::other)?;
+            write_observer_error_csv(&files.stage(path.clone()), &d.times, &d.observer_error)
+                .map_err(|e| Staging::failed(&path, e))?;
             error_curves.push(Curve::solid(
                 format!("theta = {th}"),
                 &d.times,
@@ -284,8 +291,13 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             if th.to_bits() == 15f64.to_bits() {
                 // the centralized run is the same for every theta (same x(0))
                 let pc = a.out.join("centralized.csv");
-                write_trajectory_csv(&pc, n, &r.centralized.times, &r.centralized.plant)
-                    .map_err(CliError::other)?;
+                write_trajectory_csv(
+                    &files.stage(pc.clone()),
+                    n,
+                    &r.centralized.times,
+                    &r.centralized.plant,
+                )
+                .map_err(|e| Staging::failed(&pc, e))?;
             }
             panels.push(TrajectoryPanel {
                 title: format!(
@@ -324,14 +336,14 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     let exts: &[&str] = if a.png { &["svg", "png"] } else { &["svg"] };
     for ext in exts {
         trajectories(
-            &a.out.join(format!("closed_loop.{ext}")),
+            &files.stage(a.out.join(format!("closed_loop.{ext}"))),
             &panels,
             &comps,
             sc.t_end,
         )
-        .map_err(CliError::other)?;
+        .map_err(CliError::input)?;
         performance(
-            &a.out.join(format!("performance.{ext}")),
+            &files.stage(a.out.join(format!("performance.{ext}"))),
             &thetas,
             &mean,
             &lo,
@@ -341,9 +353,9 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
                 a.initial_states, a.nodes
             ),
         )
-        .map_err(CliError::other)?;
+        .map_err(CliError::input)?;
         log_lines(
-            &a.out.join(format!("observer_error.{ext}")),
+            &files.stage(a.out.join(format!("observer_error.{ext}"))),
             &error_curves,
             &format!(
                 "Observer error ||x^ - x|| (all estimates), {} microgrids, first initial state",
@@ -352,22 +364,22 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             "time t [s]",
             "error norm (2-norm)",
         )
-        .map_err(CliError::other)?;
+        .map_err(CliError::input)?;
         dimensions(
-            &a.out.join(format!("dimensions.{ext}")),
+            &files.stage(a.out.join(format!("dimensions.{ext}"))),
             &bars,
             &format!(
                 "Observer dimension per agent ({} microgrids, S_pc = {spc:.2})",
                 a.nodes
             ),
         )
-        .map_err(CliError::other)?;
+        .map_err(CliError::input)?;
     }
     // traditional baseline at theta = 15
     let baseline = if a.no_baseline {
         None
     } else {
-        let full = example_on(phys, comm, CoverKind::Full, a.seed).map_err(CliError::other)?;
+        let full = example_on(phys, comm, CoverKind::Full, a.seed).map_err(CliError::numerical)?;
         // the traditional observer grows with N^2 (180,600 states and
         // about 14 s at 300 nodes): show its progress in simulated time
         let states = closed_loop::assembly::state_count(&full.sys, &full.cover);
@@ -383,7 +395,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         let t0 = Instant::now();
         let rf = full.run(15.0, &reporting, 201);
         pb.finish_and_clear();
-        let rf = rf.map_err(CliError::other)?;
+        let rf = rf.map_err(CliError::numerical)?;
         let tf = t0.elapsed().as_secs_f64();
         let rc = runs
             .iter()
@@ -441,11 +453,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         "sweep": table, "theta_min": theta_min, "sweep_time_s": sweep_s, "baseline_theta15": base_json,
         "total_time_s": t_all.elapsed().as_secs_f64(),
     });
-    std::fs::write(
+    files.write(
         a.out.join("summary.json"),
-        serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
-    )
-    .map_err(CliError::other)?;
+        serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
+    )?;
+    files.commit()?;
     say!(
         "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, observer_error.svg, performance.svg, dimensions.svg}}",
         runs.len(),

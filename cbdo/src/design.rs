@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::Args;
 use closed_loop::scenario::{example_on, CoverKind};
 
+use super::output::Staging;
 use super::CliError;
 
 /// Build the paper's example system on given networks and write a design
@@ -39,11 +40,11 @@ pub struct DesignArgs {
     /// Node count (default: largest id + 1).
     #[arg(long, value_name = "N")]
     nodes: Option<usize>,
-    /// Observer gain theta (>= 1).
-    #[arg(long, default_value_t = 15.0)]
+    /// Observer gain theta, in [1, 1e8].
+    #[arg(long, default_value_t = 15.0, value_parser = super::ranges::theta, allow_negative_numbers = true)]
     theta: f64,
-    /// Consensus weight gamma (default 100 theta^2).
-    #[arg(long)]
+    /// Consensus weight gamma, in (0, 1e30] (default 100 theta^2).
+    #[arg(long, value_parser = super::ranges::gamma, allow_negative_numbers = true)]
     gamma: Option<f64>,
     /// Seed of the system parameters (tau, k_P) and of x(0).
     #[arg(long, default_value_t = 1)]
@@ -53,11 +54,11 @@ pub struct DesignArgs {
     /// 20 % fewer observer states than the paper's).
     #[arg(long, default_value = "paper", value_parser = ["paper", "full", "pair-merge"])]
     cover: String,
-    /// Saturation level M.
-    #[arg(long, default_value_t = 5.0)]
+    /// Saturation level M, in (0, 1e9].
+    #[arg(long, default_value_t = 5.0, value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
     saturation: f64,
-    /// Horizon in seconds.
-    #[arg(long, default_value_t = 10.0)]
+    /// Horizon in seconds, in (0, 1e9].
+    #[arg(long, default_value_t = 10.0, value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
     t_end: f64,
     /// Output design file.
     #[arg(long, value_name = "DESIGN.json")]
@@ -81,10 +82,12 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
         "pair-merge" => CoverKind::PairMerge,
         _ => CoverKind::Paper,
     };
-    let mut sc = example_on(phys, comm, kind, a.seed).map_err(CliError::other)?;
+    let mut sc = example_on(phys, comm, kind, a.seed).map_err(super::scenario_error)?;
     sc.saturation = a.saturation;
     sc.t_end = a.t_end;
-    let (design, mut extra) = sc.design_file(a.theta, a.gamma).map_err(CliError::other)?;
+    let (design, mut extra) = sc
+        .design_file(a.theta, a.gamma)
+        .map_err(super::scenario_error)?;
     extra.push((
         "provenance",
         serde_json::json!({
@@ -98,9 +101,10 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
     ));
     super::warn_coupling(design.coupling);
     let json = design.to_json(&extra);
-    let text = serde_json::to_string(&json).map_err(CliError::other)?;
-    std::fs::write(&a.out, text)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    let text = serde_json::to_string(&json).map_err(CliError::numerical)?;
+    let mut files = Staging::files();
+    files.write(a.out.clone(), text)?;
+    files.commit()?;
     let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
     say!(
         "wrote {}: {} nodes, {} cover sets, {} closed-loop states, theta = {}, gamma = {:.4e}, g = {:.4e}",

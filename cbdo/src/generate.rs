@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::Args;
 use cover_graph::{random_grid, rewire_communication, similarity, CommNetwork, PhysicalNetwork};
 
+use super::output::Staging;
 use super::CliError;
 
 /// Generate a seeded grid-like network pair for experiments.
@@ -20,15 +21,15 @@ use super::CliError;
 ///   cbdo generate --nodes 10000 --similarity 0.85 --seed 1 --out-prefix net10k
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
-    /// Number of nodes.
-    #[arg(long, value_name = "N")]
+    /// Number of nodes, in [1, 10^7].
+    #[arg(long, value_name = "N", value_parser = super::ranges::nodes)]
     nodes: usize,
-    /// Target network similarity S_pc (0..=1).
-    #[arg(long, default_value_t = 0.85)]
+    /// Target network similarity S_pc, in [0, 1].
+    #[arg(long, default_value_t = 0.85, value_parser = super::ranges::fraction, allow_negative_numbers = true)]
     similarity: f64,
     /// Mean degree of the physical network (at least 2; the generator
     /// reaches about 22 at most, and warns when it falls short).
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = 3.0, value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
     mean_degree: f64,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
@@ -68,25 +69,31 @@ pub fn run(a: GenerateArgs) -> Result<ExitCode, CliError> {
         );
     }
     let comm = rewire_communication(a.nodes, &phys, a.similarity, a.seed.wrapping_add(1));
-    let p = PhysicalNetwork::from_edges(a.nodes, &phys, false).map_err(CliError::other)?;
-    let c = CommNetwork::from_edges(a.nodes, &comm).map_err(CliError::other)?;
+    let p = PhysicalNetwork::from_edges(a.nodes, &phys, false).map_err(CliError::input)?;
+    let c = CommNetwork::from_edges(a.nodes, &comm).map_err(CliError::input)?;
     let s = similarity(&p, &c);
-    let pp = a.out_prefix.with_extension("csv");
-    let cp = a.out_prefix.with_extension("comm.csv");
+    // appended, not replaced: --out-prefix dir/net.v2 gives dir/net.v2.csv
+    let suffixed = |ext: &str| {
+        let mut p = a.out_prefix.clone().into_os_string();
+        p.push(ext);
+        std::path::PathBuf::from(p)
+    };
+    let (pp, cp) = (suffixed(".csv"), suffixed(".comm.csv"));
+    let mut files = Staging::files();
     let head = format!(
         "cbdo generate --nodes {} --similarity {} --mean-degree {} --seed {}",
         a.nodes, a.similarity, a.mean_degree, a.seed
     );
     phys.write(
-        &pp,
+        files.stage(pp.clone()),
         &[
             &head,
             &format!("physical: nodes={} edges={}", a.nodes, phys.edges.len()),
         ],
     )
-    .map_err(CliError::input)?;
+    .map_err(|e| Staging::failed(&pp, e))?;
     comm.write(
-        &cp,
+        files.stage(cp.clone()),
         &[
             &head,
             &format!(
@@ -96,7 +103,8 @@ pub fn run(a: GenerateArgs) -> Result<ExitCode, CliError> {
             ),
         ],
     )
-    .map_err(CliError::input)?;
+    .map_err(|e| Staging::failed(&cp, e))?;
+    files.commit()?;
     say!(
         "wrote {} ({} edges, mean degree {achieved:.2}) and {} ({} edges), S_pc = {s:.4}",
         pp.display(),

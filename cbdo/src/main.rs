@@ -13,7 +13,9 @@ mod cover;
 mod demo;
 mod design;
 mod generate;
+mod output;
 mod processes;
+mod ranges;
 mod run;
 mod simulate;
 
@@ -36,6 +38,14 @@ use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
 /// Edge lists: one edge per line, two 0-based node ids separated by a comma
 /// and/or spaces; `#` starts a comment. Example files ship in
 /// `data/grids/` (real power grids, with the reference covers).
+///
+/// Exit codes: 0 success; 2 bad input or options, or an output that
+/// cannot be written (the file, key or option is named); 3 a simulation
+/// that diverged (its outputs up to then are written); 4 a numerical
+/// failure of a solver or integrator (named); 5 a distributed run that
+/// failed (an agent or plant process that died, a message layer that
+/// failed). Outputs are all or nothing: on failure, what was there before
+/// is left as it was.
 ///
 /// Memory: on Linux with glibc, cbdo starts itself again once with
 /// GLIBC_TUNABLES=glibc.malloc.hugetlb=1, which puts its heap on
@@ -76,17 +86,48 @@ impl CliError {
         }
     }
 
-    /// Anything else: exit code 1.
-    pub fn other(e: impl std::fmt::Display) -> Self {
+    /// A solver or integrator that failed (named in the message): exit
+    /// code 4.
+    pub fn numerical(e: impl std::fmt::Display) -> Self {
         CliError {
             message: e.to_string(),
-            code: 1,
+            code: 4,
+        }
+    }
+
+    /// A distributed run that failed (a process that died or could not
+    /// start, a message layer that failed): exit code 5.
+    pub fn runtime(e: impl std::fmt::Display) -> Self {
+        CliError {
+            message: e.to_string(),
+            code: 5,
         }
     }
 
     /// The process exit code.
     pub fn exit_code(&self) -> u8 {
         self.code
+    }
+}
+
+/// A design or scenario failure: exit code 2 where the user's numbers
+/// cause it (a parameter out of range, a node that cannot be observed or
+/// made Hurwitz at that theta, a bad shape or a non-finite entry, a cover
+/// that cannot be made), 4 where a solver failed.
+fn scenario_error(e: closed_loop::scenario::ScenarioError) -> CliError {
+    use closed_loop::scenario::ScenarioError as S;
+    use observer_design::DesignError as D;
+    match &e {
+        S::Design(
+            D::InvalidParameter(_)
+            | D::NotHurwitz { .. }
+            | D::Unobservable { .. }
+            | D::Shape { .. }
+            | D::NonFinite { .. },
+        )
+        | S::Cover(_)
+        | S::Graph(_) => CliError::input(e),
+        _ => CliError::numerical(e),
     }
 }
 

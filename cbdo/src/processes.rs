@@ -10,6 +10,7 @@ use agent_runtime::RunOutput;
 use clap::Args;
 use closed_loop::design_file::Design;
 
+use super::output::Staging;
 use super::run::{centralized, read_design, write_outputs, SampledArgs};
 use super::CliError;
 
@@ -123,18 +124,26 @@ pub fn plant(a: PlantArgs) -> Result<ExitCode, CliError> {
     let design = read_design(&a.design)?;
     let z = a.net.settings()?;
     let procs = a.net.processes as usize;
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    let files = Staging::in_dir(&a.out)?;
     let out =
         plant_process(&design, &a.s.settings(), &z, procs, &mut |_| {}).map_err(runtime_error)?;
     let reference = centralized(&design, &out)?;
-    write_outputs(&a.out, "zenoh", procs + 1, &a.s, &design, &out, reference)
+    write_outputs(
+        files,
+        &a.out,
+        "zenoh",
+        procs + 1,
+        &a.s,
+        &design,
+        &out,
+        reference,
+    )
 }
 
 fn runtime_error(e: agent_runtime::RuntimeError) -> CliError {
     match e {
         agent_runtime::RuntimeError::Input(_) => CliError::input(e),
-        _ => CliError::other(e),
+        _ => CliError::runtime(e),
     }
 }
 
@@ -156,12 +165,12 @@ fn free_ports(count: usize) -> Result<Vec<u16>, CliError> {
     let listeners: Vec<std::net::TcpListener> = (0..count)
         .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
         .collect::<Result<_, _>>()
-        .map_err(|e| CliError::other(format!("no free port on loopback: {e}")))?;
+        .map_err(|e| CliError::runtime(format!("no free port on loopback: {e}")))?;
     listeners
         .iter()
         .map(|l| l.local_addr().map(|a| a.port()))
         .collect::<Result<_, _>>()
-        .map_err(|e| CliError::other(format!("no free port on loopback: {e}")))
+        .map_err(|e| CliError::runtime(format!("no free port on loopback: {e}")))
 }
 
 /// `cbdo run --transport zenoh`: `procs` agent processes and this one as
@@ -190,7 +199,7 @@ pub(crate) fn run_zenoh(
             .map_or(0, |d| d.subsec_nanos())
     );
     let exe = std::env::current_exe().map_err(|e| {
-        CliError::other(format!("cannot find the cbdo program to start agents: {e}"))
+        CliError::runtime(format!("cannot find the cbdo program to start agents: {e}"))
     })?;
     let mut children = Children(Vec::new());
     for q in 1..=procs {
@@ -210,7 +219,7 @@ pub(crate) fn run_zenoh(
         }
         let child = cmd
             .spawn()
-            .map_err(|e| CliError::other(format!("cannot start agent process {q}: {e}")))?;
+            .map_err(|e| CliError::runtime(format!("cannot start agent process {q}: {e}")))?;
         children.0.push((q, child));
     }
     let z = ZenohSettings {
@@ -224,7 +233,7 @@ pub(crate) fn run_zenoh(
         Ok(o) => o,
         Err(e) => {
             let dead = dead_children(&mut children, nodes, procs);
-            return Err(CliError::other(format!("{e}{dead}")));
+            return Err(CliError::runtime(format!("{e}{dead}")));
         }
     };
     // the agents exit once they have sent their counts
@@ -234,7 +243,7 @@ pub(crate) fn run_zenoh(
             match c.try_wait() {
                 Ok(Some(st)) if st.success() => break,
                 Ok(Some(st)) => {
-                    return Err(CliError::other(format!(
+                    return Err(CliError::runtime(format!(
                         "agent process {q} (agents {:?}) failed: {st}",
                         hosted(nodes, *q, procs)
                     )))
@@ -243,7 +252,7 @@ pub(crate) fn run_zenoh(
                     std::thread::sleep(Duration::from_millis(5))
                 }
                 _ => {
-                    return Err(CliError::other(format!(
+                    return Err(CliError::runtime(format!(
                         "agent process {q} did not exit after the run"
                     )))
                 }

@@ -13,6 +13,7 @@ use closed_loop::scenario::Run;
 use closed_loop::simulate::{simulate_linear, SimulationResult, SimulationSettings, Status};
 use serde_json::json;
 
+use super::output::Staging;
 use super::CliError;
 
 /// Run a design file (MODEL.md §8) as agents that share nothing but
@@ -101,8 +102,9 @@ pub struct SampledArgs {
     /// Seed of the loss and jitter draws.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Recorded samples, from 0 to t_end inclusive (each a multiple of H).
-    #[arg(long, default_value_t = 201)]
+    /// Recorded samples, from 0 to t_end inclusive (each a multiple of H),
+    /// in [2, 10^7].
+    #[arg(long, default_value_t = 201, value_parser = super::ranges::samples)]
     samples: usize,
     /// Pace the samples by the clock at period H and count missed deadlines.
     /// Over Zenoh the processes then stop waiting for each other: whatever
@@ -186,8 +188,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode, CliError> {
             a.timeout
         )));
     }
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    // the output folder before the run, so that a bad one fails first
+    let files = Staging::in_dir(&a.out)?;
     let pb = super::time_bar(
         design.t_end,
         format!("running {} agents", design.sys.nodes()),
@@ -213,7 +215,16 @@ pub fn run(a: RunArgs) -> Result<ExitCode, CliError> {
     } else {
         1
     };
-    write_outputs(&a.out, &a.transport, procs, &a.s, &design, &out, reference)
+    write_outputs(
+        files,
+        &a.out,
+        &a.transport,
+        procs,
+        &a.s,
+        &design,
+        &out,
+        reference,
+    )
 }
 
 /// The centralized law `u = K x` over the run's interval, sampled at its
@@ -231,10 +242,12 @@ pub(crate) fn centralized(design: &Design, out: &RunOutput) -> Result<Simulation
         &s,
         &Bdf::default(),
     )
-    .map_err(|e| CliError::other(format!("the centralized reference: {e}")))
+    .map_err(|e| CliError::numerical(format!("the centralized reference: {e}")))
 }
 
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn write_outputs(
+    mut files: Staging,
     dir: &std::path::Path,
     transport: &str,
     processes: usize,
@@ -245,18 +258,17 @@ pub(crate) fn write_outputs(
 ) -> Result<ExitCode, CliError> {
     let n = design.sys.n();
     let csv = dir.join("trajectory.csv");
-    write_trajectory_csv(&csv, n, &out.times, &out.plant)
-        .map_err(|e| CliError::input(format!("{}: {e}", csv.display())))?;
+    write_trajectory_csv(&files.stage(csv.clone()), n, &out.times, &out.plant)
+        .map_err(|e| Staging::failed(&csv, e))?;
     let ep = dir.join("observer_error.csv");
-    write_observer_error_csv(&ep, &out.times, &out.observer_error)
-        .map_err(|e| CliError::input(format!("{}: {e}", ep.display())))?;
+    write_observer_error_csv(&files.stage(ep.clone()), &out.times, &out.observer_error)
+        .map_err(|e| Staging::failed(&ep, e))?;
     let summary = summary(a, transport, processes, design, out, centralized.i_x);
     let sp = dir.join("summary.json");
-    std::fs::write(
-        &sp,
-        serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
-    )
-    .map_err(|e| CliError::input(format!("{}: {e}", sp.display())))?;
+    files.write(
+        sp.clone(),
+        serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
+    )?;
     let run = Run {
         theta: f64::NAN,
         gamma: f64::NAN,
@@ -264,7 +276,8 @@ pub(crate) fn write_outputs(
         centralized,
         dim: 0,
     };
-    super::simulate::plots(dir, &run, n, design.t_end)?;
+    super::simulate::plots(&mut files, dir, &run, n, design.t_end)?;
+    files.commit()?;
     let t = &out.traffic;
     say!(
         "{} agents, {} samples of {} s in {:.1} ms ({:.0} samples/s); {} messages sent, {} lost",

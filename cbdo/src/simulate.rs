@@ -12,6 +12,7 @@ use closed_loop::plot::{log_lines, trajectories, Curve, TrajectoryPanel};
 use closed_loop::scenario::{run_design, Run};
 use closed_loop::simulate::Status;
 
+use super::output::Staging;
 use super::CliError;
 
 /// Simulate a design file (MODEL.md §8) and write its outputs.
@@ -39,8 +40,8 @@ pub struct SimulateArgs {
     /// Output folder.
     #[arg(long, value_name = "DIR", default_value = "out")]
     out: PathBuf,
-    /// Samples of the trajectory, from 0 to t_end inclusive.
-    #[arg(long, default_value_t = 201)]
+    /// Samples of the trajectory, from 0 to t_end inclusive, in [2, 10^7].
+    #[arg(long, default_value_t = 201, value_parser = super::ranges::samples)]
     samples: usize,
     /// Relative tolerance of the BDF.
     ///
@@ -50,16 +51,18 @@ pub struct SimulateArgs {
     /// run's largest state). For relative accuracy late in the run,
     /// tighten both tolerances: `--rtol 1e-10 --atol 1e-12` gives about
     /// 2e-9 there, for two to three times the time.
-    #[arg(long, default_value = "1e-8")]
+    ///
+    /// In (0, 1).
+    #[arg(long, default_value = "1e-8", value_parser = super::ranges::tolerance, allow_negative_numbers = true)]
     rtol: f64,
-    /// Absolute tolerance of the BDF.
-    #[arg(long, default_value = "1e-10")]
+    /// Absolute tolerance of the BDF, in (0, 1).
+    #[arg(long, default_value = "1e-10", value_parser = super::ranges::tolerance, allow_negative_numbers = true)]
     atol: f64,
     /// Integrator: bdf (stiff, error-controlled) or rk4 (fixed step, for validation).
     #[arg(long, default_value = "bdf", value_parser = ["bdf", "rk4"])]
     method: String,
-    /// Step of rk4.
-    #[arg(long, default_value = "1e-5")]
+    /// Step of rk4 in seconds, in (0, 1e9] (and at most t_end).
+    #[arg(long, default_value = "1e-5", value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
     rk4_step: f64,
 }
 
@@ -77,8 +80,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         ));
     }
     super::warn_coupling(design.coupling);
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError::input(format!("{}: {e}", a.out.display())))?;
+    let mut out = Staging::in_dir(&a.out)?;
     let bdf = Bdf {
         rtol: a.rtol,
         atol: a.atol,
@@ -103,23 +105,23 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     let t0 = Instant::now();
     let run = run_design(&design, &reporting, a.samples);
     pb.finish_and_clear();
-    let run = run.map_err(CliError::other)?;
+    let run = run.map_err(CliError::numerical)?;
     let el = t0.elapsed().as_secs_f64();
     let d = &run.distributed;
     let csv = a.out.join("trajectory.csv");
-    write_trajectory_csv(&csv, design.sys.n(), &d.times, &d.plant)
-        .map_err(|e| CliError::other(format!("{}: {e}", csv.display())))?;
+    write_trajectory_csv(&out.stage(csv.clone()), design.sys.n(), &d.times, &d.plant)
+        .map_err(|e| Staging::failed(&csv, e))?;
     let summary = summary_json(&run, el);
     let sp = a.out.join("summary.json");
-    std::fs::write(
-        &sp,
-        serde_json::to_string_pretty(&summary).map_err(CliError::other)?,
-    )
-    .map_err(|e| CliError::other(format!("{}: {e}", sp.display())))?;
+    out.write(
+        sp.clone(),
+        serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
+    )?;
     let ep = a.out.join("observer_error.csv");
-    write_observer_error_csv(&ep, &d.times, &d.observer_error)
-        .map_err(|e| CliError::other(format!("{}: {e}", ep.display())))?;
-    plots(&a.out, &run, design.sys.n(), design.t_end)?;
+    write_observer_error_csv(&out.stage(ep.clone()), &d.times, &d.observer_error)
+        .map_err(|e| Staging::failed(&ep, e))?;
+    plots(&mut out, &a.out, &run, design.sys.n(), design.t_end)?;
+    out.commit()?;
     say!(
         "{} closed-loop states; {} steps ({} rejected), {} factorizations; {:.1} ms",
         run.dim,
@@ -151,7 +153,13 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
 /// `DIR/trajectory.svg`: `x_r` (dashed) and `x_c` (solid) for the (up to)
 /// two nodes where they differ most, first two components each;
 /// `DIR/observer_error.svg`: the observer error norm over time, log scale.
-pub(crate) fn plots(dir: &Path, run: &Run, n: usize, t_end: f64) -> Result<(), CliError> {
+pub(crate) fn plots(
+    out: &mut Staging,
+    dir: &Path,
+    run: &Run,
+    n: usize,
+    t_end: f64,
+) -> Result<(), CliError> {
     let (d, c) = (&run.distributed, &run.centralized);
     let nodes = d.plant.first().map_or(0, Vec::len) / n.max(1);
     // largest deviation per node over the samples both runs share
@@ -191,19 +199,20 @@ pub(crate) fn plots(dir: &Path, run: &Run, n: usize, t_end: f64) -> Result<(), C
     };
     let tp = dir.join("trajectory.svg");
     trajectories(
-        &tp,
+        &out.stage(tp.clone()),
         &[panel],
         &comps,
         t_end.min(d.t_stop.max(f64::MIN_POSITIVE)),
     )
-    .map_err(CliError::other)?;
+    .map_err(|e| Staging::failed(&tp, e))?;
     let curve = Curve::solid("distributed observers", &d.times, &d.observer_error);
+    let ep = dir.join("observer_error.svg");
     log_lines(
-        &dir.join("observer_error.svg"),
+        &out.stage(ep.clone()),
         &[curve],
         "Observer error ||x^ - x|| (all estimates together)",
         "time t [s]",
         "error norm (2-norm)",
     )
-    .map_err(CliError::other)
+    .map_err(|e| Staging::failed(&ep, e))
 }

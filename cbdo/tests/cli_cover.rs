@@ -147,7 +147,7 @@ fn generate_refuses_or_warns_about_what_it_cannot_make() {
     for (args, msg) in [
         (
             &["--nodes", "5000000000"][..],
-            "--nodes must be at most 4294967295",
+            "for '--nodes <N>': must be in [1, 10000000]",
         ),
         (
             &["--nodes", "50", "--mean-degree", "1"][..],
@@ -155,7 +155,7 @@ fn generate_refuses_or_warns_about_what_it_cannot_make() {
         ),
         (
             &["--nodes", "50", "--mean-degree", "NaN"][..],
-            "--mean-degree must be at least 2",
+            "for '--mean-degree <MEAN_DEGREE>': must be finite",
         ),
     ] {
         let st = run(args);

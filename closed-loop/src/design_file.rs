@@ -39,6 +39,12 @@ use crate::assembly::LeaderGains;
 /// The format tag.
 pub const FORMAT: &str = "cbdo-design/1";
 
+/// The largest `n`, `m` or `p` a design file may declare.
+pub const MAX_DIM: usize = 1000;
+
+/// The largest node count a design file may declare.
+pub const MAX_NODES: usize = 10_000_000;
+
 /// A design file's content, checked.
 #[derive(Debug, Clone)]
 pub struct Design {
@@ -105,12 +111,12 @@ fn uint(v: &Value, path: &str) -> Result<usize, DesignFileError> {
     })
 }
 
+/// At most 40 characters of a value's text (cut on a character boundary).
 fn short(v: &Value) -> String {
     let s = v.to_string();
-    if s.len() > 40 {
-        format!("{}...", &s[..40])
-    } else {
-        s
+    match s.char_indices().nth(40) {
+        Some((i, _)) => format!("{}...", &s[..i]),
+        None => s,
     }
 }
 
@@ -127,7 +133,8 @@ fn matrix(v: &Value, rows: usize, cols: usize, path: &str) -> Result<Mat<f64>, D
             format!("expected a {rows}x{cols} matrix, got {} rows", r.len()),
         ));
     }
-    let mut m = Mat::zeros(rows, cols);
+    // every row's length before the matrix is allocated
+    let mut rows_v = Vec::with_capacity(r.len());
     for (i, row) in r.iter().enumerate() {
         let c = arr(row, &format!("{path}[{i}]"))?;
         if c.len() != cols {
@@ -136,6 +143,10 @@ fn matrix(v: &Value, rows: usize, cols: usize, path: &str) -> Result<Mat<f64>, D
                 format!("expected {cols} columns, got {}", c.len()),
             ));
         }
+        rows_v.push(c);
+    }
+    let mut m = Mat::zeros(rows, cols);
+    for (i, c) in rows_v.into_iter().enumerate() {
         for (j, x) in c.iter().enumerate() {
             m[(i, j)] = num(x, &format!("{path}[{i}][{j}]"))?;
         }
@@ -238,6 +249,29 @@ impl Design {
         let p = uint(get(&o, "p")?, "\"p\"")?;
         if nodes == 0 || n == 0 || m == 0 || p == 0 {
             return Err(err("\"nodes\"", "nodes, n, m and p must be positive"));
+        }
+        // declared sizes against the contents, before any matrix is made
+        for (key, v, limit) in [
+            ("n", n, MAX_DIM),
+            ("m", m, MAX_DIM),
+            ("p", p, MAX_DIM),
+            ("nodes", nodes, MAX_NODES),
+        ] {
+            if v > limit {
+                return Err(err(
+                    format!("\"{key}\""),
+                    format!("{v} is beyond the limit {limit}"),
+                ));
+            }
+        }
+        for key in ["B", "C", "L", "Pt_inv"] {
+            let len = arr(get(&o, key)?, &format!("\"{key}\""))?.len();
+            if len != nodes {
+                return Err(err(
+                    format!("\"{key}\""),
+                    format!("expected {nodes} blocks (\"nodes\"), got {len}"),
+                ));
+            }
         }
         let a = blocks(&o, "A", n, n, nodes)?;
         let b = per_node(&o, "B", nodes, n, m)?;

@@ -1,0 +1,223 @@
+//! The exit-code contract (0 success, 2 bad input or unwritable output,
+//! 3 diverged, 4 numerical failure, 5 distributed-run failure) and outputs
+//! that are all or nothing, on the mistakes users make.
+
+use std::path::{Path, PathBuf};
+
+mod common;
+
+use common::{cbdo, grids};
+
+fn tmp(name: &str) -> PathBuf {
+    common::tmp("inputs", name)
+}
+
+fn design(dir: &Path) -> PathBuf {
+    let out = dir.join("design.json");
+    let st = cbdo()
+        .args(["design", "--physical"])
+        .arg(grids().join("case14.csv"))
+        .arg("--comm")
+        .arg(grids().join("case14.comm.csv"))
+        .args(["--theta", "5", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    out
+}
+
+/// Runs `cbdo args`, expects exit code 2 and every `needle` in stderr.
+fn refused(args: &[&str], needles: &[&str]) {
+    let o = cbdo().args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+}
+
+#[test]
+fn numeric_options_are_checked_when_parsed() {
+    let dir = tmp("numeric");
+    let d = design(&dir);
+    let d = d.to_str().unwrap();
+    let p = grids().join("case14.csv");
+    let c = grids().join("case14.comm.csv");
+    let (p, c) = (p.to_str().unwrap(), c.to_str().unwrap());
+    let out = dir.join("x.json");
+    let out = out.to_str().unwrap();
+    let design_args = |extra: &[&'static str]| {
+        let mut v = vec!["design", "--physical", p, "--comm", c, "--out", out];
+        v.extend_from_slice(extra);
+        v
+    };
+    refused(&design_args(&["--theta", "inf"]), &["--theta", "finite"]);
+    refused(
+        &design_args(&["--theta", "1e308"]),
+        &["--theta", "[1, 1e8]"],
+    );
+    refused(&design_args(&["--gamma", "-1"]), &["--gamma", "positive"]);
+    refused(&design_args(&["--gamma", "0"]), &["--gamma", "positive"]);
+    refused(&design_args(&["--gamma", "nan"]), &["--gamma", "finite"]);
+    refused(&design_args(&["--gamma", "1e308"]), &["--gamma", "1e30"]);
+    refused(&design_args(&["--saturation", "inf"]), &["--saturation"]);
+    refused(&design_args(&["--t-end", "inf"]), &["--t-end"]);
+    let sim = |extra: &[&'static str]| {
+        let mut v = vec!["simulate", d, "--out", dir.to_str().unwrap()];
+        v.extend_from_slice(extra);
+        v
+    };
+    refused(&sim(&["--samples", "18446744073709551615"]), &["--samples"]);
+    refused(&sim(&["--samples", "1000000000000"]), &["--samples"]);
+    refused(&sim(&["--rtol", "inf"]), &["--rtol"]);
+    refused(&sim(&["--atol", "inf"]), &["--atol"]);
+    refused(
+        &sim(&["--method", "rk4", "--rk4-step", "inf"]),
+        &["--rk4-step"],
+    );
+    refused(
+        &["generate", "--nodes", "4294967295", "--out-prefix", out],
+        &["--nodes"],
+    );
+    refused(
+        &[
+            "cover",
+            "--physical",
+            p,
+            "--comm",
+            c,
+            "--n",
+            "18446744073709551615",
+        ],
+        &["--n"],
+    );
+    // none of them wrote anything
+    assert!(!Path::new(out).exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn design_files_that_would_panic_or_allocate_are_refused_by_key() {
+    let dir = tmp("design-files");
+    let d = design(&dir);
+    let good: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&d).unwrap()).unwrap();
+    let cases: Vec<(&str, serde_json::Value, &str)> = vec![
+        ("m", serde_json::json!(1u64 << 40), "key \"m\""),
+        ("m", serde_json::json!(1u64 << 63), "key \"m\""),
+        (
+            "format",
+            serde_json::json!("é".repeat(60)),
+            "key \"format\"",
+        ),
+        (
+            "cover",
+            serde_json::json!([[0, "é".repeat(60)]]),
+            "key \"cover\"",
+        ),
+    ];
+    for (key, value, needle) in cases {
+        let mut v = good.clone();
+        v[key] = value;
+        let f = dir.join("bad.json");
+        std::fs::write(&f, v.to_string()).unwrap();
+        let o = cbdo()
+            .arg("simulate")
+            .arg(&f)
+            .arg("--out")
+            .arg(dir.join("o"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{key}: {err}");
+        assert!(err.contains(needle) && err.len() < 400, "{key}: {err}");
+        assert!(
+            !dir.join("o").exists(),
+            "{key}: a failed run left its folder"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_failed_write_leaves_the_previous_outputs_and_no_new_folder() {
+    let dir = tmp("atomic");
+    let d = design(&dir);
+    let out = dir.join("out");
+    let ok = cbdo()
+        .arg("simulate")
+        .arg(&d)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(ok.status.success());
+    let before = std::fs::read(out.join("trajectory.csv")).unwrap();
+    // summary.json cannot be written (a folder is in its place); the run
+    // with other samples must not replace trajectory.csv
+    std::fs::remove_file(out.join("summary.json")).unwrap();
+    std::fs::create_dir(out.join("summary.json")).unwrap();
+    let o = cbdo()
+        .arg("simulate")
+        .arg(&d)
+        .args(["--samples", "11", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("summary.json"), "{err}");
+    let after = std::fs::read(out.join("trajectory.csv")).unwrap();
+    assert!(after == before, "trajectory.csv was replaced");
+    let leftovers: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".cbdo-"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    // a folder that a failed command created is removed again
+    let fresh = dir.join("new/deeper");
+    let o = cbdo()
+        .arg("simulate")
+        .arg(dir.join("missing.json"))
+        .arg("--out")
+        .arg(&fresh)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!dir.join("new").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn generate_appends_to_a_dotted_prefix_and_writes_both_files_or_neither() {
+    let dir = tmp("generate");
+    let prefix = dir.join("net.v2");
+    let o = cbdo()
+        .args(["generate", "--nodes", "20", "--out-prefix"])
+        .arg(&prefix)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("net.v2.csv").exists() && dir.join("net.v2.comm.csv").exists());
+    assert!(!dir.join("net.csv").exists());
+    // the communication file cannot be written: neither is
+    let p2 = dir.join("b");
+    std::fs::create_dir(dir.join("b.comm.csv")).unwrap();
+    let o = cbdo()
+        .args(["generate", "--nodes", "20", "--out-prefix"])
+        .arg(&p2)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("b.comm.csv"), "{err}");
+    assert!(!dir.join("b.csv").exists(), "a mismatched pair was left");
+    let _ = std::fs::remove_dir_all(&dir);
+}
