@@ -221,3 +221,68 @@ fn generate_appends_to_a_dotted_prefix_and_writes_both_files_or_neither() {
     assert!(!dir.join("b.csv").exists(), "a mismatched pair was left");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Messages that name what is wrong: `--nodes` when it disconnects the
+/// communication network, the physical file for its own out-of-range id, a
+/// warning for an empty physical file; CR-only files and a BOM read as
+/// lines.
+#[test]
+fn network_messages_name_the_cause() {
+    let dir = tmp("networks");
+    let p = grids().join("case14.csv");
+    let c = grids().join("case14.comm.csv");
+    let cover = |phys: &Path, comm: &Path, extra: &[&str]| {
+        cbdo()
+            .args(["cover", "--physical"])
+            .arg(phys)
+            .arg("--comm")
+            .arg(comm)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = cover(&p, &c, &["--nodes", "15"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("not connected") && err.contains("--nodes 15"),
+        "{err}"
+    );
+    let bad = dir.join("p.csv");
+    std::fs::write(&bad, "0,1\n1,20\n").unwrap();
+    let o = cover(&bad, &c, &["--nodes", "14"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("p.csv") && err.contains("node id 20") && !err.contains("comm.csv"),
+        "{err}"
+    );
+    let empty = dir.join("empty.csv");
+    std::fs::write(&empty, "# nothing\n").unwrap();
+    let o = cover(&empty, &c, &[]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no edges"));
+    // the same pair with CR-only line endings and a BOM: the same cover
+    let text = std::fs::read_to_string(&p).unwrap();
+    let cr = dir.join("cr.csv");
+    let mut bytes = b"\xEF\xBB\xBF".to_vec();
+    bytes.extend(text.replace("\r\n", "\n").replace('\n', "\r").bytes());
+    std::fs::write(&cr, bytes).unwrap();
+    let a = cover(&p, &c, &[]);
+    let b = cover(&cr, &c, &[]);
+    assert!(
+        a.status.success() && b.status.success(),
+        "{}",
+        String::from_utf8_lossy(&b.stderr)
+    );
+    let sets = |o: &std::process::Output| {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| l.contains("physical") || l.contains("max"))
+            .map(str::to_string)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(sets(&a), sets(&b));
+    assert!(!sets(&a).is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -43,9 +43,19 @@ impl EdgeList {
     /// assert_eq!(err.to_string(), "bad.csv:2: expected a non-negative integer node id, found 'x'");
     /// ```
     pub fn parse(text: &str, origin: &str) -> Result<Self, GraphError> {
-        let bytes = text.as_bytes();
+        Self::parse_bytes(text.as_bytes(), origin)
+    }
+
+    /// [`EdgeList::parse`] on bytes: lines end at `\n`, `\r\n` or a lone
+    /// `\r`; a leading UTF-8 byte-order mark is skipped; bytes that are not
+    /// UTF-8 are harmless in a comment and named with their line elsewhere.
+    ///
+    /// # Errors
+    /// As [`EdgeList::parse`].
+    pub fn parse_bytes(bytes: &[u8], origin: &str) -> Result<Self, GraphError> {
+        let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
         let mut edges = Vec::with_capacity(bytes.len() / 8);
-        for (idx, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        for (idx, line) in lines(bytes).enumerate() {
             let line = match line.iter().position(|&b| b == b'#') {
                 Some(p) => &line[..p],
                 None => line,
@@ -64,15 +74,15 @@ impl EdgeList {
     /// Reads and parses an edge-list file.
     ///
     /// # Errors
-    /// [`GraphError::Io`] if the file cannot be read (or is not UTF-8),
-    /// [`GraphError::Parse`] for a malformed line.
+    /// [`GraphError::Io`] if the file cannot be read, [`GraphError::Parse`]
+    /// for a malformed line (see [`EdgeList::parse_bytes`]).
     pub fn read(path: impl AsRef<Path>) -> Result<Self, GraphError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| GraphError::Io {
+        let bytes = std::fs::read(path).map_err(|source| GraphError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::parse(&text, &path.display().to_string())
+        Self::parse_bytes(&bytes, &path.display().to_string())
     }
 
     /// Writes the list in the format above, one `s,t` line per edge, after
@@ -109,6 +119,38 @@ impl EdgeList {
     }
 }
 
+/// The lines of `bytes`, ended by `\n`, `\r\n` or a lone `\r`.
+fn lines(bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
+    let mut rest = Some(bytes);
+    std::iter::from_fn(move || {
+        let b = rest?;
+        match b.iter().position(|&c| c == b'\n' || c == b'\r') {
+            Some(p) => {
+                let skip = if b[p] == b'\r' && b.get(p + 1) == Some(&b'\n') {
+                    2
+                } else {
+                    1
+                };
+                rest = Some(&b[p + skip..]);
+                Some(&b[..p])
+            }
+            None => {
+                rest = None;
+                Some(b)
+            }
+        }
+    })
+}
+
+/// At most 40 characters of `bytes` as text, for messages.
+fn cut(bytes: &[u8]) -> String {
+    let s = String::from_utf8_lossy(bytes);
+    match s.char_indices().nth(40) {
+        Some((i, _)) => format!("{}... ({} bytes)", &s[..i], bytes.len()),
+        None => s.into_owned(),
+    }
+}
+
 fn is_space(b: u8) -> bool {
     b == b' ' || b == b'\t' || b == b'\r'
 }
@@ -139,7 +181,7 @@ fn parse_line(line: &[u8]) -> Result<Option<(u32, u32)>, String> {
     if pos < line.len() {
         return Err(format!(
             "expected two node ids, found more: '{}'",
-            String::from_utf8_lossy(line).trim()
+            cut(line).trim()
         ));
     }
     Ok(Some((a, b)))
@@ -173,7 +215,7 @@ fn token(line: &[u8], start: usize) -> String {
         .iter()
         .position(|&b| is_space(b) || b == b',')
         .map_or(line.len(), |p| start + p.max(1));
-    String::from_utf8_lossy(&line[start..end]).into_owned()
+    cut(&line[start..end])
 }
 
 #[cfg(test)]
@@ -214,6 +256,41 @@ mod tests {
             "f.csv:1: expected a non-negative integer node id, found ','"
         );
         assert!(err("1,99999999999\n").starts_with("f.csv:1: node id 99999999999 is too large"));
+    }
+
+    #[test]
+    fn reads_every_line_ending_a_bom_and_latin1_comments() {
+        let bytes = |b: &[u8]| EdgeList::parse_bytes(b, "f.csv");
+        // CR only, CRLF, LF: the same edges, and line numbers count lines
+        for text in [
+            &b"0,1\r1,2\r\r2,3"[..],
+            b"0,1\r\n1,2\r\n\r\n2,3",
+            b"0,1\n1,2\n\n2,3",
+        ] {
+            assert_eq!(bytes(text).unwrap().edges, vec![(0, 1), (1, 2), (2, 3)]);
+        }
+        let e = bytes(b"0,1\r\n\r\nx,2\r\n").unwrap_err().to_string();
+        assert!(e.starts_with("f.csv:3:"), "{e}");
+        let e = bytes(b"0,1\r\rx,2\r").unwrap_err().to_string();
+        assert!(e.starts_with("f.csv:3:"), "{e}");
+        // a byte-order mark is skipped
+        assert_eq!(bytes(b"\xEF\xBB\xBF0,1\n").unwrap().edges, vec![(0, 1)]);
+        // a Latin-1 byte in a comment is harmless; in data, named by line
+        assert_eq!(bytes(b"# caf\xE9\n0,1\n").unwrap().edges, vec![(0, 1)]);
+        let e = bytes(b"0,1\n1,\xE9\n").unwrap_err().to_string();
+        assert!(
+            e.starts_with("f.csv:2: expected a non-negative integer"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_huge_token_is_cut_in_the_message() {
+        let line = format!("0,{}\n", "x".repeat(1 << 20));
+        let e = err(&line);
+        assert!(e.len() < 200 && e.contains("bytes)"), "{}", e.len());
+        let line = format!("0,1,{}\n", "é".repeat(1 << 20));
+        assert!(err(&line).len() < 250);
     }
 
     #[test]
