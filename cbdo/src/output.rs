@@ -56,8 +56,17 @@ impl Staging {
         }
     }
 
-    /// The temporary path to write `target` at.
+    /// The temporary path to write `target` at. A target that exists and
+    /// is neither a regular file nor a folder (a device such as
+    /// `/dev/stdout`, a pipe) is written directly: renaming over it would
+    /// replace it.
     pub fn stage(&mut self, target: PathBuf) -> PathBuf {
+        let special = std::fs::metadata(&target)
+            .map(|m| !m.is_file() && !m.is_dir())
+            .unwrap_or(false);
+        if special {
+            return target;
+        }
         let name = target
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())

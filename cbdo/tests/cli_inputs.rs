@@ -286,3 +286,27 @@ fn network_messages_name_the_cause() {
     assert!(!sets(&a).is_empty());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A device is written directly, never renamed over: `/dev/full` gives
+/// exit code 2 naming it and stays a device.
+#[cfg(unix)]
+#[test]
+fn a_device_output_is_written_in_place_and_named_on_failure() {
+    use std::os::unix::fs::FileTypeExt;
+    let full = Path::new("/dev/full");
+    if !full.exists() {
+        return;
+    }
+    let o = cbdo()
+        .args(["design", "--physical"])
+        .arg(grids().join("case14.csv"))
+        .arg("--comm")
+        .arg(grids().join("case14.comm.csv"))
+        .args(["--out", "/dev/full"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("/dev/full"), "{err}");
+    assert!(std::fs::metadata(full).unwrap().file_type().is_char_device());
+}
