@@ -142,6 +142,39 @@ fn design_files_that_would_panic_or_allocate_are_refused_by_key() {
             "{key}: a failed run left its folder"
         );
     }
+    // text-level mistakes: a repeated key, a repeated set, a zero block
+    let text = good.to_string();
+    let dup_key = text.replacen("{\"A\":", "{\"t_end\":3.0,\"A\":", 1);
+    let sets = good["cover"].as_array().unwrap();
+    let mut v = good.clone();
+    v["cover"] = serde_json::Value::Array(sets.iter().chain(sets.iter()).cloned().collect());
+    let dup_set = v.to_string();
+    let mut v = good.clone();
+    // nodes 0 and 13 of case14 are not physical neighbours
+    v["A"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({"i": 0, "j": 13, "value": [[0.0, 0.0], [0.0, 0.0]]}));
+    let zero_block = v.to_string();
+    for (name, text, needle) in [
+        ("key", dup_key, "the key \"t_end\" appears twice"),
+        ("set", dup_set, "the same set as \"cover\"[0]"),
+        ("zero", zero_block, "A_(0,13) is all zero"),
+    ] {
+        assert!(text.len() > 100, "{name}: the mutation did not apply");
+        let f = dir.join("bad.json");
+        std::fs::write(&f, &text).unwrap();
+        let o = cbdo()
+            .arg("simulate")
+            .arg(&f)
+            .arg("--out")
+            .arg(dir.join("o"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(needle), "{name}: {err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -308,5 +341,8 @@ fn a_device_output_is_written_in_place_and_named_on_failure() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("/dev/full"), "{err}");
-    assert!(std::fs::metadata(full).unwrap().file_type().is_char_device());
+    assert!(std::fs::metadata(full)
+        .unwrap()
+        .file_type()
+        .is_char_device());
 }

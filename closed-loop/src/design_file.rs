@@ -225,12 +225,74 @@ fn vector(v: &Value, len: usize, path: &str) -> Result<Vec<f64>, DesignFileError
         .collect()
 }
 
+/// A JSON value read only to refuse an object with a repeated key (at any
+/// depth), which `serde_json::Value` would keep the last of.
+struct NoDuplicateKeys;
+
+impl<'de> serde::Deserialize<'de> for NoDuplicateKeys {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(NoDuplicateKeysVisitor)
+    }
+}
+
+struct NoDuplicateKeysVisitor;
+
+impl<'de> serde::de::Visitor<'de> for NoDuplicateKeysVisitor {
+    type Value = NoDuplicateKeys;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+
+    fn visit_map<M: serde::de::MapAccess<'de>>(self, mut map: M) -> Result<Self::Value, M::Error> {
+        let mut seen = std::collections::HashSet::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if seen.contains(&key) {
+                let shown = short(&Value::String(key));
+                return Err(serde::de::Error::custom(format!(
+                    "the key {shown} appears twice"
+                )));
+            }
+            map.next_value::<NoDuplicateKeys>()?;
+            seen.insert(key);
+        }
+        Ok(NoDuplicateKeys)
+    }
+
+    fn visit_seq<S: serde::de::SeqAccess<'de>>(self, mut seq: S) -> Result<Self::Value, S::Error> {
+        while seq.next_element::<NoDuplicateKeys>()?.is_some() {}
+        Ok(NoDuplicateKeys)
+    }
+
+    fn visit_bool<E>(self, _: bool) -> Result<Self::Value, E> {
+        Ok(NoDuplicateKeys)
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<Self::Value, E> {
+        Ok(NoDuplicateKeys)
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<Self::Value, E> {
+        Ok(NoDuplicateKeys)
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<Self::Value, E> {
+        Ok(NoDuplicateKeys)
+    }
+    fn visit_str<E>(self, _: &str) -> Result<Self::Value, E> {
+        Ok(NoDuplicateKeys)
+    }
+    fn visit_unit<E>(self) -> Result<Self::Value, E> {
+        Ok(NoDuplicateKeys)
+    }
+}
+
 impl Design {
     /// Parses and checks a design file's JSON text.
     ///
     /// # Errors
     /// [`DesignFileError`] naming the key of the first problem.
     pub fn parse(text: &str) -> Result<Self, DesignFileError> {
+        // a repeated key would silently keep its last value
+        serde_json::from_str::<NoDuplicateKeys>(text)
+            .map_err(|e| err("(file)", format!("not valid JSON: {e}")))?;
         let o: Value = serde_json::from_str(text)
             .map_err(|e| err("(file)", format!("not valid JSON: {e}")))?;
         if !o.is_object() {
@@ -274,6 +336,20 @@ impl Design {
             }
         }
         let a = blocks(&o, "A", n, n, nodes)?;
+        // the blocks list the non-zero A_ij: an explicit zero block between
+        // two nodes would make them neighbours for nothing
+        if let Some(idx) = a
+            .iter()
+            .position(|b| b.i != b.j && b.value.norm_max() == 0.0)
+        {
+            return Err(err(
+                format!("\"A\"[{idx}]"),
+                format!(
+                    "A_({},{}) is all zero: leave it out (\"A\" lists the non-zero blocks)",
+                    a[idx].i, a[idx].j
+                ),
+            ));
+        }
         let b = per_node(&o, "B", nodes, n, m)?;
         let c = per_node(&o, "C", nodes, p, n)?;
         let sys = BlockSystem::new(n, m, p, a, b, c).map_err(|e| err("\"A\"", e.to_string()))?;
@@ -325,6 +401,18 @@ impl Design {
                 return Err(err(path, "empty cover set"));
             }
             sets.push(set);
+        }
+        // a repeated set would multiply the observers for nothing
+        let mut seen = std::collections::HashMap::with_capacity(sets.len());
+        for (q, s) in sets.iter().enumerate() {
+            let mut key = s.clone();
+            key.sort_unstable();
+            if let Some(first) = seen.insert(key, q) {
+                return Err(err(
+                    format!("\"cover\"[{q}]"),
+                    format!("the same set as \"cover\"[{first}]"),
+                ));
+            }
         }
         let cover = Cover::from_sets(nodes, sets).map_err(|e| err("\"cover\"", e.to_string()))?;
         let problem =
