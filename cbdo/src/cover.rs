@@ -204,6 +204,19 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     if a.n == 0 {
         return Err(CliError::input("--n must be at least 1"));
     }
+    if a.strategy == "paper"
+        && a.restarts == 0
+        && !matches!(
+            a.objective,
+            cover_solver::CoverObjective::Total | cover_solver::CoverObjective::Budget(_)
+        )
+    {
+        return Err(CliError::input(format!(
+            "--objective {} does nothing here: the paper's algorithm minimises no objective; \
+             use --strategy pair-merge or exact, or --restarts R (the best of R + 1 starts by it)",
+            objective_name(a.objective)
+        )));
+    }
     let objective = match a.objective {
         cover_solver::CoverObjective::Budget(states) => {
             if a.strategy != "pair-merge" {

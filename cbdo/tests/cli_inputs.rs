@@ -97,6 +97,10 @@ fn numeric_options_are_checked_when_parsed() {
         ],
         &["--n"],
     );
+    refused(
+        &["cover", "--physical", p, "--comm", c, "--objective", "max"],
+        &["--objective max does nothing"],
+    );
     // none of them wrote anything
     assert!(!Path::new(out).exists());
     let _ = std::fs::remove_dir_all(&dir);
