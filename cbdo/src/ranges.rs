@@ -146,4 +146,29 @@ mod tests {
         let m = positive(&long).unwrap_err();
         assert!(m.len() < 200, "{}", m.len());
     }
+
+    proptest::proptest! {
+        /// Any text: a value in range or a short message, never a panic.
+        #[test]
+        fn any_text_is_answered(s in "\\PC{0,80}|[-+0-9.eEinfa]{0,30}") {
+            let answers = [
+                positive(&s).map(|v| v > 0.0 && v.is_finite()),
+                theta(&s).map(|v| (1.0..=1e8).contains(&v)),
+                gamma(&s).map(|v| v > 0.0 && v <= 1e30),
+                tolerance(&s).map(|v| v > 0.0 && v < 1.0),
+                fraction(&s).map(|v| (0.0..=1.0).contains(&v)),
+            ];
+            for a in answers {
+                match a {
+                    Ok(in_range) => proptest::prop_assert!(in_range),
+                    Err(m) => proptest::prop_assert!(m.len() < 200),
+                }
+            }
+            for a in [samples(&s), nodes(&s), dimension(&s)] {
+                if let Err(m) = a {
+                    proptest::prop_assert!(m.len() < 200);
+                }
+            }
+        }
+    }
 }
