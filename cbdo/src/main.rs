@@ -195,6 +195,44 @@ fn warn_coupling(g: f64) {
     }
 }
 
+/// The memory a closed-loop run needs, estimated from its size: about
+/// 1.5 kB per closed-loop state (the operator, its factors and the BDF's
+/// history; measured 1.0-1.4 kB at 1,000 and 10,000 nodes), 16 bytes per
+/// recorded plant value (the distributed and the centralized run), and
+/// 16 MB for the program.
+fn estimated_bytes(states: usize, plant_states: usize, samples: usize) -> f64 {
+    1.5e3 * states as f64 + 16.0 * plant_states as f64 * samples as f64 + 16e6
+}
+
+/// The memory available now (Linux: `MemAvailable`), `None` elsewhere.
+fn available_bytes() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Refuses (exit code 2) a run whose estimate exceeds `--max-memory` (MB)
+/// or, without it, the memory available.
+fn check_memory(estimate: f64, max_mb: Option<f64>, what: &str) -> Result<(), CliError> {
+    let (limit, whose) = match max_mb {
+        Some(mb) => (mb * 1e6, "--max-memory".to_string()),
+        None => match available_bytes() {
+            Some(b) => (b, "the memory available".to_string()),
+            None => return Ok(()),
+        },
+    };
+    if estimate > limit {
+        return Err(CliError::input(format!(
+            "{what} needs about {:.0} MB, more than {whose} ({:.0} MB); \
+             lower --samples or the network's size, or raise --max-memory MB",
+            estimate / 1e6,
+            limit / 1e6
+        )));
+    }
+    Ok(())
+}
+
 /// The (physical, communication) networks of two edge-list files, over
 /// `nodes` nodes if given (else the largest id + 1). Errors name the file
 /// (and line); two empty lists are an error, not an empty network.

@@ -179,6 +179,15 @@ pub(crate) fn read_design(path: &std::path::Path) -> Result<Design, CliError> {
 
 pub fn run(a: RunArgs) -> Result<ExitCode, CliError> {
     let design = read_design(&a.design)?;
+    let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
+    super::check_memory(
+        super::estimated_bytes(states, design.sys.n() * design.sys.nodes(), a.s.samples),
+        None,
+        &format!(
+            "running {states} observer and plant states with {} samples",
+            a.s.samples
+        ),
+    )?;
     let settings = a.s.settings();
     // every check of the options before anything runs or is written
     agent_runtime::runtime::build_group(&design, &settings, 0..0).map_err(CliError::input)?;

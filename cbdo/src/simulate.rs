@@ -43,6 +43,10 @@ pub struct SimulateArgs {
     /// Samples of the trajectory, from 0 to t_end inclusive, in [2, 10^7].
     #[arg(long, default_value_t = 201, value_parser = super::ranges::samples)]
     samples: usize,
+    /// Refuse a run estimated to need more than this many MB (default: the
+    /// memory available now).
+    #[arg(long, value_name = "MB", value_parser = super::ranges::positive, allow_negative_numbers = true)]
+    max_memory: Option<f64>,
     /// Relative tolerance of the BDF.
     ///
     /// It bounds the local error of each step. Over a long smooth decay
@@ -80,6 +84,16 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         ));
     }
     super::warn_coupling(design.coupling);
+    let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
+    let plant = design.sys.n() * design.sys.nodes();
+    super::check_memory(
+        super::estimated_bytes(states, plant, a.samples),
+        a.max_memory,
+        &format!(
+            "simulating {states} closed-loop states with {} samples",
+            a.samples
+        ),
+    )?;
     let mut out = Staging::in_dir(&a.out)?;
     let bdf = Bdf {
         rtol: a.rtol,

@@ -101,6 +101,19 @@ fn numeric_options_are_checked_when_parsed() {
         &["cover", "--physical", p, "--comm", c, "--objective", "max"],
         &["--objective max does nothing"],
     );
+    // a run estimated beyond the memory allowed is refused before it starts
+    let o = cbdo()
+        .args(["simulate", d, "--max-memory", "1", "--out"])
+        .arg(dir.join("mem"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("needs about") && err.contains("--max-memory (1 MB)"),
+        "{err}"
+    );
+    assert!(!dir.join("mem").exists());
     // none of them wrote anything
     assert!(!Path::new(out).exists());
     let _ = std::fs::remove_dir_all(&dir);
@@ -125,6 +138,10 @@ fn design_files_that_would_panic_or_allocate_are_refused_by_key() {
             serde_json::json!([[0, "é".repeat(60)]]),
             "key \"cover\"",
         ),
+        ("saturation", serde_json::json!(1e308), "key \"saturation\""),
+        ("x0", serde_json::json!(-1e308), "key \"x0\""),
+        ("t_end", serde_json::json!(1e300), "key \"t_end\""),
+        ("coupling", serde_json::json!(-5.0), "key \"coupling\""),
     ];
     for (key, value, needle) in cases {
         let mut v = good.clone();

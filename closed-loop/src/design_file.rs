@@ -23,6 +23,9 @@
 //! them): `theta`, `gamma`, `lambda_op`, `theta_min`, `gamma_min`,
 //! `gamma_margin`, `theorem1` (MODEL.md §4, §8), `provenance`.
 //!
+//! Numbers are finite and at most 1e100 in magnitude; `t_end` is at most
+//! 1e9 and `coupling` not negative.
+//!
 //! Reading checks everything and names the key of the first problem:
 //! missing keys, wrong shapes, non-finite numbers, indices out of range, a
 //! communication network that is disconnected or self-looped, a cover that
@@ -38,6 +41,12 @@ use crate::assembly::LeaderGains;
 
 /// The format tag.
 pub const FORMAT: &str = "cbdo-design/1";
+
+/// The largest magnitude of a number in a design file.
+pub const MAX_ENTRY: f64 = 1e100;
+
+/// The largest `t_end` of a design file (as `cbdo design --t-end`).
+pub const MAX_T_END: f64 = 1e9;
 
 /// The largest `n`, `m` or `p` a design file may declare.
 pub const MAX_DIM: usize = 1000;
@@ -98,6 +107,12 @@ fn num(v: &Value, path: &str) -> Result<f64, DesignFileError> {
         .ok_or_else(|| err(path, format!("expected a number, got {}", short(v))))?;
     if !x.is_finite() {
         return Err(err(path, "not a finite number"));
+    }
+    if x.abs() > MAX_ENTRY {
+        return Err(err(
+            path,
+            format!("{x:e} is beyond {MAX_ENTRY:e} in magnitude (its products overflow)"),
+        ));
     }
     Ok(x)
 }
@@ -435,6 +450,9 @@ impl Design {
             .map(|(l, pt_inv)| LeaderGains { l, pt_inv })
             .collect();
         let coupling = num(get(&o, "coupling")?, "\"coupling\"")?;
+        if coupling < 0.0 {
+            return Err(err("\"coupling\"", "must not be negative"));
+        }
         let saturation = num(get(&o, "saturation")?, "\"saturation\"")?;
         if saturation <= 0.0 {
             return Err(err("\"saturation\"", "must be positive"));
@@ -447,8 +465,8 @@ impl Design {
             vector(xh, nodes * n, "\"xhat0\"")?
         };
         let t_end = num(get(&o, "t_end")?, "\"t_end\"")?;
-        if t_end <= 0.0 {
-            return Err(err("\"t_end\"", "must be positive"));
+        if t_end <= 0.0 || t_end > MAX_T_END {
+            return Err(err("\"t_end\"", format!("must be in (0, {MAX_T_END:e}]")));
         }
         Ok(Design {
             sys,
