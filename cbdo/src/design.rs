@@ -54,6 +54,19 @@ pub struct DesignArgs {
     /// 20 % fewer observer states than the paper's).
     #[arg(long, default_value = "paper", value_parser = ["paper", "full", "pair-merge"])]
     cover: String,
+    /// Controller (MODEL.md §5): decoupling (the example's, §7), lqr (the
+    /// centralized LQR with Q = q I, R = r I, truncated to each node's
+    /// physical neighbours; its cost increase is reported; dense, up to
+    /// 4,000 states) or localized-lqr:K (an LQR per node on its K-hop
+    /// neighbourhood, truncated the same way; any size).
+    #[arg(long, default_value = "decoupling", value_parser = parse_controller)]
+    controller: Controller,
+    /// The state weight q of the LQR controllers (Q = q I), in (0, 1e9].
+    #[arg(long, default_value_t = 1.0, value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
+    lqr_q: f64,
+    /// The input weight r of the LQR controllers (R = r I), in (0, 1e9].
+    #[arg(long, default_value_t = 1.0, value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
+    lqr_r: f64,
     /// Saturation level M, in (0, 1e9].
     #[arg(long, default_value_t = 5.0, value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
     saturation: f64,
@@ -63,6 +76,84 @@ pub struct DesignArgs {
     /// Output design file.
     #[arg(long, value_name = "DESIGN.json")]
     out: PathBuf,
+}
+
+/// The controller of `--controller`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Controller {
+    /// The example's decoupling design (MODEL.md §7).
+    Decoupling,
+    /// The truncated centralized LQR.
+    Lqr,
+    /// The localized LQR on `K`-hop neighbourhoods.
+    LocalizedLqr(usize),
+}
+
+fn parse_controller(s: &str) -> Result<Controller, String> {
+    match s {
+        "decoupling" => Ok(Controller::Decoupling),
+        "lqr" => Ok(Controller::Lqr),
+        _ => {
+            let hops = s
+                .strip_prefix("localized-lqr:")
+                .ok_or_else(|| {
+                    format!(
+                        "expected decoupling, lqr or localized-lqr:K, got '{}'",
+                        super::ranges::cut(s)
+                    )
+                })?
+                .parse::<usize>()
+                .ok()
+                .filter(|&k| (1..=20).contains(&k))
+                .ok_or("localized-lqr:K needs K, the hops, in [1, 20]")?;
+            Ok(Controller::LocalizedLqr(hops))
+        }
+    }
+}
+
+/// The largest system the dense truncated LQR designs.
+const DENSE_LQR_STATES: usize = 4000;
+
+/// Replaces the scenario's gains by the controller's; says what the
+/// truncation costs. Returns the controller's name for the provenance.
+fn set_controller(
+    sc: &mut closed_loop::scenario::Scenario,
+    a: &DesignArgs,
+) -> Result<String, CliError> {
+    let sys = &sc.sys;
+    match a.controller {
+        Controller::Decoupling => Ok("decoupling".into()),
+        Controller::Lqr => {
+            let states = sys.n() * sys.nodes();
+            if states > DENSE_LQR_STATES {
+                return Err(CliError::input(format!(
+                    "--controller lqr is a dense design, for up to {DENSE_LQR_STATES} states; \
+                     this system has {states}: use --controller localized-lqr:K"
+                )));
+            }
+            let (k, rep) = observer_design::truncated_lqr(sys, a.lqr_q, a.lqr_r)
+                .map_err(|e| CliError::input(format!("--controller lqr: {e}")))?;
+            say!(
+                "LQR (Q = {} I, R = {} I) truncated to the physical neighbours: cost {:.4e} -> {:.4e} \
+                 ({:+.3} %), abscissa {:.4} -> {:.4}, largest dropped entry {:.2e} of the largest kept",
+                a.lqr_q,
+                a.lqr_r,
+                rep.full_cost,
+                rep.truncated_cost,
+                rep.cost_increase_pct,
+                rep.full_abscissa,
+                rep.truncated_abscissa,
+                rep.dropped_ratio
+            );
+            sc.k = k;
+            Ok("lqr".into())
+        }
+        Controller::LocalizedLqr(hops) => {
+            sc.k = observer_design::localized_lqr(sys, hops, a.lqr_q, a.lqr_r)
+                .map_err(|e| CliError::input(format!("--controller localized-lqr:{hops}: {e}")))?;
+            Ok(format!("localized-lqr:{hops}"))
+        }
+    }
 }
 
 pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
@@ -85,6 +176,7 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
     let mut sc = example_on(phys, comm, kind, a.seed).map_err(super::scenario_error)?;
     sc.saturation = a.saturation;
     sc.t_end = a.t_end;
+    let controller = set_controller(&mut sc, &a)?;
     let (design, mut extra) = sc
         .design_file(a.theta, a.gamma)
         .map_err(super::scenario_error)?;
@@ -97,6 +189,7 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
             "comm": a.comm.display().to_string(),
             "seed": a.seed,
             "cover": a.cover,
+            "controller": controller,
         }),
     ));
     super::warn_coupling(design.coupling);

@@ -419,3 +419,78 @@ fn design_reports_theorem_1s_bound() {
     assert!(g > gm && (d["gamma_margin"].as_f64().unwrap() - g / gm).abs() <= 1e-9 * g / gm);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `cbdo design --controller`: the truncated LQR and the localized LQR
+/// replace the decoupling gains, say what the truncation costs, and run;
+/// bad values are refused.
+#[test]
+fn design_takes_the_lqr_controllers() {
+    let dir = tmp("controllers");
+    let run = |ctl: &str, out: &Path| {
+        common::cbdo()
+            .args(["design", "--physical"])
+            .arg(grids().join("case14.csv"))
+            .arg("--comm")
+            .arg(grids().join("case14.comm.csv"))
+            .args(["--theta", "7", "--controller", ctl, "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let k_of = |p: &Path| {
+        let d: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        (
+            d["K"].clone(),
+            d["provenance"]["controller"].as_str().unwrap().to_string(),
+        )
+    };
+    let dec = dir.join("dec.json");
+    assert!(run("decoupling", &dec).status.success());
+    for ctl in ["lqr", "localized-lqr:2"] {
+        let f = dir.join(format!("{}.json", ctl.replace(':', "_")));
+        let o = run(ctl, &f);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{ctl}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        if ctl == "lqr" {
+            assert!(
+                stdout.contains("truncated to the physical neighbours"),
+                "{stdout}"
+            );
+        }
+        let (k, name) = k_of(&f);
+        assert_eq!(name, ctl);
+        assert_ne!(k, k_of(&dec).0, "{ctl}: the gains are the decoupling ones");
+        let s = common::cbdo()
+            .arg("simulate")
+            .arg(&f)
+            .arg("--out")
+            .arg(dir.join(format!("s_{}", ctl.replace(':', "_"))))
+            .output()
+            .unwrap();
+        assert!(
+            s.status.success(),
+            "{ctl}: {}",
+            String::from_utf8_lossy(&s.stderr)
+        );
+        let sum: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("s_{}/summary.json", ctl.replace(':', "_"))))
+                .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(sum["status"], "completed");
+        assert!(
+            sum["observer_error_final"].as_f64().unwrap() < 1e-9,
+            "{sum}"
+        );
+    }
+    for bad in ["lqr2", "localized-lqr:0", "localized-lqr:x"] {
+        let o = run(bad, &dir.join("bad.json"));
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
