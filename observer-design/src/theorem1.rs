@@ -531,7 +531,7 @@ fn d_with(eval: &P1Eval<'_>, c: &Theorem1Constants, theta: f64) -> Result<(f64, 
 }
 
 /// The least `theta >= 1` with `D(theta) > 0`: a scan of
-/// [`SCAN_PER_DECADE`] points per decade up to [`THETA_SEARCH_MAX`] (no
+/// 8 points per decade up to [`THETA_SEARCH_MAX`] (no
 /// monotonicity assumed), then bisection of the first bracket to a relative
 /// width of 1e-9. `None` if `D <= 0` at every scanned point.
 ///
