@@ -7,15 +7,20 @@ use closed_loop::design_file::Design;
 use observer_design::{theorem1_bound, HighGainSettings};
 use std::path::Path;
 
-fn check(name: &str) {
+/// A fixture design, its raw JSON and the scipy computation's values.
+fn fixture(name: &str) -> (Design, serde_json::Value, serde_json::Value) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/scipy");
     let text = std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap();
-    let design = Design::parse(&text).unwrap();
-    let raw: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let r: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join(format!("{name}.theorem1.json"))).unwrap(),
+    let reference = std::fs::read_to_string(dir.join(format!("{name}.theorem1.json"))).unwrap();
+    (
+        Design::parse(&text).unwrap(),
+        serde_json::from_str(&text).unwrap(),
+        serde_json::from_str(&reference).unwrap(),
     )
-    .unwrap();
+}
+
+fn check(name: &str) {
+    let (design, raw, r) = fixture(name);
     let s = HighGainSettings {
         theta: raw["theta"].as_f64().unwrap(),
         gamma: raw["gamma"].as_f64(),
@@ -74,13 +79,7 @@ fn paper_cover_47_nodes() {
 /// it satisfies the inequality, 0.1 % below does not.
 #[test]
 fn gamma_min_is_the_threshold_of_the_printed_condition() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/scipy");
-    let text = std::fs::read_to_string(dir.join("paper12_theta5.json")).unwrap();
-    let design = Design::parse(&text).unwrap();
-    let r: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("paper12_theta5.theorem1.json")).unwrap(),
-    )
-    .unwrap();
+    let (design, _, r) = fixture("paper12_theta5");
     let theta = 3.0 * r["theta_min"].as_f64().unwrap();
     let s = HighGainSettings {
         theta,

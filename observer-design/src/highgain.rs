@@ -62,6 +62,13 @@ impl HighGainSettings {
     pub fn gamma(&self) -> f64 {
         self.gamma.unwrap_or(100.0 * self.theta * self.theta)
     }
+    /// The nominal chain's poles for state dimension `n` (default
+    /// `-1, ..., -n`).
+    pub fn poles(&self, n: usize) -> Vec<f64> {
+        self.chain_poles
+            .clone()
+            .unwrap_or_else(|| (1..=n).map(|k| -(k as f64)).collect())
+    }
     /// The coupling gain `g = gamma theta^{n-1}`.
     pub fn coupling(&self, n: usize) -> f64 {
         self.gamma() * self.theta.powi(n as i32 - 1)
@@ -207,10 +214,7 @@ fn single_output(
 ) -> Result<NodeDesign, DesignError> {
     let n = a.nrows();
     let theta = s.theta;
-    let poles: Vec<f64> = s
-        .chain_poles
-        .clone()
-        .unwrap_or_else(|| (1..=n).map(|k| -(k as f64)).collect());
+    let poles = s.poles(n);
     if poles.len() != n || poles.iter().any(|&p| p.is_nan() || p >= 0.0) {
         return Err(DesignError::InvalidParameter(format!(
             "need {n} negative chain poles, got {poles:?}"

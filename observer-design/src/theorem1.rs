@@ -296,10 +296,7 @@ struct P1Eval<'a> {
 impl<'a> P1Eval<'a> {
     fn new(sys: &'a BlockSystem, settings: &HighGainSettings) -> Self {
         let n = sys.n();
-        let poles: Vec<f64> = settings
-            .chain_poles
-            .clone()
-            .unwrap_or_else(|| (1..=n).map(|k| -(k as f64)).collect());
+        let poles = settings.poles(n);
         let poles_ok = poles.len() == n && poles.iter().all(|&p| p < 0.0);
         let forms = (0..sys.nodes())
             .map(|i| {
