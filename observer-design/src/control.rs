@@ -4,8 +4,10 @@
 use faer::Mat;
 use rayon::prelude::*;
 
+use crate::place::place_single_input;
+use crate::riccati::lqr_engine as lqr;
 use crate::system::{Block, BlockSystem, MicrogridParameters};
-use crate::{lqr, place, solve_lyapunov, spectral_abscissa, DesignError, LyapunovMethod};
+use crate::{solve_lyapunov, spectral_abscissa, DesignError, LyapunovMethod};
 
 /// The example's decoupling design (MODEL.md §7): `K_ij = -[c_i b_ij V_i
 /// V_j, 0]` for `j ∈ N_i` (cancels the coupling, so `A + B K` is block
@@ -14,7 +16,7 @@ use crate::{lqr, place, solve_lyapunov, spectral_abscissa, DesignError, Lyapunov
 /// `K_ii ≈ -[1/tau_i, 1]`).
 ///
 /// # Errors
-/// From [`place()`] (uncontrollable node), or mismatched parameters.
+/// From [`place_single_input`] (uncontrollable node), or mismatched parameters.
 pub fn decoupling_gains(
     sys: &BlockSystem,
     par: &MicrogridParameters,
@@ -38,7 +40,7 @@ pub fn decoupling_gains(
             }
         }
         let (p1, p2) = poles.unwrap_or((-1.0, -1.0 / par.tau[i]));
-        let (k, _) = place(
+        let (k, _) = place_single_input(
             sys.a_ii(i).as_ref(),
             sys.b(i).as_ref(),
             &[(p1, 0.0), (p2, 0.0)],

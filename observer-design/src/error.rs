@@ -20,14 +20,20 @@ pub enum DesignError {
         /// Which argument.
         what: &'static str,
     },
-    /// The Sylvester/Lyapunov operator is singular: two eigenvalues satisfy
-    /// `lambda_i + lambda_j = 0` (Lyapunov) or `lambda_i(A) = -lambda_j(B)`.
-    #[error("the equation has no unique solution: eigenvalues {lambda_a} and {lambda_b} sum to (nearly) zero")]
+    /// The Sylvester/Lyapunov/Stein operator is singular: two eigenvalues
+    /// satisfy `lambda_i + lambda_j = 0` (Lyapunov), `lambda_i(A) =
+    /// -lambda_j(B)` (Sylvester) or `lambda_i lambda_j = 1` (discrete
+    /// Lyapunov).
+    #[error(
+        "the equation has no unique solution: eigenvalues {lambda_a} and {lambda_b} {relation}"
+    )]
     SingularOperator {
         /// An eigenvalue of the first matrix (as text: may be complex).
         lambda_a: String,
         /// The eigenvalue of the second matrix it cancels.
         lambda_b: String,
+        /// How they cancel: "sum to (nearly) zero", "have product (nearly) 1".
+        relation: &'static str,
     },
     /// The Riccati equation has no stabilizing solution.
     #[error("no stabilizing Riccati solution: {reason}")]
@@ -79,6 +85,55 @@ pub enum DesignError {
     /// Bad parameters.
     #[error("{0}")]
     InvalidParameter(String),
+    /// A matrix that must be symmetric is not.
+    #[error("{what} must be symmetric (largest asymmetry {asymmetry:.2e} relative to its norm)")]
+    NotSymmetric {
+        /// Which argument.
+        what: &'static str,
+        /// `max |M_ij - M_ji| / ||M||_F`.
+        asymmetry: f64,
+    },
+    /// A matrix that must be positive definite is not.
+    #[error("{what} must be symmetric positive definite")]
+    NotPositiveDefinite {
+        /// Which argument.
+        what: &'static str,
+    },
+    /// A matrix that must be stable is not (Hurwitz in continuous time,
+    /// Schur in discrete time).
+    #[error("{what} is not {kind} (its eigenvalue {mode} is not inside the stability region)")]
+    Unstable {
+        /// Which matrix.
+        what: &'static str,
+        /// "Hurwitz" or "Schur stable".
+        kind: &'static str,
+        /// The offending eigenvalue, as text.
+        mode: String,
+    },
+    /// A solver's answer failed its residual check and was not returned.
+    #[error("{what}: the residual {residual:.2e} (relative to the data) exceeds {tolerance:.1e}; the answer is not returned")]
+    Residual {
+        /// The solver.
+        what: &'static str,
+        /// The relative residual reached.
+        residual: f64,
+        /// The tolerance it had to meet.
+        tolerance: f64,
+    },
+    /// Pole placement did not achieve the requested poles.
+    #[error("the achieved poles miss the requested ones by {max_error:.2e} (relative; tolerance {tolerance:.1e}); eigenvector condition number {condition:.2e}")]
+    PolesMissed {
+        /// The closed-loop eigenvalues the gain gives, `(re, im)`.
+        achieved: Vec<(f64, f64)>,
+        /// The largest distance from a requested pole to its achieved match,
+        /// relative to the largest requested pole's modulus.
+        max_error: f64,
+        /// The tolerance it had to meet.
+        tolerance: f64,
+        /// The 2-norm condition number of the closed-loop eigenvector
+        /// matrix (NaN when not computed).
+        condition: f64,
+    },
 }
 
 /// Checks a matrix for non-finite entries.

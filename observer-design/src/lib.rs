@@ -1,17 +1,20 @@
 //! Gain synthesis for the cover-based distributed observer.
 //!
 //! Everything that turns a system and a cover into numbers, usable on its
-//! own as a dense Lyapunov / Sylvester / Riccati solver:
+//! own as a control toolbox:
 //!
-//! * [`solve_lyapunov`] (`A^T X + X A + Q = 0`) and [`solve_sylvester`]
-//!   (`A X + X B = C`): Bartels–Stewart on the real Schur form, and a
-//!   scaled sign-function iteration for Hurwitz `A`;
-//! * [`solve_care`] / [`lqr`]: the stabilizing solution of
-//!   `A^T X + X A - X B R^{-1} B^T X + Q = 0` (Hamiltonian sign function +
-//!   Newton–Kleinman refinement);
-//! * [`place()`] / [`place_observer`]: single-input (single-output) pole
-//!   placement in controller-Hessenberg form; [`pbh_controllability`],
-//!   [`pbh_observability`]: the PBH test per mode;
+//! * [`toolbox`], with python-control's names and conventions: [`lyap`],
+//!   [`dlyap`], [`care`], [`dare`], [`lqr`], [`dlqr`], [`place()`] (multi-input,
+//!   Kautsky–Nichols–Van Dooren), [`acker`], [`ctrb`], [`obsv`], [`gram`];
+//!   every answer checked (residual, closed-loop poles) before it is
+//!   returned;
+//! * the engines beneath, for those who choose the method or want the
+//!   diagnostics: [`solve_lyapunov`] (`A^T X + X A + Q = 0`, Bartels–Stewart
+//!   or the sign iteration) and [`solve_sylvester`] (`A X + X B = C`),
+//!   [`solve_care`] (Hamiltonian sign function + Newton–Kleinman),
+//!   [`place::place_single_input`] / [`place_observer`] (controller-Hessenberg
+//!   form); [`pbh_controllability`], [`pbh_observability`]: the PBH test per
+//!   mode;
 //! * [`BlockSystem`]: `x_i' = sum_j A_ij x_j + B_i u_i`, `y_i = C_i x_i`, and
 //!   the paper's microgrid example ([`microgrid_system`]);
 //! * [`design_node`] / [`design_nodes`]: the per-node high-gain design of
@@ -39,6 +42,7 @@ pub mod place;
 pub mod riccati;
 mod system;
 mod theorem1;
+pub mod toolbox;
 
 // faer is the matrix type of this crate's API: re-exported so that a user
 // matches its version without naming it
@@ -54,14 +58,18 @@ pub use lyapunov::{
     lyapunov_residual, solve_lyapunov, solve_sylvester, LyapunovInfo, LyapunovMethod,
 };
 pub use place::{
-    check_controllable, check_observable, pbh_controllability, pbh_observability, place,
-    place_observer, PbhReport, PlaceInfo, PBH_TOLERANCE,
+    check_controllable, check_observable, pbh_controllability, pbh_observability, place_observer,
+    PbhReport, PlaceInfo, PBH_TOLERANCE,
 };
-pub use riccati::{lqr, solve_care, CareInfo, CareSettings};
+pub use riccati::{solve_care, CareInfo, CareSettings};
 pub use system::{microgrid_system, Block, BlockSystem, MicrogridParameters};
 pub use theorem1::{
     lam_p1, theorem1_bound, theorem1_constants, theorem1_d, theta_min, Theorem1Bound,
     Theorem1Constants, THETA_SEARCH_MAX,
+};
+pub use toolbox::{
+    acker, care, ctrb, dare, dlqr, dlyap, gram, lqr, lyap, obsv, place, place_with, Gramian,
+    Placement, Riccati, PLACE_TOLERANCE, RESIDUAL_TOLERANCE,
 };
 
 #[cfg(doctest)]

@@ -182,13 +182,17 @@ fn block_eigs(t: &nalgebra::DMatrix<f64>, (s, k): (usize, usize)) -> String {
 }
 
 /// Solves the small system `S Y + Y T = R` for `Y` (p x q, p, q <= 2) via
-/// the Kronecker form with partial pivoting; `None` if (nearly) singular.
+/// the Kronecker form with partial pivoting; `None` if (nearly) singular:
+/// a pivot at most `1e3 eps scale`, `scale` the largest entry of the whole
+/// quasi-triangular factors (a 1 x 1 block must not be judged against
+/// itself: `lambda_i + lambda_j = 1e-16` is singular when `|lambda| ~ 1`).
 fn small_sylvester(
     s: &[[f64; 2]; 2],
     p: usize,
     t: &[[f64; 2]; 2],
     q: usize,
     r: &[[f64; 2]; 2],
+    scale: f64,
 ) -> Option<[[f64; 2]; 2]> {
     let m = p * q;
     let mut k = [[0.0f64; 5]; 4];
@@ -209,7 +213,7 @@ fn small_sylvester(
         .iter()
         .take(m)
         .flat_map(|r| r[..m].iter())
-        .fold(0.0f64, |a, &b| a.max(b.abs()));
+        .fold(scale, |a, &b| a.max(b.abs()));
     for c in 0..m {
         let piv = (c..m).max_by(|&a, &b| k[a][c].abs().total_cmp(&k[b][c].abs()))?;
         if k[piv][c].abs() <= 1e3 * f64::EPSILON * scale || k[piv][c] == 0.0 {
@@ -271,6 +275,7 @@ fn lyapunov_bartels_stewart(
     // F = -U^T Q U; solve T^T Y + Y T = F; X = U Y U^T
     let mut f = -(u.transpose() * to_na(q) * &u);
     let bl = blocks(&t);
+    let scale = t.amax();
     let mut y = nalgebra::DMatrix::<f64>::zeros(n, n);
     for (bi, &(i0, p)) in bl.iter().enumerate() {
         for &(j0, qq) in &bl {
@@ -291,10 +296,11 @@ fn lyapunov_bartels_stewart(
             let s = transpose2(block_of(&t, (i0, p), (i0, p)));
             let tt = block_of(&t, (j0, qq), (j0, qq));
             let r = block_of(&f, (i0, p), (j0, qq));
-            let sol = small_sylvester(&s, p, &tt, qq, &r).ok_or_else(|| {
+            let sol = small_sylvester(&s, p, &tt, qq, &r, scale).ok_or_else(|| {
                 DesignError::SingularOperator {
                     lambda_a: block_eigs(&t, (i0, p)),
                     lambda_b: block_eigs(&t, (j0, qq)),
+                    relation: "sum to (nearly) zero",
                 }
             })?;
             for ii in 0..p {
@@ -349,6 +355,7 @@ pub fn solve_sylvester(
     let mut f = u.transpose() * to_na(c) * &v;
     let bs = blocks(&s);
     let bt = blocks(&t);
+    let scale = s.amax().max(t.amax());
     let mut y = nalgebra::DMatrix::<f64>::zeros(m, k);
     for &(i0, p) in bs.iter().rev() {
         for &(j0, q) in &bt {
@@ -368,10 +375,11 @@ pub fn solve_sylvester(
             let sb = block_of(&s, (i0, p), (i0, p));
             let tb = block_of(&t, (j0, q), (j0, q));
             let rb = block_of(&f, (i0, p), (j0, q));
-            let sol = small_sylvester(&sb, p, &tb, q, &rb).ok_or_else(|| {
+            let sol = small_sylvester(&sb, p, &tb, q, &rb, scale).ok_or_else(|| {
                 DesignError::SingularOperator {
                     lambda_a: block_eigs(&s, (i0, p)),
                     lambda_b: block_eigs(&t, (j0, q)),
+                    relation: "sum to (nearly) zero",
                 }
             })?;
             for ii in 0..p {

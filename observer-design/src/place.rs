@@ -1,5 +1,7 @@
 //! Pole placement for single-input pairs (single-output by duality) and
-//! PBH controllability / observability tests.
+//! PBH controllability / observability tests: the engine under
+//! [`crate::place()`], which adds multi-input placement and checks every
+//! result.
 
 use faer::{Mat, MatRef};
 use nalgebra::{Complex, DMatrix};
@@ -8,7 +10,7 @@ use crate::dense::{eigenvalues, fmt_complex, from_na, to_na};
 use crate::error::{check_finite, check_shape, check_square};
 use crate::DesignError;
 
-/// Diagnostics of [`place`].
+/// Diagnostics of [`place_single_input`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlaceInfo {
     /// The achieved closed-loop eigenvalues `(re, im)`, sorted.
@@ -43,11 +45,11 @@ pub struct PlaceInfo {
 /// ```
 /// let a = faer::mat![[0.0, 1.0], [0.0, 0.0]];
 /// let b = faer::mat![[0.0], [1.0]];
-/// let (k, info) = observer_design::place(a.as_ref(), b.as_ref(), &[(-1.0, 0.0), (-2.0, 0.0)]).unwrap();
+/// let (k, info) = observer_design::place::place_single_input(a.as_ref(), b.as_ref(), &[(-1.0, 0.0), (-2.0, 0.0)]).unwrap();
 /// assert!((k[(0, 0)] - 2.0).abs() < 1e-12 && (k[(0, 1)] - 3.0).abs() < 1e-12);
 /// assert!(info.max_pole_error < 1e-12);
 /// ```
-pub fn place(
+pub fn place_single_input(
     a: MatRef<'_, f64>,
     b: MatRef<'_, f64>,
     poles: &[(f64, f64)],
@@ -145,17 +147,17 @@ pub fn place(
 }
 
 /// The observer gain `L` (n x 1) with `eig(A - L c) = poles` for a
-/// single-output pair `(c, A)`: [`place`] on the dual pair `(A^T, c^T)`.
+/// single-output pair `(c, A)`: [`place_single_input`] on the dual pair `(A^T, c^T)`.
 ///
 /// # Errors
-/// As [`place`] ([`DesignError::Uncontrollable`] reads "not observable").
+/// As [`place_single_input`] ([`DesignError::Uncontrollable`] reads "not observable").
 pub fn place_observer(
     a: MatRef<'_, f64>,
     c: MatRef<'_, f64>,
     poles: &[(f64, f64)],
 ) -> Result<(Mat<f64>, PlaceInfo), DesignError> {
     check_shape("c", c, 1, a.ncols())?;
-    match place(a.transpose(), c.transpose(), poles) {
+    match place_single_input(a.transpose(), c.transpose(), poles) {
         Ok((k, info)) => Ok((k.transpose().to_owned(), info)),
         Err(DesignError::Uncontrollable { mode, margin, .. }) => Err(DesignError::Uncontrollable {
             property: "observable",

@@ -99,9 +99,9 @@ pub fn solve_care(
     for (w, x) in [("A", a), ("B", b), ("Q", q), ("R", r)] {
         check_finite(w, x)?;
     }
-    let rl = r.llt(Side::Lower).map_err(|_| {
-        DesignError::InvalidParameter("R must be symmetric positive definite".into())
-    })?;
+    let rl = r
+        .llt(Side::Lower)
+        .map_err(|_| DesignError::NotPositiveDefinite { what: "R" })?;
     // G = B R^{-1} B^T
     let rinv_bt = faer::linalg::solvers::Solve::solve(&rl, b.transpose());
     let g = b * &rinv_bt;
@@ -236,32 +236,19 @@ fn sign(mut z: Mat<f64>, s: &CareSettings) -> Result<(Mat<f64>, usize), DesignEr
     })
 }
 
-/// Linear-quadratic regulator: `K = R^{-1} B^T X` minimising
-/// `∫ x^T Q x + u^T R u` for `x' = A x + B u` with `u = -K x`
-/// (python-control's sign convention; the closed loop is `A - B K`).
-///
-/// # Errors
-/// As [`solve_care`].
-///
-/// # Example
-/// ```
-/// let a = faer::mat![[0.0, 1.0], [0.0, 0.0]];
-/// let b = faer::mat![[0.0], [1.0]];
-/// let q = faer::mat![[1.0, 0.0], [0.0, 1.0]];
-/// let r = faer::mat![[1.0]];
-/// let (k, _x, _info) = observer_design::lqr(a.as_ref(), b.as_ref(), q.as_ref(), r.as_ref()).unwrap();
-/// assert!((k[(0, 0)] - 1.0).abs() < 1e-12 && (k[(0, 1)] - 3f64.sqrt()).abs() < 1e-12);
-/// ```
-pub fn lqr(
+/// The LQR gain `K = R^{-1} B^T X` of [`solve_care`], with `X` and the
+/// solve's diagnostics, without the toolbox's pole computation (the
+/// truncated LQR uses it on thousands of states).
+pub(crate) fn lqr_engine(
     a: MatRef<'_, f64>,
     b: MatRef<'_, f64>,
     q: MatRef<'_, f64>,
     r: MatRef<'_, f64>,
 ) -> Result<(Mat<f64>, Mat<f64>, CareInfo), DesignError> {
     let (x, info) = solve_care(a, b, q, r, &CareSettings::default())?;
-    let rl = r.llt(Side::Lower).map_err(|_| {
-        DesignError::InvalidParameter("R must be symmetric positive definite".into())
-    })?;
+    let rl = r
+        .llt(Side::Lower)
+        .map_err(|_| DesignError::NotPositiveDefinite { what: "R" })?;
     let k = faer::linalg::solvers::Solve::solve(&rl, b.transpose() * &x);
     Ok((k, x, info))
 }

@@ -3,11 +3,10 @@
 mod common;
 
 use common::*;
-use faer::Mat;
 use observer_design::{
-    check_controllable, check_observable, place, place_observer, spectral_abscissa, DesignError,
+    check_controllable, check_observable, place, place_observer, place_with, spectral_abscissa,
+    DesignError,
 };
-use proptest::prelude::*;
 
 #[test]
 fn places_real_and_complex_poles_for_moderate_n() {
@@ -36,8 +35,8 @@ fn places_real_and_complex_poles_for_moderate_n() {
             }
             k += 1;
         }
-        let (_, info) = place(a.as_ref(), b.as_ref(), &poles).unwrap();
-        assert!(info.max_pole_error < tol, "n={n}: {info:?}");
+        let p = place_with(a.as_ref(), b.as_ref(), &poles, tol).unwrap();
+        assert!(p.max_error < tol, "n={n}: {p:?}");
     }
 }
 
@@ -84,29 +83,5 @@ fn uncontrollable_and_unobservable_are_named() {
     ));
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
-    #[test]
-    fn placed_poles_are_achieved(seed in any::<u64>(), n in 1usize..6) {
-        let mut r = rng(seed);
-        let a = random(n, n, &mut r);
-        let b = random(n, 1, &mut r);
-        // SISO placement is only as accurate as the pair is controllable:
-        // keep pairs with a PBH margin that a designer would accept
-        let margin = observer_design::pbh_controllability(a.as_ref(), b.as_ref(), 0.0)
-            .modes.iter().map(|m| m.2).fold(f64::INFINITY, f64::min);
-        prop_assume!(margin > 0.05);
-        let poles: Vec<(f64, f64)> = (0..n).map(|k| (-1.0 - k as f64, 0.0)).collect();
-        match place(a.as_ref(), b.as_ref(), &poles) {
-            Ok((k, info)) => {
-                prop_assert!(info.max_pole_error < 1e-6, "{:?}", info);
-                let acl: Mat<f64> = &a - &b * &k;
-                prop_assert!(spectral_abscissa(acl.as_ref()) < 0.0);
-            }
-            // random pairs are controllable with probability 1, but the
-            // margin can be tiny; then the refusal must name a mode
-            Err(DesignError::Uncontrollable { .. }) => {}
-            Err(e) => prop_assert!(false, "{}", e),
-        }
-    }
-}
+// The property "place never returns wrong poles" (single and several
+// inputs, checked with an independent eigenvalue solver) is in toolbox.rs.

@@ -3,8 +3,8 @@
 
 use faer::Mat;
 use observer_design::{
-    lqr, pbh_controllability, pbh_observability, place, solve_care, solve_lyapunov, CareSettings,
-    LyapunovMethod, PBH_TOLERANCE,
+    lqr, pbh_controllability, pbh_observability, place_with, solve_care, solve_lyapunov,
+    CareSettings, LyapunovMethod, PBH_TOLERANCE,
 };
 use serde_json::Value;
 
@@ -62,8 +62,9 @@ fn care_and_lqr_match_scipy_and_python_control() {
             rel(&x, &mat(&case["x"]))
         );
         assert!(info.residual < 1e-12, "{info:?}");
-        let (k, _, _) = lqr(a.as_ref(), b.as_ref(), q.as_ref(), r.as_ref()).unwrap();
-        assert!(rel(&k, &mat(&case["k"])) < 1e-9);
+        let s = lqr(a.as_ref(), b.as_ref(), q.as_ref(), r.as_ref()).unwrap();
+        assert!(rel(&s.k, &mat(&case["k"])) < 1e-9);
+        assert!(rel(&s.x, &mat(&case["x"])) < 1e-9);
     }
 }
 
@@ -77,14 +78,13 @@ fn place_matches_python_control() {
             .iter()
             .map(|p| (p.as_f64().unwrap(), 0.0))
             .collect();
-        let (k, info) = place(a.as_ref(), b.as_ref(), &poles).unwrap();
+        let p = place_with(a.as_ref(), b.as_ref(), &poles, 1e-8).unwrap();
         assert!(
-            rel(&k, &mat(&case["k"])) < 1e-8,
+            rel(&p.k, &mat(&case["k"])) < 1e-8,
             "n={}: {:e}",
             a.nrows(),
-            rel(&k, &mat(&case["k"]))
+            rel(&p.k, &mat(&case["k"]))
         );
-        assert!(info.max_pole_error < 1e-8, "{info:?}");
     }
 }
 

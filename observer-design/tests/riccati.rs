@@ -107,5 +107,8 @@ fn no_stabilizing_solution_is_reported() {
         &CareSettings::default(),
     )
     .unwrap_err();
-    assert!(matches!(e, DesignError::InvalidParameter(_)), "{e}");
+    assert!(
+        matches!(e, DesignError::NotPositiveDefinite { what: "R" }),
+        "{e}"
+    );
 }
