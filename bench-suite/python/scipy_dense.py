@@ -2,10 +2,11 @@
 `scaling dense` harness (same closed-form entries, no RNG), for the
 side-by-side comparison.
 
-    python3 scipy_dense.py N [--care]
+    python3 scipy_dense.py N lyap|dlyap|care|dare
 
-Prints one JSON line: the solve time (best of three, as the Rust side
-takes its best of several) and the relative residual.
+Prints one JSON line: the solve time (best of three up to n = 500, one
+run above, as the Rust side does) and the residual relative to the data
+(the definition of observer_design::toolbox).
 """
 import json
 import sys
@@ -24,31 +25,56 @@ def matrices(n):
     return m, m_b
 
 
-def main():
-    n = int(sys.argv[1])
-    care = "--care" in sys.argv
+def problem(n, what):
+    """(function, residual) for one problem, as in scaling.rs."""
     m, b = matrices(n)
     q = np.eye(n)
-    if care:
-        a = m
-        r = np.eye(b.shape[1])
-        t = float("inf")
-        for _ in range(3):
-            t0 = time.perf_counter()
-            x = sl.solve_continuous_are(a, b, q, r)
-            t = min(t, time.perf_counter() - t0)
-        lin = a.T @ x + x @ a
-        res = lin - x @ b @ np.linalg.solve(r, b.T) @ x + q
-        rel = np.linalg.norm(res) / max(np.linalg.norm(q), np.linalg.norm(lin))
-    else:
+    r = np.eye(b.shape[1])
+    nrm = np.linalg.norm
+    if what == "lyap":
         a = m - 3.0 * np.eye(n)
-        t = float("inf")
-        for _ in range(3):
-            t0 = time.perf_counter()
-            x = sl.solve_continuous_lyapunov(a.T, -q)
-            t = min(t, time.perf_counter() - t0)
-        rel = np.linalg.norm(a.T @ x + x @ a + q) / np.linalg.norm(q)
-    print(json.dumps({"n": n, "care": care, "seconds": t, "residual": float(rel)}))
+
+        def res(x):
+            return nrm(a @ x + x @ a.T + q) / (2 * nrm(a) * nrm(x) + nrm(q))
+
+        return (lambda: sl.solve_continuous_lyapunov(a, -q)), res
+    if what == "dlyap":
+        a = m * (0.9 / np.max(np.abs(np.linalg.eigvals(m))))
+
+        def res(x):
+            return nrm(a @ x @ a.T - x + q) / (nrm(a) ** 2 * nrm(x) + nrm(x) + nrm(q))
+
+        return (lambda: sl.solve_discrete_lyapunov(a, q)), res
+    if what == "care":
+        a = m
+
+        def res(x):
+            g = b @ np.linalg.solve(r, b.T)
+            rr = a.T @ x + x @ a - x @ g @ x + q
+            return nrm(rr) / (2 * nrm(a) * nrm(x) + nrm(x) ** 2 * nrm(g) + nrm(q))
+
+        return (lambda: sl.solve_continuous_are(a, b, q, r)), res
+    a = m
+
+    def res(x):
+        k = np.linalg.solve(r + b.T @ x @ b, b.T @ x @ a)
+        corr = a.T @ x @ b @ k
+        rr = a.T @ x @ a - x - corr + q
+        return nrm(rr) / (nrm(a) ** 2 * nrm(x) + nrm(x) + nrm(corr) + nrm(q))
+
+    return (lambda: sl.solve_discrete_are(a, b, q, r)), res
+
+
+def main():
+    n = int(sys.argv[1])
+    what = sys.argv[2] if len(sys.argv) > 2 else "lyap"
+    solve, res = problem(n, what)
+    t = float("inf")
+    for _ in range(3 if n <= 500 else 1):
+        t0 = time.perf_counter()
+        x = solve()
+        t = min(t, time.perf_counter() - t0)
+    print(json.dumps({"n": n, "problem": what, "seconds": t, "residual": float(res(x))}))
 
 
 if __name__ == "__main__":

@@ -186,14 +186,14 @@ fn merge_limit_bounds_adversarial_hubs() {
     for (leaves, limit) in [(60u32, 4096usize), (200, 4096), (60, 10)] {
         let (p, c) = adversarial_hub(leaves);
         let problem = CoverProblem::new(&p, &c).unwrap();
-        let t = std::time::Instant::now();
+        // the limit bounds the work (its speed is measured in bench-suite,
+        // not asserted here): the hit is recorded and the cover stays valid
         let sol = PaperGreedy::new(PaperGreedySettings {
             merge_limit: limit,
             phase1_only: false,
         })
         .solve(&problem)
         .unwrap();
-        assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
         assert!(
             sol.info.merge_limit_hit.contains(&0),
             "hits: {:?}",

@@ -75,3 +75,7 @@ pub use toolbox::{
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]
 struct ReadmeDoctests;
+
+#[cfg(doctest)]
+#[doc = include_str!("../../docs/toolbox.md")]
+struct ToolboxDoctests;

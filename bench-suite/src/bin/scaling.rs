@@ -641,76 +641,144 @@ fn dense_matrices(n: usize) -> (faer::Mat<f64>, faer::Mat<f64>) {
     (m, b)
 }
 
-fn dense(max: usize, with_scipy: bool) {
-    use observer_design::{solve_care, solve_lyapunov, CareSettings, LyapunovMethod};
-    println!("dense solvers: Lyapunov A^T X + X A + I = 0 (A = M - 3 I), CARE (A = M, B with n/10 columns, Q = I, R = I)");
-    println!(
-        "{:>6} {:>10} {:>12} {:>12} {:>9} {:>12} {:>12}",
-        "n", "problem", "cbdo [s]", "residual", "scipy [s]", "residual", "ratio"
-    );
-    for &n in [200usize, 500, 1000].iter().filter(|&&n| n <= max) {
-        let (m, b) = dense_matrices(n);
-        let q = faer::Mat::<f64>::identity(n, n);
-        let mut a = m.clone();
-        for i in 0..n {
-            a[(i, i)] -= 3.0;
+/// The four dense toolbox solvers of one harness row, with their residual
+/// relative to the data (the toolbox's definitions).
+fn dense_problem(n: usize, what: &str) -> Box<dyn Fn() -> f64> {
+    use observer_design::{care, dare, dlyap, eigenvalues, lyap};
+    let (m, b) = dense_matrices(n);
+    let q = faer::Mat::<f64>::identity(n, n);
+    let r = faer::Mat::<f64>::identity(b.ncols(), b.ncols());
+    match what {
+        "lyap" => {
+            let mut a = m;
+            for i in 0..n {
+                a[(i, i)] -= 3.0;
+            }
+            Box::new(move || {
+                let x = lyap(a.as_ref(), q.as_ref()).expect("solves");
+                (&a * &x + &x * a.transpose() + &q).norm_l2()
+                    / (2.0 * a.norm_l2() * x.norm_l2() + q.norm_l2())
+            })
         }
-        let reps = if n <= 500 { 3 } else { 1 };
-        let mut res = f64::NAN;
-        let t = time_best(reps, || {
-            let (_, info) =
-                solve_lyapunov(a.as_ref(), q.as_ref(), LyapunovMethod::Auto).expect("solves");
-            res = info.residual;
-        });
-        let py = if with_scipy {
-            scipy_dense(n, false)
-        } else {
-            None
-        };
-        print_dense(n, "lyapunov", t, res, py);
-        let r = faer::Mat::<f64>::identity(b.ncols(), b.ncols());
-        let t = time_best(reps, || {
-            let (_, info) = solve_care(
-                m.as_ref(),
-                b.as_ref(),
-                q.as_ref(),
-                r.as_ref(),
-                &CareSettings::default(),
-            )
-            .expect("solves");
-            res = info.residual;
-        });
-        let py = if with_scipy {
-            scipy_dense(n, true)
-        } else {
-            None
-        };
-        print_dense(n, "care", t, res, py);
+        "dlyap" => {
+            let rho = eigenvalues(m.as_ref())
+                .iter()
+                .map(|z| z.0.hypot(z.1))
+                .fold(0.0, f64::max);
+            let a = &m * (0.9 / rho);
+            Box::new(move || {
+                let x = dlyap(a.as_ref(), q.as_ref()).expect("solves");
+                let an = a.norm_l2();
+                (&a * &x * a.transpose() - &x + &q).norm_l2()
+                    / (an * an * x.norm_l2() + x.norm_l2() + q.norm_l2())
+            })
+        }
+        "care" => Box::new(move || {
+            care(m.as_ref(), b.as_ref(), q.as_ref(), r.as_ref())
+                .expect("solves")
+                .residual
+        }),
+        _ => Box::new(move || {
+            dare(m.as_ref(), b.as_ref(), q.as_ref(), r.as_ref())
+                .expect("solves")
+                .residual
+        }),
     }
 }
 
-fn print_dense(n: usize, what: &str, t: f64, res: f64, py: Option<serde_json::Value>) {
+/// The toolbox's dense solvers beside scipy's (`python/scipy_dense.py`):
+/// best of three up to n = 500, one run above, on each side; then the
+/// exponent `p` of `t ~ n^p` fitted over the sizes run.
+fn dense(max: usize, with_scipy: bool) {
+    println!("dense toolbox solvers against scipy (M_ij = sin(0.7i + 1.3j + 0.1ij)/sqrt(n), B with n/10 columns, Q = I, R = I)");
+    println!("  lyap: A = M - 3I; dlyap: A = 0.9 M / rho(M); care, dare: A = M");
+    println!(
+        "{:>6} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8}",
+        "n", "problem", "cbdo [s]", "residual", "scipy [s]", "residual", "ratio"
+    );
+    let sizes: Vec<usize> = [200usize, 500, 1000]
+        .into_iter()
+        .filter(|&n| n <= max)
+        .collect();
+    // per problem: (n, toolbox seconds, scipy seconds)
+    type Row = Vec<(f64, f64, f64)>;
+    let mut times: Vec<(&str, Row)> = Vec::new();
+    for what in ["lyap", "dlyap", "care", "dare"] {
+        let mut row = Vec::new();
+        for &n in &sizes {
+            let solve = dense_problem(n, what);
+            let reps = if n <= 500 { 3 } else { 1 };
+            let mut res = f64::NAN;
+            let t = time_best(reps, || res = solve());
+            let py = if with_scipy {
+                scipy_dense(n, what)
+            } else {
+                None
+            };
+            let ts = print_dense(n, what, t, res, py);
+            row.push((n as f64, t, ts));
+        }
+        times.push((what, row));
+    }
+    if sizes.len() >= 2 {
+        println!("exponent p of t ~ n^p (least squares over n = {sizes:?}):");
+        for (what, row) in &times {
+            let ours: Vec<(f64, f64)> = row.iter().map(|r| (r.0, r.1)).collect();
+            let theirs: Vec<(f64, f64)> = row.iter().map(|r| (r.0, r.2)).collect();
+            let e = exponent(&theirs);
+            let scipy = if e.is_finite() {
+                format!(", scipy {e:.2}")
+            } else {
+                String::new()
+            };
+            println!("{what:>8}: cbdo {:.2}{scipy}", exponent(&ours));
+        }
+    }
+}
+
+/// Least-squares slope of `log t` against `log n`.
+fn exponent(points: &[(f64, f64)]) -> f64 {
+    let pts: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| p.1.is_finite() && p.1 > 0.0)
+        .map(|p| (p.0.ln(), p.1.ln()))
+        .collect();
+    let k = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / k,
+        pts.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    sxy / sxx
+}
+
+fn print_dense(n: usize, what: &str, t: f64, res: f64, py: Option<serde_json::Value>) -> f64 {
     match py {
         Some(p) => {
             let ts = p["seconds"].as_f64().unwrap_or(f64::NAN);
             println!(
-                "{n:>6} {what:>10} {t:>12.3} {res:>12.2e} {ts:>9.3} {:>12.2e} {:>11.1}x",
+                "{n:>6} {what:>8} {t:>10.3} {res:>10.2e} {ts:>10.3} {:>10.2e} {:>7.1}x",
                 p["residual"].as_f64().unwrap_or(f64::NAN),
                 ts / t
             );
+            ts
         }
-        None => println!("{n:>6} {what:>10} {t:>12.3} {res:>12.2e}"),
+        None => {
+            println!("{n:>6} {what:>8} {t:>10.3} {res:>10.2e}");
+            f64::NAN
+        }
     }
 }
 
-fn scipy_dense(n: usize, care: bool) -> Option<serde_json::Value> {
+fn scipy_dense(n: usize, what: &str) -> Option<serde_json::Value> {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/scipy_dense.py");
-    let mut cmd = python();
-    cmd.arg(script).arg(n.to_string());
-    if care {
-        cmd.arg("--care");
-    }
-    let out = cmd.output().ok()?;
+    let out = python()
+        .arg(script)
+        .arg(n.to_string())
+        .arg(what)
+        .output()
+        .ok()?;
     if !out.status.success() {
         return None;
     }

@@ -2,8 +2,8 @@
 
 use faer::{Mat, MatRef};
 
-use super::accept;
-use crate::dense::{eigenvalues, fmt_complex, lu_inverse};
+use super::{accept, check_symmetric};
+use crate::dense::{eigenvalues, fmt_complex, lu_inverse, symmetrize};
 use crate::error::{check_finite, check_shape, check_square};
 use crate::lyapunov::{solve_lyapunov, LyapunovMethod};
 use crate::DesignError;
@@ -48,7 +48,10 @@ pub fn lyap(a: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<Mat<f64>, DesignEr
 
 /// Solves `A X Aᵀ − X + Q = 0` (python-control's `dlyap(A, Q)`).
 ///
-/// **Method.** The bilinear transformation (scipy's method for n > 10):
+/// **Method.** For a Schur-stable `A`, the squared Smith iteration (three
+/// matrix products per step, a dozen steps), accepted when its residual
+/// is below 1e-14; otherwise, and for every other `A`, the bilinear
+/// transformation (scipy's method for n > 10):
 /// with `M = (A + I)⁻¹`, `X` solves the continuous equation
 /// `Ac X + X Acᵀ + 2 M Q Mᵀ = 0`, `Ac = M (A − I) = I − 2M`, for which
 /// [`lyap`]'s engine is used (the sign iteration when `A` is Schur
@@ -78,6 +81,51 @@ pub fn dlyap(a: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<Mat<f64>, DesignE
     check_shape("Q", q, n, n)?;
     check_finite("A", a)?;
     check_finite("Q", q)?;
+    let symmetric = check_symmetric("Q", q).is_ok();
+    if let Some(mut x) = smith(a, q) {
+        if symmetric {
+            symmetrize(&mut x);
+        }
+        let res = dlyap_residual(a, q, x.as_ref());
+        if res.0 <= 1e-14 {
+            return Ok(x);
+        }
+    }
+    bilinear(a, q)
+}
+
+/// Squared Smith iteration `X <- X + A_k X A_kᵀ`, `A_{k+1} = A_k²` from
+/// `X = Q`, `A_0 = A`: after `k` steps `X = sum_{j < 2^k} A^j Q Aʲᵀ`. Three
+/// products per step and no factorization; it converges exactly when `A`
+/// is Schur stable, in `log2(log eps / log rho)` steps (9 at `rho = 0.9`,
+/// 15 at 0.999). `None` when it does not (then the bilinear method,
+/// which handles every `A`, takes over).
+fn smith(a: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Option<Mat<f64>> {
+    const MAX_STEPS: usize = 50;
+    let mut ak = a.to_owned();
+    let mut x = q.to_owned();
+    for _ in 0..MAX_STEPS {
+        let d = &ak * (&x * ak.transpose());
+        x += &d;
+        let (dn, xn) = (d.norm_l2(), x.norm_l2());
+        if !xn.is_finite() {
+            return None;
+        }
+        if dn <= 1e-17 * xn || xn == 0.0 {
+            return Some(x);
+        }
+        ak = &ak * &ak;
+        let an = ak.norm_l2();
+        if an.is_nan() || an >= 1e100 {
+            return None;
+        }
+    }
+    None
+}
+
+/// `dlyap` by the bilinear transformation (see [`dlyap`]).
+fn bilinear(a: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<Mat<f64>, DesignError> {
+    let n = a.nrows();
     let mut ap = a.to_owned();
     for i in 0..n {
         ap[(i, i)] += 1.0;

@@ -1,0 +1,133 @@
+//! Properties of the network layer, checked against independent
+//! computations (petgraph's algorithms, a plain BFS written here).
+
+use cover_graph::{
+    induced_connected, shortest_path, similarity, BfsScratch, CommNetwork, EdgeList, GraphError,
+    PhysicalNetwork,
+};
+use proptest::prelude::*;
+
+/// A random edge list on `n` nodes (may hold duplicates, no self-loops).
+fn edges(n: u32, max_edges: usize) -> impl Strategy<Value = Vec<(u32, u32)>> {
+    proptest::collection::vec((0..n, 0..n), 0..max_edges)
+        .prop_map(|v| v.into_iter().filter(|(a, b)| a != b).collect())
+}
+
+/// A connected edge list: a random spanning tree plus extra edges.
+fn connected(n: u32) -> impl Strategy<Value = Vec<(u32, u32)>> {
+    let tree = proptest::collection::vec(any::<u32>(), (n as usize).saturating_sub(1));
+    (tree, edges(n, 3 * n as usize)).prop_map(move |(parents, extra)| {
+        let mut out: Vec<(u32, u32)> = parents
+            .iter()
+            .enumerate()
+            .map(|(k, p)| ((k + 1) as u32, p % (k as u32 + 1)))
+            .collect();
+        out.extend(extra);
+        out
+    })
+}
+
+/// Distances from `s` by a plain BFS over an adjacency list built here.
+fn distances(n: usize, edges: &[(u32, u32)], s: usize) -> Vec<Option<usize>> {
+    let mut adj = vec![Vec::new(); n];
+    for &(a, b) in edges {
+        adj[a as usize].push(b as usize);
+        adj[b as usize].push(a as usize);
+    }
+    let mut d = vec![None; n];
+    d[s] = Some(0);
+    let mut queue = std::collections::VecDeque::from([s]);
+    while let Some(u) = queue.pop_front() {
+        for &v in &adj[u] {
+            if d[v].is_none() {
+                d[v] = Some(d[u].unwrap() + 1);
+                queue.push_back(v);
+            }
+        }
+    }
+    d
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    /// Writing an edge list and reading it back gives the same edges, in
+    /// order, whatever the header comments.
+    #[test]
+    fn edge_list_round_trips(e in edges(500, 200), header in "[ -~]{0,40}") {
+        let list = EdgeList { edges: e };
+        let mut buf = Vec::new();
+        list.write_to(&mut buf, &[header.as_str()]).unwrap();
+        let back = EdgeList::parse_bytes(&buf, "round trip").unwrap();
+        prop_assert_eq!(back.edges, list.edges);
+    }
+
+    /// The communication network is accepted exactly when petgraph finds
+    /// one connected component.
+    #[test]
+    fn connectivity_agrees_with_petgraph(n in 1u32..40, e in edges(40, 60)) {
+        let e: Vec<(u32, u32)> = e.into_iter().filter(|&(a, b)| a < n && b < n).collect();
+        let list = EdgeList { edges: e.clone() };
+        let mut g = petgraph::graph::UnGraph::<(), ()>::new_undirected();
+        let ids: Vec<_> = (0..n).map(|_| g.add_node(())).collect();
+        for &(a, b) in &e {
+            g.add_edge(ids[a as usize], ids[b as usize], ());
+        }
+        let components = petgraph::algo::connected_components(&g);
+        match CommNetwork::from_edges(n as usize, &list) {
+            Ok(_) => prop_assert_eq!(components, 1),
+            Err(GraphError::Disconnected { components: c }) => {
+                prop_assert!(components > 1);
+                prop_assert_eq!(c.len(), components);
+            }
+            Err(other) => prop_assert!(false, "{}", other),
+        }
+    }
+
+    /// `shortest_path` walks along edges, from `i` to `j`, with as many
+    /// hops as a BFS distance says.
+    #[test]
+    fn bfs_paths_are_shortest_paths(n in 2u32..60, e in connected(60), i in 0u32..60, j in 0u32..60) {
+        let e: Vec<(u32, u32)> = e.into_iter().filter(|&(a, b)| a < n && b < n).collect();
+        // the spanning tree's edges below n connect 0..n
+        let comm = CommNetwork::from_edges(n as usize, &EdgeList { edges: e.clone() }).unwrap();
+        let (i, j) = (i % n, j % n);
+        let path = shortest_path(&comm, i, j).unwrap();
+        prop_assert_eq!(path[0], i);
+        prop_assert_eq!(*path.last().unwrap(), j);
+        for w in path.windows(2) {
+            prop_assert!(comm.neighbors(w[0] as usize).contains(&w[1]));
+        }
+        let d = distances(n as usize, &e, i as usize);
+        prop_assert_eq!(Some(path.len() - 1), d[j as usize]);
+        // and a path's node set induces a connected subgraph
+        let mut scratch = BfsScratch::new(n as usize);
+        prop_assert!(induced_connected(&comm, &path, None, &mut scratch));
+    }
+
+    /// `S_pc` is symmetric in the two networks, within [0, 1], and 1 for a
+    /// network against itself.
+    #[test]
+    fn similarity_is_symmetric(n in 2u32..40, e1 in connected(40), e2 in connected(40)) {
+        let keep = |e: Vec<(u32, u32)>| -> EdgeList {
+            EdgeList { edges: e.into_iter().filter(|&(a, b)| a < n && b < n).collect() }
+        };
+        let (l1, l2) = (keep(e1), keep(e2));
+        let n = n as usize;
+        let s12 = similarity(
+            &PhysicalNetwork::from_edges(n, &l1, false).unwrap(),
+            &CommNetwork::from_edges(n, &l2).unwrap(),
+        );
+        let s21 = similarity(
+            &PhysicalNetwork::from_edges(n, &l2, false).unwrap(),
+            &CommNetwork::from_edges(n, &l1).unwrap(),
+        );
+        prop_assert!((s12 - s21).abs() < 1e-15);
+        prop_assert!((0.0..=1.0).contains(&s12));
+        let s11 = similarity(
+            &PhysicalNetwork::from_edges(n, &l1, false).unwrap(),
+            &CommNetwork::from_edges(n, &l1).unwrap(),
+        );
+        prop_assert!((s11 - 1.0).abs() < 1e-15);
+    }
+}
