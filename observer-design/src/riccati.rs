@@ -56,7 +56,9 @@ pub struct CareInfo {
     pub iterations: usize,
     /// Newton–Kleinman steps accepted.
     pub refinement_steps: usize,
-    /// `||A^T X + X A - X G X + Q||_F / max(||Q||_F, ||A^T X + X A||_F)`.
+    /// `||A^T X + X A - X G X + Q||_F / (2 ||A||_F ||X||_F + ||X||_F^2 ||G||_F
+    /// + ||Q||_F)`, `G = B R^{-1} B^T`: relative to the data, as the toolbox's
+    /// [`care`](crate::care).
     pub residual: f64,
     /// Spectral abscissa of the closed loop `A - B K` (negative); computed
     /// for `n <= 300` or when no refinement step certified stability.
@@ -193,7 +195,9 @@ fn care_residual(
 ) -> f64 {
     let lin = a.transpose() * x + x * a;
     let r = &lin - x * g * x + q;
-    r.norm_l2() / q.norm_l2().max(lin.norm_l2()).max(f64::MIN_POSITIVE)
+    let xn = x.norm_l2();
+    let den = 2.0 * a.norm_l2() * xn + xn * xn * g.norm_l2() + q.norm_l2();
+    r.norm_l2() / den.max(f64::MIN_POSITIVE)
 }
 
 /// Scaled Newton iteration for the matrix sign function.
