@@ -5,7 +5,9 @@ integrated with scipy's Radau and the exact sparse Jacobian.
     python3 scipy_closed_loop.py DESIGN.json [--rtol 1e-8] [--atol 1e-10] [--method Radau]
 
 Prints one JSON line: time, I_xr, I_xc, the final observer error, the
-plant state at t_end and the solver's statistics. Written from MODEL.md
+plant state at t_end and the solver's statistics; with --samples, the
+plant state and the observer error (the 2-norm of all estimate errors) at
+equally spaced times. Written from MODEL.md
 directly (not from the Rust code) so that the two implementations check
 each other; used by the scaling harness (`scaling simulate`) for the
 side-by-side speed comparison. Needs numpy and scipy.
@@ -168,20 +170,27 @@ def main():
             tot += 0.5 * (t1_ - t0_) * np.sum(gw * np.sum(y * y, axis=0))
         return tot
 
+    def observer_error(z):
+        err = 0.0
+        for p, s in enumerate(sets):
+            for l in s:
+                for i in s:
+                    ee = off[p] + (pos[p][l] * len(s) + pos[p][i]) * n
+                    err += np.sum((z[ee:ee + n] - z[i * n:(i + 1) * n]) ** 2)
+        return float(np.sqrt(err))
+
     zT = sol.y[:, -1]
-    err = 0.0
-    for p, s in enumerate(sets):
-        for l in s:
-            for i in s:
-                ee = off[p] + (pos[p][l] * len(s) + pos[p][i]) * n
-                err += np.sum((zT[ee:ee + n] - zT[i * n:(i + 1) * n]) ** 2)
+    ts = np.linspace(0, T, a.samples) if a.samples > 0 else None
+    zs = sol.sol(ts) if a.samples > 0 else None
     print(json.dumps({
         "method": a.method, "rtol": a.rtol, "atol": a.atol, "states": int(len(z0)),
         "status": sol.status, "build_s": t_build, "simulate_s": t_sim,
-        "I_xr": ix(sol, nx), "I_xc": ix(solc, nx), "observer_error_final": float(np.sqrt(err)),
+        "I_xr": ix(sol, nx), "I_xc": ix(solc, nx), "observer_error_final": observer_error(zT),
         "x_end": zT[:nx].tolist(), "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu),
         "steps": int(len(sol.t) - 1),
-        **({"samples": sol.sol(np.linspace(0, T, a.samples))[:nx].T.tolist()} if a.samples > 0 else {}),
+        **({"samples": zs[:nx].T.tolist(),
+            "observer_error": [observer_error(zs[:, k]) for k in range(a.samples)]}
+           if a.samples > 0 else {}),
     }))
 
 

@@ -24,6 +24,7 @@ struct Reference {
     observer_error_final: f64,
     states: usize,
     samples: Vec<Vec<f64>>,
+    observer_error: Vec<f64>,
 }
 
 fn fixture(name: &str) -> (Design, Reference) {
@@ -47,7 +48,14 @@ fn fixture(name: &str) -> (Design, Reference) {
                 .collect()
         })
         .collect();
+    let observer_error = r["observer_error"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     let reference = Reference {
+        observer_error,
         i_xr: num("I_xr"),
         i_xc: num("I_xc"),
         observer_error_final: num("observer_error_final"),
@@ -59,8 +67,9 @@ fn fixture(name: &str) -> (Design, Reference) {
 
 /// Simulates the design and returns (largest plant-state error over the
 /// samples relative to the largest reference state, relative error of
-/// `I_xr`, of `I_xc`).
-fn errors(name: &str, bdf: &Bdf) -> (f64, f64, f64) {
+/// `I_xr`, of `I_xc`, largest observer-error difference over the samples
+/// relative to the largest reference observer error).
+fn errors(name: &str, bdf: &Bdf) -> [f64; 4] {
     let (design, reference) = fixture(name);
     let run = run_design(&design, bdf, reference.samples.len()).unwrap();
     let d = &run.distributed;
@@ -79,17 +88,30 @@ fn errors(name: &str, bdf: &Bdf) -> (f64, f64, f64) {
             e_x = e_x.max((p - q).abs() / scale);
         }
     }
-    // the estimates have converged at the end in both
+    // the observer error over time, and at the end
+    assert_eq!(d.observer_error.len(), reference.observer_error.len());
+    let e_scale = reference
+        .observer_error
+        .iter()
+        .fold(0.0f64, |m, v| m.max(*v));
+    let e_obs = d
+        .observer_error
+        .iter()
+        .zip(&reference.observer_error)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs() / e_scale));
     let final_error = *d.observer_error.last().unwrap();
+    let final_ref = reference.observer_error_final;
     assert!(
-        final_error <= 1e-12 && reference.observer_error_final <= 1e-12,
-        "{name}: final observer error {final_error:e} (scipy {:e})",
-        reference.observer_error_final
+        (final_error <= 1e-12 && final_ref <= 1e-12)
+            || (final_error - final_ref).abs() <= 1e-6 * final_ref,
+        "{name}: final observer error {final_error:e} (scipy {final_ref:e})"
     );
     let e_ixr = (d.i_x - reference.i_xr).abs() / reference.i_xr;
     let e_ixc = (run.centralized.i_x - reference.i_xc).abs() / reference.i_xc;
-    eprintln!("{name}: e_x {e_x:.2e}, I_xr {e_ixr:.2e}, I_xc {e_ixc:.2e}");
-    (e_x, e_ixr, e_ixc)
+    eprintln!(
+        "{name}: e_x {e_x:.2e}, I_xr {e_ixr:.2e}, I_xc {e_ixc:.2e}, observer error {e_obs:.2e}"
+    );
+    [e_x, e_ixr, e_ixc, e_obs]
 }
 
 fn tight() -> Bdf {
@@ -102,16 +124,16 @@ fn tight() -> Bdf {
 
 /// Simulates the design and checks its errors against the bounds on the
 /// states, on `I_xr` and on `I_xc`.
-fn check(name: &str, bdf: &Bdf, bounds: [f64; 3]) {
-    let (e_x, e_ixr, e_ixc) = errors(name, bdf);
-    let errs = [e_x, e_ixr, e_ixc];
-    for ((e, b), what) in errs.into_iter().zip(bounds).zip(["states", "I_xr", "I_xc"]) {
+fn check(name: &str, bdf: &Bdf, bounds: [f64; 4]) {
+    let errs = errors(name, bdf);
+    let whats = ["states", "I_xr", "I_xc", "observer error"];
+    for ((e, b), what) in errs.into_iter().zip(bounds).zip(whats) {
         assert!(e <= b, "{name}: {what} error {e:e} above {b:e}");
     }
 }
 
 /// The bounds at rtol 1e-10.
-const TIGHT: [f64; 3] = [2e-9, 2e-9, 5e-9];
+const TIGHT: [f64; 4] = [2e-9, 2e-9, 5e-9, 2e-9];
 
 /// The paper's example (47 nodes, theta = 15, saturation active early):
 /// at a tight tolerance the two implementations agree to the
@@ -125,7 +147,7 @@ fn paper_example_matches_scipy() {
 /// the accuracy the speed comparisons are made at.
 #[test]
 fn paper_example_at_default_tolerances() {
-    check("paper47_theta15", &Bdf::default(), [2e-7; 3]);
+    check("paper47_theta15", &Bdf::default(), [2e-7; 4]);
 }
 
 /// A small generated network at a moderate theta.
@@ -139,4 +161,14 @@ fn small_network_matches_scipy() {
 #[test]
 fn traditional_observer_matches_scipy() {
     check("full12_theta7", &tight(), TIGHT);
+}
+
+/// Strong, partly one-way physical couplings (`|A_ij|` up to 0.7, made by
+/// `make_coupled.py`): the observer's physical-neighbour terms and their
+/// fusion weights move these trajectories by far more than the bounds
+/// (a weight of 1 instead of `1/N_{j,l}`, or the term's sign flipped, is
+/// caught here; with the example's couplings of 1e-9 it was not).
+#[test]
+fn strongly_coupled_directed_network_matches_scipy() {
+    check("coupled12_theta5", &tight(), TIGHT);
 }
