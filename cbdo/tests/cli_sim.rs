@@ -29,6 +29,54 @@ fn design(dir: &Path, theta: &str) -> PathBuf {
     out
 }
 
+/// `x0^T P x0` with `A_cl^T P + P A_cl + I = 0`, `A_cl = A + B K` dense
+/// from a design file (MODEL.md §5, §8): the centralized `I_xc` over an
+/// infinite horizon.
+fn centralized_cost(design: &Path) -> f64 {
+    use observer_design::faer::Mat;
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(design).unwrap()).unwrap();
+    let (nodes, n) = (
+        v["nodes"].as_u64().unwrap() as usize,
+        v["n"].as_u64().unwrap() as usize,
+    );
+    let mat = |x: &serde_json::Value| -> Mat<f64> {
+        let rows: Vec<Vec<f64>> = serde_json::from_value(x.clone()).unwrap();
+        Mat::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
+    };
+    let mut acl = Mat::<f64>::zeros(nodes * n, nodes * n);
+    for b in v["A"].as_array().unwrap() {
+        let (i, j) = (
+            b["i"].as_u64().unwrap() as usize,
+            b["j"].as_u64().unwrap() as usize,
+        );
+        let blk = mat(&b["value"]);
+        for r in 0..n {
+            for c in 0..n {
+                acl[(i * n + r, j * n + c)] += blk[(r, c)];
+            }
+        }
+    }
+    let bs: Vec<Mat<f64>> = v["B"].as_array().unwrap().iter().map(mat).collect();
+    for k in v["K"].as_array().unwrap() {
+        let (i, j) = (
+            k["i"].as_u64().unwrap() as usize,
+            k["j"].as_u64().unwrap() as usize,
+        );
+        let bk = &bs[i] * mat(&k["value"]);
+        for r in 0..n {
+            for c in 0..n {
+                acl[(i * n + r, j * n + c)] += bk[(r, c)];
+            }
+        }
+    }
+    let x0: Vec<f64> = serde_json::from_value(v["x0"].clone()).unwrap();
+    let x0 = Mat::from_fn(nodes * n, 1, |i, _| x0[i]);
+    let q = Mat::<f64>::identity(nodes * n, nodes * n);
+    let p = observer_design::lyap(acl.transpose(), q.as_ref()).unwrap();
+    (x0.transpose() * &p * &x0)[(0, 0)]
+}
+
 #[test]
 fn design_then_simulate_writes_the_model_outputs() {
     let d = tmp("ok");
@@ -56,9 +104,17 @@ fn design_then_simulate_writes_the_model_outputs() {
             .unwrap();
     assert_eq!(s["status"], "completed");
     assert!((s["t_stop"].as_f64().unwrap() - 10.0).abs() < 1e-12);
-    for k in ["I_xr", "I_xc", "observer_error_final"] {
-        assert!(s[k].as_f64().unwrap().is_finite(), "{k}");
-    }
+    // I_xc against the infinite-horizon cost x0^T P x0 of the centralized
+    // linear loop, A_cl^T P + P A_cl + I = 0, from the design file alone
+    // (the slowest pole is -1: the tail beyond t = 10 is below 1e-8)
+    let i_xc = s["I_xc"].as_f64().unwrap();
+    let reference = centralized_cost(&f);
+    assert!(
+        (i_xc - reference).abs() <= 1e-6 * reference,
+        "I_xc {i_xc} against x0^T P x0 = {reference}"
+    );
+    // the distributed loop pays for its estimates, and converges
+    assert!(s["I_xr"].as_f64().unwrap() > i_xc);
     assert!(s["observer_error_final"].as_f64().unwrap() < 1e-6);
     // the observer error over time: decaying, its last value the summary's
     let err = std::fs::read_to_string(d.join("run/observer_error.csv")).unwrap();
@@ -193,7 +249,33 @@ fn demo_runs_end_to_end_on_a_small_network() {
     assert!(svg.contains("observer gain theta") && svg.contains("I_xr - I_xc"));
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["sweep"].as_array().unwrap().len(), 7);
+    let sweep = s["sweep"].as_array().unwrap();
+    assert_eq!(sweep.len(), 7);
+    // MODEL.md §7's claims on this run: no theta diverges, the gap to the
+    // centralized law falls with theta, and theta = 15 nearly closes it
+    // (measured: 1.65 at theta = 2, 7.1e-3 at 15)
+    let num = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
+    let gaps: Vec<(f64, f64)> = sweep
+        .iter()
+        .map(|e| (num(e, "theta"), num(e, "gap_mean")))
+        .collect();
+    assert!(sweep.iter().all(|e| e["diverged"] == 0), "{sweep:?}");
+    assert!(
+        gaps.windows(2).all(|w| w[0].0 < w[1].0 && w[1].1 < w[0].1),
+        "{gaps:?}"
+    );
+    let (first, last) = (gaps[0].1, gaps[6].1);
+    assert_eq!(gaps[6].0, 15.0);
+    assert!(last.abs() < 0.05 * first, "{gaps:?}");
+    // the traditional and the cover-based observers agree at theta = 15
+    // (gaps -1.6e-2 and 5.7e-4), the cover-based with fewer states
+    let b = &s["baseline_theta15"];
+    assert_eq!(b["status"], "completed");
+    assert!(
+        (num(b, "gap") - num(b, "cover_gap")).abs() < 0.05 * first,
+        "{b}"
+    );
+    assert!(num(b, "cover_states") < num(b, "states"));
 }
 
 #[test]
@@ -249,11 +331,17 @@ fn the_pair_merge_cover_simulates_with_fewer_states_and_the_same_result() {
         assert!(s["observer_error_final"].as_f64().unwrap() < 1e-6);
     }
     // both track the same centralized reference from the same x(0)
-    let (a, b) = (
-        pm["I_xc"].as_f64().unwrap(),
-        paper["I_xc"].as_f64().unwrap(),
-    );
+    let num = |s: &serde_json::Value, k: &str| s[k].as_f64().unwrap();
+    let (a, b) = (num(&pm, "I_xc"), num(&paper, "I_xc"));
     assert!((a - b).abs() <= 1e-9 * b.abs());
+    // and the same result: the two observers cost the same to 0.5 % of the
+    // gap to the centralized law (measured: 6.5e-4 of it at theta = 12)
+    let gap = num(&paper, "I_xr") - b;
+    let diff = (num(&pm, "I_xr") - num(&paper, "I_xr")).abs();
+    assert!(
+        gap > 0.0 && diff <= 5e-3 * gap,
+        "I_xr differ by {diff:e}, gap {gap:e}"
+    );
 }
 
 /// `cbdo simulate ... | head -1`: a reader that closes the pipe early ends

@@ -69,6 +69,26 @@ proptest! {
         prop_assert!(sym < 1e-12);
         let ev = d.p.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
         prop_assert!(ev.iter().all(|&l| l > 0.0));
+        // P solves P Lam + Lam^T P = -2 gamma I (MODEL.md §4), Lam rebuilt
+        // here from L alone: in the coordinates z = T x (T the observability
+        // matrix), Lam = theta^-1 Gamma (A_z - L_z C_z) Gamma^-1 with
+        // Gamma = diag(theta^{n-1}, ..., 1). The map through T costs
+        // eps cond(T), Gamma's scaling up to theta^{n-1} more; skip the few
+        // cases where that drowns the check (a P of another equation
+        // leaves a residual of the order of the scale).
+        let t = obsv(a.as_ref(), c.as_ref()).unwrap();
+        let sv = t.singular_values().unwrap();
+        let cond_t = sv[0] / sv[n - 1];
+        if cond_t < 1e4 {
+            let ti = faer::linalg::solvers::DenseSolveCore::inverse(&t.partial_piv_lu());
+            let ez = &t * (&a - &d.l * &c) * &ti;
+            let gam: Vec<f64> = (0..n).map(|k| theta.powi((n - 1 - k) as i32)).collect();
+            let lam = Mat::from_fn(n, n, |i, j| gam[i] * ez[(i, j)] / gam[j] / theta);
+            let res = &d.p * &lam + lam.transpose() * &d.p + Mat::<f64>::identity(n, n) * (2.0 * s.gamma());
+            let scale = 2.0 * d.p.norm_l2() * lam.norm_l2() + 2.0 * s.gamma();
+            let amplification = cond_t * theta.powi(n as i32 - 1);
+            prop_assert!(res.norm_l2() <= 1e-10 * amplification * scale, "residual {:e} of {:e} (cond T {:e})", res.norm_l2(), scale, cond_t);
+        }
         // high gain: Lam tends to the nominal chain A_c - Hbar C_c (abscissa -1)
         // as theta grows (the perturbation is O(1 / theta)), so A - L C decays
         // about theta times faster
