@@ -265,7 +265,7 @@ fn demo_runs_end_to_end_on_a_small_network() {
         "{gaps:?}"
     );
     let (first, last) = (gaps[0].1, gaps[6].1);
-    assert_eq!(gaps[6].0, 15.0);
+    assert!((gaps[6].0 - 15.0).abs() < 1e-12);
     assert!(last.abs() < 0.05 * first, "{gaps:?}");
     // the traditional and the cover-based observers agree at theta = 15
     // (gaps -1.6e-2 and 5.7e-4), the cover-based with fewer states
