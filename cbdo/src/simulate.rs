@@ -86,8 +86,10 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     super::warn_coupling(design.coupling);
     let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
     let plant = design.sys.n() * design.sys.nodes();
+    let refine = plot_refinement(a.samples, plant);
+    let fine = (a.samples - 1) * refine + 1;
     super::check_memory(
-        super::estimated_bytes(states, plant, a.samples),
+        super::estimated_bytes(states, plant, fine),
         a.max_memory,
         &format!(
             "simulating {states} closed-loop states with {} samples",
@@ -117,14 +119,20 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         report: &report,
     };
     let t0 = Instant::now();
-    let run = run_design(&design, &reporting, a.samples);
+    let run = run_design(&design, &reporting, fine);
     pb.finish_and_clear();
     let run = run.map_err(CliError::numerical)?;
     let el = t0.elapsed().as_secs_f64();
     let d = &run.distributed;
+    let rows = Rows::every(d, refine, a.samples, design.t_end);
     let csv = a.out.join("trajectory.csv");
-    write_trajectory_csv(&out.stage(csv.clone()), design.sys.n(), &d.times, &d.plant)
-        .map_err(|e| Staging::failed(&csv, e))?;
+    write_trajectory_csv(
+        &out.stage(csv.clone()),
+        design.sys.n(),
+        &rows.times,
+        &rows.plant,
+    )
+    .map_err(|e| Staging::failed(&csv, e))?;
     let summary = summary_json(&run, el);
     let sp = a.out.join("summary.json");
     out.write(
@@ -132,7 +140,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
     )?;
     let ep = a.out.join("observer_error.csv");
-    write_observer_error_csv(&out.stage(ep.clone()), &d.times, &d.observer_error)
+    write_observer_error_csv(&out.stage(ep.clone()), &rows.times, &rows.observer_error)
         .map_err(|e| Staging::failed(&ep, e))?;
     plots(&mut out, &a.out, &run, design.sys.n(), design.t_end)?;
     out.commit()?;
@@ -162,6 +170,65 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         return Ok(ExitCode::from(3));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The plots are drawn from at least this many samples (the requested
+/// ones among them), so that a transient's peak is drawn where it is and
+/// the nodes shown do not depend on `--samples`...
+const PLOT_POINTS: usize = 10_001;
+/// ... within this many recorded plant values (64 MB): beyond 800 plant
+/// states the refinement shrinks, down to the requested samples.
+const PLOT_VALUES: usize = 8_000_000;
+
+/// The refinement `k` of the sample grid: the run records
+/// `(samples - 1) k + 1` equally spaced samples, every `k`-th of them a
+/// requested one (the CSV files), all of them drawn.
+fn plot_refinement(samples: usize, plant: usize) -> usize {
+    let mut k = (PLOT_POINTS - 1).div_ceil(samples.max(2) - 1).max(1);
+    while k > 1 && plant.saturating_mul((samples - 1) * k + 1) > PLOT_VALUES {
+        k -= 1;
+    }
+    k
+}
+
+/// The requested samples out of the refined ones.
+struct Rows {
+    times: Vec<f64>,
+    plant: Vec<Vec<f64>>,
+    observer_error: Vec<f64>,
+}
+
+impl Rows {
+    /// Every `k`-th row, with the time the requested grid gives it
+    /// (`t_end j / (samples - 1)`, bit for bit), and the last row when the
+    /// run stopped early between grid points.
+    fn every(
+        d: &closed_loop::simulate::SimulationResult,
+        k: usize,
+        samples: usize,
+        t_end: f64,
+    ) -> Rows {
+        let len = d.times.len();
+        let mut idx: Vec<usize> = (0..len).step_by(k).collect();
+        if len > 0 && idx.last() != Some(&(len - 1)) {
+            idx.push(len - 1);
+        }
+        let time = |i: usize| {
+            if i % k == 0 && !(i + 1 == len && d.status != Status::Completed) {
+                t_end * (i / k) as f64 / (samples - 1) as f64
+            } else {
+                d.times[i]
+            }
+        };
+        Rows {
+            times: idx.iter().map(|&i| time(i)).collect(),
+            plant: idx.iter().map(|&i| d.plant[i].clone()).collect(),
+            observer_error: idx
+                .iter()
+                .filter_map(|&i| d.observer_error.get(i).copied())
+                .collect(),
+        }
+    }
 }
 
 /// `DIR/trajectory.svg`: `x_r` (dashed) and `x_c` (solid) for the (up to)

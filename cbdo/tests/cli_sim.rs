@@ -582,3 +582,49 @@ fn design_takes_the_lqr_controllers() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The plots are drawn from a refined sample grid (at least 10,001
+/// points, the requested samples among them): the same figures whatever
+/// `--samples` is, while the CSV files hold exactly the requested rows at
+/// the requested times.
+#[test]
+fn plots_do_not_depend_on_the_samples_asked_for() {
+    let d = tmp("plots");
+    let f = design(&d, "9");
+    let svg = |samples: &str| -> (String, String, usize) {
+        let out = d.join(format!("s{samples}"));
+        let st = cbdo()
+            .arg("simulate")
+            .arg(&f)
+            .args(["--samples", samples, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+        let times: Vec<String> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap().to_string())
+            .collect();
+        (
+            std::fs::read_to_string(out.join("trajectory.svg")).unwrap()
+                + &std::fs::read_to_string(out.join("observer_error.svg")).unwrap(),
+            times.join(" "),
+            times.len(),
+        )
+    };
+    let (a, ta, na) = svg("11");
+    let (b, tb, nb) = svg("201");
+    assert_eq!((na, nb), (11, 201));
+    assert!(a == b, "the figures differ between --samples 11 and 201");
+    assert_eq!(ta, "0 1 2 3 4 5 6 7 8 9 10");
+    assert!(
+        tb.starts_with("0 0.05 0.1 0.15 0.2 ") && tb.ends_with(" 9.95 10"),
+        "{tb}"
+    );
+}

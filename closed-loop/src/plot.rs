@@ -95,6 +95,18 @@ pub struct TrajectoryPanel<'a> {
 /// apart need, and no sign on a zero (plotters' default prints a tick that
 /// lands a rounding error below zero as `-0.0`).
 fn tick(v: f64, span: f64) -> String {
+    // spans below 1e-3 or from 1e6 up: scientific notation with the digits
+    // the span needs (fixed notation would print 0.000000000 for ticks
+    // 1e-10 apart, or 8-digit numbers)
+    if span.is_finite() && span > 0.0 && !(1e-3..1e6).contains(&span) {
+        if v == 0.0 || v.abs() < 1e-6 * span {
+            return "0".into();
+        }
+        // mantissa digits: from the value's leading digit down to the step's
+        let digits =
+            (v.abs().log10().floor() - (span / 8.0).log10().floor()).clamp(0.0, 6.0) as usize;
+        return format!("{v:.digits$e}");
+    }
     let decimals = if span.is_finite() && span > 0.0 {
         (-(span / 8.0).log10().floor()).clamp(0.0, 9.0) as usize
     } else {
@@ -142,6 +154,99 @@ fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .map_err(|e| e.to_string())
 }
 
+/// A legend swatch 18 px wide: solid, dashed, or solid then dashed (one
+/// entry for a component drawn both ways).
+#[derive(Clone, Copy)]
+enum Swatch {
+    Solid,
+    Dashed,
+    SolidThenDashed,
+}
+
+/// The legend element of a swatch at `(x, y)`: three segments (some
+/// empty), so that every kind has one type.
+fn swatch<'a, DB: DrawingBackend + 'a>(
+    kind: Swatch,
+    style: ShapeStyle,
+    (x, y): (i32, i32),
+) -> impl IntoDynElement<'a, DB, (i32, i32)> {
+    let s = match kind {
+        Swatch::Solid => [(0, 18), (18, 18), (18, 18)],
+        Swatch::Dashed => [(0, 5), (8, 13), (16, 18)],
+        Swatch::SolidThenDashed => [(0, 9), (12, 14), (17, 18)],
+    };
+    let seg = |(a, b): (i32, i32)| PathElement::new(vec![(a, 0), (b, 0)], style);
+    EmptyElement::at((x, y)) + seg(s[0]) + seg(s[1]) + seg(s[2])
+}
+
+/// The corner whose legend box (`entries` lines of `font` px, `chars`
+/// characters wide, on a plotting area of `size` px) covers the fewest of
+/// the points, given as fractions of the axes (0 at the left and bottom).
+fn quiet_corner(
+    points: impl Iterator<Item = (f64, f64)>,
+    entries: usize,
+    chars: usize,
+    font: u32,
+    size: (u32, u32),
+) -> SeriesLabelPosition {
+    let w = ((chars as f64 * 0.55 + 4.0) * font as f64 + 30.0) / size.0.max(1) as f64;
+    let h = (entries as f64 * (font as f64 * 1.5) + 10.0) / size.1.max(1) as f64;
+    let mut counts = [0usize; 4]; // upper right, upper left, lower right, lower left
+    for (x, y) in points {
+        let (right, left) = (x >= 1.0 - w, x <= w);
+        let (top, bottom) = (y >= 1.0 - h, y <= h);
+        counts[0] += usize::from(right && top);
+        counts[1] += usize::from(left && top);
+        counts[2] += usize::from(right && bottom);
+        counts[3] += usize::from(left && bottom);
+    }
+    let best = (0..4).min_by_key(|&k| (counts[k], k)).unwrap_or(0);
+    [
+        SeriesLabelPosition::UpperRight,
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::LowerRight,
+        SeriesLabelPosition::LowerLeft,
+    ][best]
+        .clone()
+}
+
+/// The points of a long series reduced to, per horizontal pixel, the first,
+/// the lowest, the highest and the last: the drawn line is the same (peaks
+/// stay where they are) and the file stays small.
+fn envelope(
+    points: impl Iterator<Item = (f64, f64)>,
+    x0: f64,
+    x1: f64,
+    pixels: usize,
+) -> Vec<(f64, f64)> {
+    let all: Vec<(f64, f64)> = points.collect();
+    if all.len() <= 4 * pixels || x1.partial_cmp(&x0) != Some(std::cmp::Ordering::Greater) {
+        return all;
+    }
+    let mut out = Vec::with_capacity(4 * pixels);
+    let bucket = |x: f64| (((x - x0) / (x1 - x0)) * pixels as f64).floor() as i64;
+    let mut k = 0;
+    while k < all.len() {
+        let b = bucket(all[k].0);
+        let mut end = k;
+        while end + 1 < all.len() && bucket(all[end + 1].0) == b {
+            end += 1;
+        }
+        let lo = (k..=end)
+            .min_by(|&i, &j| all[i].1.total_cmp(&all[j].1))
+            .unwrap_or(k);
+        let hi = (k..=end)
+            .max_by(|&i, &j| all[i].1.total_cmp(&all[j].1))
+            .unwrap_or(k);
+        let mut keep = vec![k, lo, hi, end];
+        keep.sort_unstable();
+        keep.dedup();
+        out.extend(keep.into_iter().map(|i| all[i]));
+        k = end + 1;
+    }
+    out
+}
+
 fn trajectories_draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     panels: &[TrajectoryPanel<'_>],
@@ -182,32 +287,49 @@ fn trajectories_draw<DB: DrawingBackend>(
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(|e| e.to_string())?;
+        // long series drawn through their per-pixel envelope (peaks kept);
+        // one legend entry per component, its swatch solid then dashed
+        let pixels = area.dim_in_pixel().0 as usize;
+        let (y_lo, y_hi) = (lo - pad, hi + pad);
+        let mut drawn: Vec<(f64, f64)> = Vec::new();
         for (k, (c, name)) in components.iter().enumerate() {
             let col = PALETTE[k % PALETTE.len()];
+            let xc = envelope(
+                p.t_c.iter().zip(p.x_c).map(|(&t, x)| (t, x[*c])),
+                0.0,
+                t_end,
+                pixels,
+            );
+            let xr = envelope(
+                p.t_r.iter().zip(p.x_r).map(|(&t, x)| (t, x[*c])),
+                0.0,
+                t_end,
+                pixels,
+            );
+            drawn.extend(xc.iter().chain(&xr).copied());
             chart
-                .draw_series(LineSeries::new(
-                    p.t_c.iter().zip(p.x_c).map(|(&t, x)| (t, x[*c])),
-                    col.mix(0.5).stroke_width(2),
-                ))
-                .map_err(|e| e.to_string())?
-                .label(format!("{name}, centralized x_c"))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], col.mix(0.5).stroke_width(2))
-                });
+                .draw_series(LineSeries::new(xc, col.mix(0.5).stroke_width(2)))
+                .map_err(|e| e.to_string())?;
+            let style = col.stroke_width(2);
             chart
-                .draw_series(DashedLineSeries::new(
-                    p.t_r.iter().zip(p.x_r).map(|(&t, x)| (t, x[*c])),
-                    6,
-                    4,
-                    col.stroke_width(2),
-                ))
+                .draw_series(DashedLineSeries::new(xr, 6, 4, style))
                 .map_err(|e| e.to_string())?
-                .label(format!("{name}, distributed x_r"))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2))
-                });
+                .label(name.as_str())
+                .legend(move |c| swatch(Swatch::SolidThenDashed, style, c));
         }
-        legend(&mut chart, 12, SeriesLabelPosition::UpperRight)?;
+        let chars = components.iter().map(|(_, n)| n.len()).max().unwrap_or(4);
+        let size = area.dim_in_pixel();
+        let frac = drawn
+            .into_iter()
+            .map(|(t, v)| (t / t_end, (v - y_lo) / (y_hi - y_lo)));
+        let corner = quiet_corner(
+            frac,
+            components.len(),
+            chars,
+            12,
+            (size.0 - 80, size.1 - 70),
+        );
+        legend(&mut chart, 12, corner)?;
     }
     Ok(())
 }
@@ -452,19 +574,24 @@ fn lines_draw<DB: DrawingBackend>(
                 .draw_series(DashedLineSeries::new(c.points.iter().copied(), 8, 5, style))
                 .map_err(|e| e.to_string())?
                 .label(c.label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col));
+                .legend(move |p| swatch(Swatch::Dashed, style, p));
         } else {
             chart
                 .draw_series(LineSeries::new(c.points.iter().copied(), style))
                 .map_err(|e| e.to_string())?
                 .label(c.label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col));
+                .legend(move |p| swatch(Swatch::Solid, style, p));
             chart
                 .draw_series(c.points.iter().map(|&p| Circle::new(p, 3, col.filled())))
                 .map_err(|e| e.to_string())?;
         }
     }
-    legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
+    let (xl, xh) = (x0 - pad, x1 + pad);
+    let frac = pts().map(|(x, y)| ((x - xl) / (xh - xl), y / y1.max(1e-9)));
+    let chars = curves.iter().map(|c| c.label.len()).max().unwrap_or(4);
+    let size = root.dim_in_pixel();
+    let corner = quiet_corner(frac, curves.len(), chars, 14, (size.0 - 100, size.1 - 100));
+    legend(&mut chart, 14, corner)?;
     Ok(())
 }
 
@@ -546,22 +673,33 @@ fn log_lines_draw<DB: DrawingBackend>(
             .iter()
             .filter(|(x, y)| x.is_finite() && y.is_finite())
             .map(|&(x, y)| (x, y.max(LOG_FLOOR).log10()));
-        let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 18, y)], col);
+        let pixels = root.dim_in_pixel().0 as usize;
+        let points = envelope(points, x0, x1.max(x0 + 1e-9), pixels);
         if c.dashed {
             chart
                 .draw_series(DashedLineSeries::new(points, 8, 5, style))
                 .map_err(|e| e.to_string())?
                 .label(c.label.as_str())
-                .legend(legend);
+                .legend(move |p| swatch(Swatch::Dashed, style, p));
         } else {
             chart
                 .draw_series(LineSeries::new(points, style))
                 .map_err(|e| e.to_string())?
                 .label(c.label.as_str())
-                .legend(legend);
+                .legend(move |p| swatch(Swatch::Solid, style, p));
         }
     }
-    legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
+    let xh = x1.max(x0 + 1e-9);
+    let frac = pts().map(|(x, y)| {
+        (
+            (x - x0) / (xh - x0),
+            (y.max(LOG_FLOOR).log10() - e0) / (e1 - e0),
+        )
+    });
+    let chars = curves.iter().map(|c| c.label.len()).max().unwrap_or(4);
+    let size = root.dim_in_pixel();
+    let corner = quiet_corner(frac, curves.len(), chars, 14, (size.0 - 100, size.1 - 100));
+    legend(&mut chart, 14, corner)?;
     Ok(())
 }
 
@@ -598,6 +736,53 @@ mod tests {
         assert_eq!(decade(-18.0), "1e-18");
         assert_eq!(decade(2.0 + 1e-12), "1e2");
         assert_eq!(decade(-0.5), "3e-1");
+        // spans outside [1e-3, 1e6): scientific, never a column of zeros
+        assert_eq!(tick(3e-10, 1e-9), "3e-10");
+        assert_eq!(tick(0.0, 1e-9), "0");
+        assert_eq!(tick(2.5e7, 4e7), "2.5e7");
+        assert_ne!(tick(1e-10, 1e-9), tick(2e-10, 1e-9));
+    }
+
+    #[test]
+    fn envelope_keeps_the_peak_and_shrinks_long_series() {
+        // a narrow spike between samples of a smooth curve
+        let pts: Vec<(f64, f64)> = (0..100_001)
+            .map(|k| {
+                let t = k as f64 * 1e-4;
+                (
+                    t,
+                    if (t - 3.21).abs() < 2e-4 {
+                        -0.65
+                    } else {
+                        (t).sin() * 0.1
+                    },
+                )
+            })
+            .collect();
+        let e = envelope(pts.iter().copied(), 0.0, 10.0, 1000);
+        assert!(e.len() <= 4 * 1000 + 4, "{}", e.len());
+        let lo = e.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        assert!((lo + 0.65).abs() < 1e-15, "{lo}");
+        assert!(e.windows(2).all(|w| w[0].0 <= w[1].0));
+        // short series are left alone
+        assert_eq!(
+            envelope(pts[..100].iter().copied(), 0.0, 10.0, 1000).len(),
+            100
+        );
+    }
+
+    #[test]
+    fn the_legend_goes_where_the_data_is_not() {
+        // a decay from the upper left: the upper right is free
+        let decay = (0..200).map(|k| (k as f64 / 200.0, (-(k as f64) / 20.0).exp()));
+        assert_eq!(
+            format!("{:?}", quiet_corner(decay, 3, 10, 12, (900, 400))),
+            format!("{:?}", SeriesLabelPosition::UpperRight)
+        );
+        // data filling the top: a lower corner
+        let top = (0..200).map(|k| (k as f64 / 200.0, 0.95));
+        let c = format!("{:?}", quiet_corner(top, 3, 10, 12, (900, 400)));
+        assert!(c.contains("Lower"), "{c}");
     }
 
     #[test]
