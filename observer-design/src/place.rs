@@ -175,6 +175,25 @@ enum Factor {
 }
 
 fn real_factors(poles: &[(f64, f64)]) -> Result<Vec<Factor>, DesignError> {
+    Ok(conjugate_pairs(poles)?
+        .into_iter()
+        .map(|(re, im)| {
+            if im == 0.0 {
+                Factor::Linear(re)
+            } else {
+                Factor::Quadratic(-2.0 * re, re * re + im * im)
+            }
+        })
+        .collect())
+}
+
+/// The poles grouped into real ones `(re, 0)` and conjugate pairs, one
+/// `(re, |im|)` per pair, in the order of first appearance.
+///
+/// # Errors
+/// [`DesignError::InvalidParameter`] for a complex pole without its
+/// conjugate (to `1e-12` relative).
+pub(crate) fn conjugate_pairs(poles: &[(f64, f64)]) -> Result<Vec<(f64, f64)>, DesignError> {
     let mut used = vec![false; poles.len()];
     let mut out = Vec::new();
     for i in 0..poles.len() {
@@ -184,7 +203,7 @@ fn real_factors(poles: &[(f64, f64)]) -> Result<Vec<Factor>, DesignError> {
         used[i] = true;
         let (re, im) = poles[i];
         if im == 0.0 {
-            out.push(Factor::Linear(re));
+            out.push((re, 0.0));
             continue;
         }
         let tol = 1e-12 * (re.abs() + im.abs());
@@ -197,30 +216,42 @@ fn real_factors(poles: &[(f64, f64)]) -> Result<Vec<Factor>, DesignError> {
                 ))
             })?;
         used[j] = true;
-        out.push(Factor::Quadratic(-2.0 * re, re * re + im * im));
+        out.push((re, im.abs()));
     }
     Ok(out)
+}
+
+/// For each requested pole in order, the distance to its nearest achieved
+/// eigenvalue not yet matched (infinite when none is left).
+pub(crate) fn match_distances(poles: &[(f64, f64)], achieved: &[(f64, f64)]) -> Vec<f64> {
+    let mut free = vec![true; achieved.len()];
+    poles
+        .iter()
+        .map(|p| {
+            let best = achieved
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| free[*k])
+                .map(|(k, z)| (k, (z.0 - p.0).hypot(z.1 - p.1)))
+                .min_by(|x, y| x.1.total_cmp(&y.1));
+            match best {
+                Some((k, d)) => {
+                    free[k] = false;
+                    d
+                }
+                None => f64::INFINITY,
+            }
+        })
+        .collect()
 }
 
 fn pole_info(acl: MatRef<'_, f64>, poles: &[(f64, f64)]) -> PlaceInfo {
     let mut achieved = eigenvalues(acl);
     achieved.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
-    // greedy matching of requested to achieved
-    let mut free = vec![true; achieved.len()];
-    let mut worst: f64 = 0.0;
-    for p in poles {
-        let (k, d) = achieved
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| free[*k])
-            .map(|(k, z)| (k, ((z.0 - p.0).powi(2) + (z.1 - p.1).powi(2)).sqrt()))
-            .min_by(|x, y| x.1.total_cmp(&y.1))
-            .unwrap_or((0, f64::INFINITY));
-        if k < free.len() {
-            free[k] = false;
-        }
-        worst = worst.max(d / (p.0.hypot(p.1)).max(1.0));
-    }
+    let worst = match_distances(poles, &achieved)
+        .iter()
+        .zip(poles)
+        .fold(0.0f64, |w, (d, p)| w.max(d / p.0.hypot(p.1).max(1.0)));
     PlaceInfo {
         achieved,
         max_pole_error: worst,

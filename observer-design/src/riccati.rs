@@ -37,6 +37,11 @@ pub struct CareSettings {
     pub tolerance: f64,
     /// Maximum Newton–Kleinman refinement steps (default 3).
     pub refinement_steps: usize,
+    /// Compute the closed loop's spectral abscissa (for `n <= 300`, or when
+    /// no refinement step certified stability; default `true`). The
+    /// toolbox's [`care`](crate::care) turns it off: it computes every
+    /// closed-loop pole itself.
+    pub closed_loop_check: bool,
 }
 
 impl Default for CareSettings {
@@ -45,6 +50,7 @@ impl Default for CareSettings {
             max_iterations: 100,
             tolerance: 1e-12,
             refinement_steps: 3,
+            closed_loop_check: true,
         }
     }
 }
@@ -162,7 +168,7 @@ pub fn solve_care(
     // closed loop (Kleinman 1968), and the sign-method Lyapunov solve only
     // succeeds for a Hurwitz matrix: with a step taken, stability is
     // certified. Eigenvalues are computed only when small or uncertified.
-    let abscissa = if !certified || n <= 300 {
+    let abscissa = if settings.closed_loop_check && (!certified || n <= 300) {
         let k = &rinv_bt * &x;
         let acl = a - b * &k;
         let s = spectral_abscissa(acl.as_ref());

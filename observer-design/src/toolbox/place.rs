@@ -6,7 +6,7 @@ use faer::{c64, Mat, MatRef};
 use super::ctrb;
 use crate::dense::{eigenvalues, fmt_complex};
 use crate::error::{check_finite, check_shape, check_square};
-use crate::place::{check_controllable, place_single_input};
+use crate::place::{check_controllable, conjugate_pairs, match_distances, place_single_input};
 use crate::DesignError;
 
 /// The default tolerance of [`place`] and [`acker`]: the largest accepted
@@ -234,31 +234,16 @@ impl Slot {
 
 /// Groups the poles into real ones and conjugate pairs.
 fn slots(poles: &[(f64, f64)]) -> Result<Vec<Slot>, DesignError> {
-    let mut used = vec![false; poles.len()];
-    let mut out = Vec::new();
-    for i in 0..poles.len() {
-        if used[i] {
-            continue;
-        }
-        used[i] = true;
-        let (re, im) = poles[i];
-        if im == 0.0 {
-            out.push(Slot::Real(re));
-            continue;
-        }
-        let tol = 1e-12 * (re.abs() + im.abs());
-        let j = (0..poles.len())
-            .find(|&j| !used[j] && (poles[j].0 - re).abs() <= tol && (poles[j].1 + im).abs() <= tol)
-            .ok_or_else(|| {
-                DesignError::InvalidParameter(format!(
-                    "pole {} has no conjugate in the list",
-                    fmt_complex(re, im)
-                ))
-            })?;
-        used[j] = true;
-        out.push(Slot::Pair(re, im.abs()));
-    }
-    Ok(out)
+    Ok(conjugate_pairs(poles)?
+        .into_iter()
+        .map(|(re, im)| {
+            if im == 0.0 {
+                Slot::Real(re)
+            } else {
+                Slot::Pair(re, im)
+            }
+        })
+        .collect())
 }
 
 /// A pole can be placed at most `m` times with a diagonalizable closed loop.
@@ -302,24 +287,9 @@ fn polynomial(slots: &[Slot]) -> Vec<f64> {
 fn miss(poles: &[(f64, f64)], achieved: &[(f64, f64)]) -> f64 {
     let scale = poles.iter().map(|p| p.0.hypot(p.1)).fold(0.0, f64::max);
     let scale = if scale > 0.0 { scale } else { 1.0 };
-    let mut free = vec![true; achieved.len()];
-    let mut worst: f64 = 0.0;
-    for p in poles {
-        let best = achieved
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| free[*k])
-            .map(|(k, z)| (k, (z.0 - p.0).hypot(z.1 - p.1)))
-            .min_by(|x, y| x.1.total_cmp(&y.1));
-        match best {
-            Some((k, d)) => {
-                free[k] = false;
-                worst = worst.max(d / scale);
-            }
-            None => return f64::INFINITY,
-        }
-    }
-    worst
+    match_distances(poles, achieved)
+        .into_iter()
+        .fold(0.0, |w: f64, d| w.max(d / scale))
 }
 
 /// Sweeps of the KNV iteration (each `O(n^3)`); it stops earlier when no

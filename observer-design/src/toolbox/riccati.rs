@@ -64,18 +64,16 @@ pub fn care(
     r: MatRef<'_, f64>,
 ) -> Result<Riccati, DesignError> {
     let rl = check_riccati(a, b, q, r)?;
-    let (x, _) = solve_care(a, b, q, r, &CareSettings::default())
-        .map_err(|e| diagnose(a, b, q, false, e))?;
-    let rinv_bt = rl.solve(b.transpose());
-    let k = &rinv_bt * &x;
+    // the engine's residual is the one documented here; the poles are
+    // computed below, so the engine's own eigenvalue check is skipped
+    let settings = CareSettings {
+        closed_loop_check: false,
+        ..CareSettings::default()
+    };
+    let (x, info) = solve_care(a, b, q, r, &settings).map_err(|e| diagnose(a, b, q, false, e))?;
+    let k = rl.solve(b.transpose() * &x);
     let poles = stable_poles(a, b, k.as_ref(), false)?;
-    // A^T X + X A - (X B) K + Q, with X G X = (X B) K
-    let lin = a.transpose() * &x + &x * a;
-    let res = &lin - (&x * b) * &k + q;
-    let g = b * &rinv_bt;
-    let xn = x.norm_l2();
-    let den = 2.0 * a.norm_l2() * xn + xn * xn * g.norm_l2() + q.norm_l2();
-    let residual = accept("care", relative(res.norm_l2(), den))?;
+    let residual = accept("care", info.residual)?;
     Ok(Riccati {
         x,
         k,
