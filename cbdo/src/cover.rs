@@ -6,12 +6,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
-use cover_graph::similarity;
-use cover_solver::{
-    pareto_check, prune, validate, CoverProblem, CoverStats, CoverStrategy, PaperGreedy,
-    PaperGreedySettings,
-};
-use serde::Serialize;
+use cover_solver::job::objective_name;
+use cover_solver::{CoverJob, CoverProblem, CoverReport};
 
 use super::output::Staging;
 use super::CliError;
@@ -68,7 +64,7 @@ pub struct CoverArgs {
     /// 64), or
     /// budget:S, the total with no agent above S observer states (counted
     /// with --n; pair-merge only), e.g. budget:44.
-    #[arg(long, value_name = "OBJ", default_value = "total", value_parser = parse_objective)]
+    #[arg(long, value_name = "OBJ", default_value = "total", value_parser = cover_solver::job::parse_objective)]
     objective: cover_solver::CoverObjective,
     /// Extra starts of the paper's or pair-merge's solver on random
     /// relabellings of the nodes (which change every tie-break: the order
@@ -98,243 +94,95 @@ pub struct CoverArgs {
     json: Option<PathBuf>,
 }
 
-#[derive(Serialize)]
-struct CoverJson<'a> {
-    nodes: usize,
-    strategy: &'a str,
-    /// `exact` only: whether the search proved the cover optimal.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    proven_optimal: Option<bool>,
-    /// `--restarts` only: the extra starts and their seed.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    restarts: Option<usize>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    seed: Option<u64>,
-    sets: &'a [Vec<u32>],
-    d: &'a [usize],
-    valid: bool,
-    validity_errors: Vec<String>,
-    pareto_moves: &'a [cover_solver::ParetoMove],
-    similarity: f64,
-    stats: &'a CoverStats,
-    merge_limit: usize,
-    merge_limit_hit: Vec<u32>,
-    pruned: Option<PruneJson>,
-    messages: usize,
-    lower_bound_improved: &'a [usize],
-}
-
-#[derive(Serialize)]
-struct PruneJson {
-    sets_deleted: usize,
-    nodes_deleted: usize,
-}
-
-/// `total`, `max`, `mix:W` with `W` in `[0, 1]` or `budget:S` with `S` a
-/// positive number of states (returned as `Budget(S)`, in states: `run`
-/// turns it into observer nodes with `--n`).
-fn parse_objective(s: &str) -> Result<cover_solver::CoverObjective, String> {
-    use cover_solver::CoverObjective;
-    match s {
-        "total" => Ok(CoverObjective::Total),
-        "max" => Ok(CoverObjective::Max),
-        _ if s.starts_with("budget:") => match s["budget:".len()..].parse::<usize>() {
-            Ok(b) if b > 0 => Ok(CoverObjective::Budget(b)),
-            _ => Err(format!(
-                "the budget of budget:S must be a positive whole number of states, got '{}'",
-                &s["budget:".len()..]
-            )),
-        },
-        _ => {
-            let w = s
-                .strip_prefix("mix:")
-                .ok_or_else(|| format!("expected total, max, mix:W or budget:S, got '{s}'"))?;
-            match w.parse::<f64>() {
-                Ok(w) if (0.0..=1.0).contains(&w) => Ok(CoverObjective::Mix(w)),
-                _ => Err(format!(
-                    "the weight of mix:W must be a number in [0, 1], got '{w}'"
-                )),
-            }
-        }
-    }
-}
-
-/// How the objective is named in messages.
-fn objective_name(o: cover_solver::CoverObjective) -> String {
-    match o {
-        cover_solver::CoverObjective::Total => "total".into(),
-        cover_solver::CoverObjective::Max => "max".into(),
-        cover_solver::CoverObjective::Mix(w) => format!("mix:{w}"),
-        cover_solver::CoverObjective::Budget(b) => format!("budget:{b}"),
-    }
-}
-
-/// `inner` from several starts, with a progress bar of the starts on a
-/// terminal: the strategy's name and its solution.
-fn multi_start<S: CoverStrategy + Sync>(
-    inner: S,
-    starts: cover_solver::MultiStartSettings,
-    problem: &CoverProblem<'_>,
-) -> Result<(String, cover_solver::CoverSolution), CliError> {
-    let m = cover_solver::MultiStart::new(inner, starts);
-    let pb = indicatif::ProgressBar::new((m.settings.restarts as u64).saturating_add(1));
+pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
+    let t0 = Instant::now();
+    let (phys, comm) = super::read_networks(&a.physical, &a.comm, a.nodes, a.directed)?;
+    let problem = CoverProblem::new(&phys, &comm).map_err(CliError::input)?;
+    let t_read = t0.elapsed();
+    let job = CoverJob {
+        strategy: a.strategy.parse().map_err(CliError::input)?,
+        objective: a.objective,
+        n: a.n,
+        phase1_only: a.phase1_only,
+        merge_limit: a.merge_limit,
+        prune: a.prune,
+        restarts: a.restarts,
+        seed: a.seed,
+        time_limit: time_limit(a.time_limit)?,
+    };
+    // the starts on a progress bar (drawn only on a terminal)
+    let pb = indicatif::ProgressBar::new((a.restarts as u64).saturating_add(1));
     pb.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} starts {elapsed}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    pb.set_prefix(m.name().to_string());
-    let sol = m.solve_reporting(problem, &|k| pb.set_position(k as u64));
+    pb.set_prefix(a.strategy.clone());
+    let report = job.run(&problem, &|k| pb.set_position(k as u64));
     pb.finish_and_clear();
-    Ok((m.name().to_string(), sol.map_err(CliError::input)?))
-}
-
-pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
-    let t0 = Instant::now();
-    let (phys, comm) = super::read_networks(&a.physical, &a.comm, a.nodes, a.directed)?;
-    let n_nodes = phys.nodes();
-    let problem = CoverProblem::new(&phys, &comm).map_err(CliError::input)?;
-    let t_read = t0.elapsed();
-
-    let paper = PaperGreedy::new(PaperGreedySettings {
-        merge_limit: a.merge_limit,
-        phase1_only: a.phase1_only,
-    });
-    // a budget is given in states: the solvers count observer nodes
-    if a.n == 0 {
-        return Err(CliError::input("--n must be at least 1"));
+    let report = report.map_err(CliError::input)?;
+    if let Some(path) = &a.json {
+        write_json(path, &report)?;
     }
-    if a.strategy == "paper"
-        && a.restarts == 0
-        && !matches!(
-            a.objective,
-            cover_solver::CoverObjective::Total | cover_solver::CoverObjective::Budget(_)
-        )
-    {
+    print_summary(
+        &a,
+        &report,
+        (phys.edge_count(), comm.edge_count()),
+        (t_read, t0),
+    )?;
+    if !report.violations.is_empty() {
         return Err(CliError::input(format!(
-            "--objective {} does nothing here: the paper's algorithm minimises no objective; \
-             use --strategy pair-merge or exact, or --restarts R (the best of R + 1 starts by it)",
-            objective_name(a.objective)
+            "the cover is not valid ({} violations)",
+            report.violations.len()
         )));
     }
-    let objective = match a.objective {
-        cover_solver::CoverObjective::Budget(states) => {
-            if a.strategy != "pair-merge" {
-                return Err(CliError::input(format!(
-                    "--objective budget:{states} needs --strategy pair-merge"
-                )));
-            }
-            cover_solver::CoverObjective::Budget(states / a.n)
-        }
-        o => o,
-    };
-    let pair = cover_solver::PairMerge {
-        settings: cover_solver::PairMergeSettings {
-            objective,
-            ..Default::default()
-        },
-    };
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--time-limit` as a duration: positive and finite.
+fn time_limit(seconds: f64) -> Result<std::time::Duration, CliError> {
     // try_from_secs_f64 refuses negative, non-finite and overflowing values
-    let time_limit = std::time::Duration::try_from_secs_f64(a.time_limit)
+    std::time::Duration::try_from_secs_f64(seconds)
         .ok()
         .filter(|d| !d.is_zero())
         .ok_or_else(|| {
             CliError::input(format!(
                 "--time-limit must be a positive number of seconds (at most about 1.8e19), got {}",
-                if a.time_limit.abs() < 1e9 {
-                    a.time_limit.to_string()
+                if seconds.abs() < 1e9 {
+                    seconds.to_string()
                 } else {
-                    format!("{:e}", a.time_limit)
+                    format!("{seconds:e}")
                 }
             ))
-        })?;
-    let exact = cover_solver::Exact {
-        settings: cover_solver::ExactSettings {
-            objective,
-            time_limit: Some(time_limit),
-            ..Default::default()
-        },
-    };
-    if a.restarts > 0 && a.strategy == "exact" {
-        return Err(CliError::input(
-            "--restarts does not apply to --strategy exact (its cover is optimal from any start)",
-        ));
-    }
-    let starts = cover_solver::MultiStartSettings {
-        restarts: a.restarts,
-        seed: a.seed,
-        objective,
-    };
-    let t1 = Instant::now();
-    let mut proven: Option<bool> = None;
-    let (strategy_name, mut sol) = match a.strategy.as_str() {
-        "pair-merge" if a.restarts > 0 => multi_start(pair, starts, &problem)?,
-        "pair-merge" => (
-            pair.name().to_string(),
-            pair.solve(&problem).map_err(CliError::input)?,
-        ),
-        "exact" => {
-            let s = exact.search(&problem).map_err(CliError::input)?;
-            proven = Some(s.optimal);
-            (
-                exact.name().to_string(),
-                cover_solver::CoverSolution {
-                    cover: s.cover,
-                    info: cover_solver::SolveInfo::new(exact.name()),
-                },
-            )
-        }
-        _ if a.restarts > 0 => multi_start(paper, starts, &problem)?,
-        _ => (
-            paper.name().to_string(),
-            paper.solve(&problem).map_err(CliError::input)?,
-        ),
-    };
-    let pruned = a.prune.then(|| prune(&problem, &mut sol.cover));
-    let t_solve = t1.elapsed();
-    let violations = validate(&problem, &sol.cover);
-    let moves = pareto_check(&problem, &sol.cover);
-    let stats = CoverStats::new(&problem, &sol.cover, a.n);
-    let cost = cover_solver::CoverCost::of(&sol.cover, &comm, a.n);
-    let lb = cover_solver::lower_bounds(&problem);
-    let sim = similarity(&phys, &comm);
-    let mut hits = sol.info.merge_limit_hit.clone();
-    hits.sort_unstable();
+        })
+}
 
-    if let Some(path) = &a.json {
-        let j = CoverJson {
-            nodes: n_nodes,
-            strategy: &strategy_name,
-            proven_optimal: proven,
-            restarts: (a.restarts > 0).then_some(a.restarts),
-            seed: (a.restarts > 0).then_some(a.seed),
-            sets: sol.cover.sets(),
-            d: sol.cover.d_all(),
-            valid: violations.is_empty(),
-            validity_errors: violations.iter().map(|v| v.to_string()).collect(),
-            pareto_moves: &moves,
-            similarity: sim,
-            stats: &stats,
-            merge_limit: a.merge_limit,
-            merge_limit_hit: hits.clone(),
-            pruned: pruned.as_ref().map(|r| PruneJson {
-                sets_deleted: r.sets_deleted,
-                nodes_deleted: r.nodes_deleted,
-            }),
-            messages: cost.messages,
-            lower_bound_improved: &lb.improved,
-        };
-        let mut files = Staging::files();
-        let tmp = files.stage(path.clone());
-        let f = std::fs::File::create(&tmp).map_err(|e| Staging::failed(path, e))?;
-        let mut w = std::io::BufWriter::new(f);
-        serde_json::to_writer(&mut w, &j)
-            .map_err(|e| Staging::failed(path, e))
-            .and_then(|_| w.flush().map_err(|e| Staging::failed(path, e)))?;
-        drop(w);
-        files.commit()?;
-    }
+/// `--json`: the report, written whole or not at all.
+fn write_json(path: &std::path::Path, report: &CoverReport) -> Result<(), CliError> {
+    let mut files = Staging::files();
+    let tmp = files.stage(path.to_path_buf());
+    let f = std::fs::File::create(&tmp).map_err(|e| Staging::failed(path, e))?;
+    let mut w = std::io::BufWriter::new(f);
+    serde_json::to_writer(&mut w, report)
+        .map_err(|e| Staging::failed(path, e))
+        .and_then(|_| w.flush().map_err(|e| Staging::failed(path, e)))?;
+    drop(w);
+    files.commit()
+}
 
+/// The summary on standard output.
+fn print_summary(
+    a: &CoverArgs,
+    r: &CoverReport,
+    (phys_edges, comm_edges): (usize, usize),
+    (t_read, t0): (std::time::Duration, Instant),
+) -> Result<(), CliError> {
+    let n_nodes = r.nodes;
+    let (stats, lb, moves, proven) = (&r.stats, &r.bounds, &r.pareto_moves, r.proven_optimal);
+    let (pruned, violations, sim) = (&r.pruned, &r.violations, r.similarity);
+    let hits = &r.merge_limit_hit;
+    let strategy_name = &r.strategy;
+    let t_solve = r.solve_time;
     let out = std::io::stdout();
     let mut o = out.lock();
     let pct = |x: f64| format!("{:+.2} %", x);
@@ -342,9 +190,9 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         o,
         "networks: {} nodes; physical {} edges{}; communication {} edges; S_pc = {:.4}",
         n_nodes,
-        phys.edge_count(),
+        phys_edges,
         if a.directed { " (directed)" } else { "" },
-        comm.edge_count(),
+        comm_edges,
         sim
     );
     let _ = writeln!(
@@ -422,7 +270,7 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         "improved lower bound (paths leaving N_i+{{i}}): max {} / total {}; messages per observer step {}",
         a.n * lb.improved_max,
         a.n * lb.improved_sum,
-        cost.messages
+        r.messages
     );
     if let Some(r) = &pruned {
         let _ = writeln!(
@@ -472,11 +320,5 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
     for v in violations.iter().take(20) {
         let _ = writeln!(o, "  violation: {v}");
     }
-    if !violations.is_empty() {
-        return Err(CliError::input(format!(
-            "the cover is not valid ({} violations)",
-            violations.len()
-        )));
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }

@@ -23,7 +23,7 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use cover_graph::{node_count, CommNetwork, EdgeList, PhysicalNetwork};
+use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 
 /// The cover-based distributed observer for large-scale linear systems.
 ///
@@ -244,49 +244,24 @@ fn read_networks(
 ) -> Result<(PhysicalNetwork, CommNetwork), CliError> {
     let pl = EdgeList::read(physical).map_err(CliError::input)?;
     let cl = EdgeList::read(comm).map_err(CliError::input)?;
-    // a node id beyond --nodes, named with its file
-    if let Some(r) = nodes {
-        for (list, path) in [(&pl, physical), (&cl, comm)] {
-            if let Some(m) = list.max_id().filter(|&m| m as usize >= r) {
-                return Err(CliError::input(format!(
-                    "{}: node id {m} is beyond --nodes {r} (ids are 0-based: at most {})",
-                    path.display(),
-                    r.saturating_sub(1)
-                )));
-            }
-        }
+    let (po, co) = (physical.display().to_string(), comm.display().to_string());
+    let pair = cover_graph::network_pair(
+        cover_graph::NamedList {
+            list: &pl,
+            origin: &po,
+        },
+        cover_graph::NamedList {
+            list: &cl,
+            origin: &co,
+        },
+        nodes,
+        directed,
+    )
+    .map_err(CliError::input)?;
+    for w in &pair.warnings {
+        eprintln!("warning: {w}");
     }
-    let n = node_count(&[&pl, &cl], nodes).map_err(CliError::input)?;
-    if pl.edges.is_empty() && n > 0 {
-        eprintln!(
-            "warning: {}: no edges: the physical network has no couplings (every node alone)",
-            physical.display()
-        );
-    }
-    if n == 0 {
-        return Err(CliError::input(format!(
-            "{} and {}: no edges and no --nodes: the networks have no nodes",
-            physical.display(),
-            comm.display()
-        )));
-    }
-    // the communication network first: it refuses a node count that its
-    // edges cannot connect before the physical one allocates it
-    let implied = node_count(&[&pl, &cl], None).unwrap_or(0);
-    let comm_net = CommNetwork::from_edges(n, &cl).map_err(|e| {
-        let why = if n > implied {
-            format!(
-                " (--nodes {n} adds nodes {implied}..{} that no edge reaches)",
-                n - 1
-            )
-        } else {
-            String::new()
-        };
-        CliError::input(format!("{}: {e}{why}", comm.display()))
-    })?;
-    let phys = PhysicalNetwork::from_edges(n, &pl, directed)
-        .map_err(|e| CliError::input(format!("{}: {e}", physical.display())))?;
-    Ok((phys, comm_net))
+    Ok((pair.physical, pair.comm))
 }
 
 fn main() -> std::process::ExitCode {

@@ -73,6 +73,15 @@ pub enum GraphError {
         /// The graph's node count.
         nodes: usize,
     },
+    /// An error in one edge list of a pair (see [`crate::network_pair`]),
+    /// named by the list's origin (its file).
+    #[error("{origin}: {message}")]
+    InList {
+        /// The file (or other origin) of the list.
+        origin: String,
+        /// What is wrong.
+        message: String,
+    },
     /// The requested node count is smaller than the ids in the edge lists need.
     #[error("--nodes {requested} is too small: the edge lists use node id {max_id}")]
     TooFewNodes {

@@ -45,7 +45,10 @@ pub use bfs::{bfs_tree, induced_connected, path_union, shortest_path, BfsScratch
 pub use edgelist::EdgeList;
 pub use error::{ComponentInfo, GraphError};
 pub use generate::{random_grid, rewire_communication, GRID_WINDOW};
-pub use network::{node_count, similarity, Adjacency, CommNetwork, PhysicalNetwork};
+pub use network::{
+    network_pair, node_count, similarity, Adjacency, CommNetwork, NamedList, NetworkPair,
+    PhysicalNetwork,
+};
 
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]

@@ -375,6 +375,94 @@ pub fn node_count(lists: &[&EdgeList], requested: Option<usize>) -> Result<usize
     }
 }
 
+/// A physical and a communication network built together from two edge
+/// lists ([`network_pair`]), with what a user should be told about them.
+#[derive(Debug, Clone)]
+pub struct NetworkPair {
+    /// The physical network.
+    pub physical: PhysicalNetwork,
+    /// The communication network.
+    pub comm: CommNetwork,
+    /// Warnings (e.g. a physical network without edges).
+    pub warnings: Vec<String>,
+}
+
+/// One edge list and the name its errors carry (its file, say).
+#[derive(Debug, Clone, Copy)]
+pub struct NamedList<'a> {
+    /// The edges.
+    pub list: &'a EdgeList,
+    /// The origin named in messages.
+    pub origin: &'a str,
+}
+
+/// Builds the two networks of MODEL.md §1 over a common node count: the
+/// largest id of either list + 1, or `nodes`. Every error names the list
+/// it comes from.
+///
+/// # Errors
+/// [`GraphError::InList`] for an id beyond `nodes` or a list that does not
+/// make a network (a disconnected communication network, say);
+/// [`GraphError::TooFewNodes`]; [`GraphError::InList`] naming both lists if
+/// there are no nodes at all.
+pub fn network_pair(
+    physical: NamedList<'_>,
+    comm: NamedList<'_>,
+    nodes: Option<usize>,
+    directed: bool,
+) -> Result<NetworkPair, GraphError> {
+    let (pl, cl) = (physical.list, comm.list);
+    let in_list = |origin: &str, message: String| GraphError::InList {
+        origin: origin.to_string(),
+        message,
+    };
+    if let Some(r) = nodes {
+        for l in [physical, comm] {
+            if let Some(m) = l.list.max_id().filter(|&m| m as usize >= r) {
+                let max = r.saturating_sub(1);
+                return Err(in_list(
+                    l.origin,
+                    format!("node id {m} is beyond --nodes {r} (ids are 0-based: at most {max})"),
+                ));
+            }
+        }
+    }
+    let n = node_count(&[pl, cl], nodes)?;
+    if n == 0 {
+        let both = format!("{} and {}", physical.origin, comm.origin);
+        let msg = "no edges and no --nodes: the networks have no nodes";
+        return Err(in_list(&both, msg.to_string()));
+    }
+    let mut warnings = Vec::new();
+    if pl.edges.is_empty() {
+        warnings.push(format!(
+            "{}: no edges: the physical network has no couplings (every node alone)",
+            physical.origin
+        ));
+    }
+    // the communication network first: it refuses a node count that its
+    // edges cannot connect before the physical one allocates it
+    let implied = node_count(&[pl, cl], None).unwrap_or(0);
+    let comm_net = CommNetwork::from_edges(n, cl).map_err(|e| {
+        let why = if n > implied {
+            format!(
+                " (--nodes {n} adds nodes {implied}..{} that no edge reaches)",
+                n - 1
+            )
+        } else {
+            String::new()
+        };
+        in_list(comm.origin, format!("{e}{why}"))
+    })?;
+    let phys = PhysicalNetwork::from_edges(n, pl, directed)
+        .map_err(|e| in_list(physical.origin, e.to_string()))?;
+    Ok(NetworkPair {
+        physical: phys,
+        comm: comm_net,
+        warnings,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -47,6 +47,7 @@ mod check;
 mod cover;
 mod error;
 mod exact;
+pub mod job;
 mod multistart;
 mod objective;
 mod pairs;
@@ -64,6 +65,7 @@ pub use check::{pareto_check, prune, validate, ParetoMove, PruneReport, Violatio
 pub use cover::Cover;
 pub use error::CoverError;
 pub use exact::{Exact, ExactSettings, ExactSolution};
+pub use job::{CoverJob, CoverReport, StrategyKind};
 pub use multistart::{MultiStart, MultiStartSettings};
 pub use objective::{CoverCost, CoverObjective};
 pub use pairs::{PairMerge, PairMergeSettings};
