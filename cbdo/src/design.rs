@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use closed_loop::scenario::{example_on, CoverKind};
+use closed_loop::scenario::{example_on, Controller, CoverKind, Scenario, ScenarioError};
 
 use super::output::Staging;
 use super::CliError;
@@ -60,7 +60,7 @@ pub struct DesignArgs {
     /// 4,000 states) or localized-lqr:K (an LQR per node on its K-hop
     /// neighbourhood, truncated the same way; any size).
     #[arg(long, default_value = "decoupling", value_parser = parse_controller)]
-    controller: Controller,
+    controller: String,
     /// The state weight q of the LQR controllers (Q = q I), in (0, 1e9].
     #[arg(long, default_value_t = 1.0, value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
     lqr_q: f64,
@@ -78,82 +78,33 @@ pub struct DesignArgs {
     out: PathBuf,
 }
 
-/// The controller of `--controller`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Controller {
-    /// The example's decoupling design (MODEL.md §7).
-    Decoupling,
-    /// The truncated centralized LQR.
-    Lqr,
-    /// The localized LQR on `K`-hop neighbourhoods.
-    LocalizedLqr(usize),
+fn parse_controller(s: &str) -> Result<String, String> {
+    Controller::parse(s, 1.0, 1.0).map(|_| s.to_string())
 }
-
-fn parse_controller(s: &str) -> Result<Controller, String> {
-    match s {
-        "decoupling" => Ok(Controller::Decoupling),
-        "lqr" => Ok(Controller::Lqr),
-        _ => {
-            let hops = s
-                .strip_prefix("localized-lqr:")
-                .ok_or_else(|| {
-                    format!(
-                        "expected decoupling, lqr or localized-lqr:K, got '{}'",
-                        super::ranges::cut(s)
-                    )
-                })?
-                .parse::<usize>()
-                .ok()
-                .filter(|&k| (1..=20).contains(&k))
-                .ok_or("localized-lqr:K needs K, the hops, in [1, 20]")?;
-            Ok(Controller::LocalizedLqr(hops))
-        }
-    }
-}
-
-/// The largest system the dense truncated LQR designs.
-const DENSE_LQR_STATES: usize = 4000;
 
 /// Replaces the scenario's gains by the controller's; says what the
 /// truncation costs. Returns the controller's name for the provenance.
-fn set_controller(
-    sc: &mut closed_loop::scenario::Scenario,
-    a: &DesignArgs,
-) -> Result<String, CliError> {
-    let sys = &sc.sys;
-    match a.controller {
-        Controller::Decoupling => Ok("decoupling".into()),
-        Controller::Lqr => {
-            let states = sys.n() * sys.nodes();
-            if states > DENSE_LQR_STATES {
-                return Err(CliError::input(format!(
-                    "--controller lqr is a dense design, for up to {DENSE_LQR_STATES} states; \
-                     this system has {states}: use --controller localized-lqr:K"
-                )));
-            }
-            let (k, rep) = observer_design::truncated_lqr(sys, a.lqr_q, a.lqr_r)
-                .map_err(|e| CliError::input(format!("--controller lqr: {e}")))?;
-            say!(
-                "LQR (Q = {} I, R = {} I) truncated to the physical neighbours: cost {:.4e} -> {:.4e} \
-                 ({:+.3} %), abscissa {:.4} -> {:.4}, largest dropped entry {:.2e} of the largest kept",
-                a.lqr_q,
-                a.lqr_r,
-                rep.full_cost,
-                rep.truncated_cost,
-                rep.cost_increase_pct,
-                rep.full_abscissa,
-                rep.truncated_abscissa,
-                rep.dropped_ratio
-            );
-            sc.k = k;
-            Ok("lqr".into())
-        }
-        Controller::LocalizedLqr(hops) => {
-            sc.k = observer_design::localized_lqr(sys, hops, a.lqr_q, a.lqr_r)
-                .map_err(|e| CliError::input(format!("--controller localized-lqr:{hops}: {e}")))?;
-            Ok(format!("localized-lqr:{hops}"))
-        }
+fn set_controller(sc: &mut Scenario, a: &DesignArgs) -> Result<String, CliError> {
+    let c = Controller::parse(&a.controller, a.lqr_q, a.lqr_r).map_err(CliError::input)?;
+    let report = sc.use_controller(c).map_err(|e| match e {
+        ScenarioError::Controller(m) => CliError::input(m),
+        e => super::scenario_error(e),
+    })?;
+    if let Some(rep) = report {
+        say!(
+            "LQR (Q = {} I, R = {} I) truncated to the physical neighbours: cost {:.4e} -> {:.4e} \
+             ({:+.3} %), abscissa {:.4} -> {:.4}, largest dropped entry {:.2e} of the largest kept",
+            a.lqr_q,
+            a.lqr_r,
+            rep.full_cost,
+            rep.truncated_cost,
+            rep.cost_increase_pct,
+            rep.full_abscissa,
+            rep.truncated_abscissa,
+            rep.dropped_ratio
+        );
     }
+    Ok(c.name())
 }
 
 pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {

@@ -30,6 +30,71 @@ pub enum CoverKind {
     PairMerge,
 }
 
+/// The controller of a design (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Controller {
+    /// The example's decoupling design (MODEL.md §7).
+    Decoupling,
+    /// The centralized LQR with `Q = q I`, `R = r I`, truncated to each
+    /// node's physical neighbours (dense: up to [`DENSE_LQR_STATES`]).
+    Lqr {
+        /// State weight.
+        q: f64,
+        /// Input weight.
+        r: f64,
+    },
+    /// An LQR per node on its `hops`-hop neighbourhood, truncated the same
+    /// way (any size).
+    LocalizedLqr {
+        /// Neighbourhood radius, in `[1, 20]`.
+        hops: usize,
+        /// State weight.
+        q: f64,
+        /// Input weight.
+        r: f64,
+    },
+}
+
+/// The largest system [`Controller::Lqr`] designs.
+pub const DENSE_LQR_STATES: usize = 4000;
+
+impl Controller {
+    /// Parses `decoupling`, `lqr` or `localized-lqr:K` (`K` in `[1, 20]`),
+    /// with the LQR weights `q` and `r`.
+    ///
+    /// # Errors
+    /// A message saying what is wrong.
+    pub fn parse(s: &str, q: f64, r: f64) -> Result<Self, String> {
+        match s {
+            "decoupling" => return Ok(Self::Decoupling),
+            "lqr" => return Ok(Self::Lqr { q, r }),
+            _ => {}
+        }
+        let k = s.strip_prefix("localized-lqr:").ok_or_else(|| {
+            let shown = match s.char_indices().nth(40) {
+                Some((i, _)) => format!("{}... ({} bytes)", &s[..i], s.len()),
+                None => s.to_string(),
+            };
+            format!("expected decoupling, lqr or localized-lqr:K, got '{shown}'")
+        })?;
+        let hops = k
+            .parse::<usize>()
+            .ok()
+            .filter(|k| (1..=20).contains(k))
+            .ok_or("localized-lqr:K needs K, the hops, in [1, 20]")?;
+        Ok(Self::LocalizedLqr { hops, q, r })
+    }
+
+    /// The name written in a design file's provenance.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Decoupling => "decoupling".into(),
+            Self::Lqr { .. } => "lqr".into(),
+            Self::LocalizedLqr { hops, .. } => format!("localized-lqr:{hops}"),
+        }
+    }
+}
+
 /// A complete scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -72,6 +137,9 @@ pub enum ScenarioError {
     /// Graph failure.
     #[error(transparent)]
     Graph(#[from] cover_graph::GraphError),
+    /// A controller that cannot be designed for this system.
+    #[error("{0}")]
+    Controller(String),
 }
 
 /// `x(0) ~ U[0, 1]` per entry, seeded (ChaCha8).
@@ -164,6 +232,41 @@ impl Run {
 }
 
 impl Scenario {
+    /// Replaces the gains by `controller`'s (MODEL.md §5); for the
+    /// truncated LQR, returns what the truncation costs.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Controller`] for a dense LQR beyond
+    /// [`DENSE_LQR_STATES`] or a failed design, named with the controller.
+    pub fn use_controller(
+        &mut self,
+        controller: Controller,
+    ) -> Result<Option<observer_design::TruncationReport>, ScenarioError> {
+        let sys = &self.sys;
+        let fail = |e: DesignError| {
+            ScenarioError::Controller(format!("--controller {}: {e}", controller.name()))
+        };
+        match controller {
+            Controller::Decoupling => Ok(None),
+            Controller::Lqr { q, r } => {
+                let states = sys.n() * sys.nodes();
+                if states > DENSE_LQR_STATES {
+                    return Err(ScenarioError::Controller(format!(
+                        "--controller lqr is a dense design, for up to {DENSE_LQR_STATES} states; \
+                         this system has {states}: use --controller localized-lqr:K"
+                    )));
+                }
+                let (k, rep) = observer_design::truncated_lqr(sys, q, r).map_err(fail)?;
+                self.k = k;
+                Ok(Some(rep))
+            }
+            Controller::LocalizedLqr { hops, q, r } => {
+                self.k = observer_design::localized_lqr(sys, hops, q, r).map_err(fail)?;
+                Ok(None)
+            }
+        }
+    }
+
     /// The per-node design at `theta` (gamma = 100 theta^2 unless given).
     ///
     /// # Errors
