@@ -83,14 +83,18 @@ fn parse_controller(s: &str) -> Result<String, String> {
 }
 
 /// Replaces the scenario's gains by the controller's; says what the
-/// truncation costs. Returns the controller's name for the provenance.
-fn set_controller(sc: &mut Scenario, a: &DesignArgs) -> Result<String, CliError> {
+/// truncation costs. Returns the controller's name for the provenance and
+/// the truncation's report.
+fn set_controller(
+    sc: &mut Scenario,
+    a: &DesignArgs,
+) -> Result<(String, Option<observer_design::TruncationReport>), CliError> {
     let c = Controller::parse(&a.controller, a.lqr_q, a.lqr_r).map_err(CliError::input)?;
     let report = sc.use_controller(c).map_err(|e| match e {
         ScenarioError::Controller(m) => CliError::input(m),
         e => super::scenario_error(e),
     })?;
-    if let Some(rep) = report {
+    if let Some(rep) = &report {
         say!(
             "LQR (Q = {} I, R = {} I) truncated to the physical neighbours: cost {:.4e} -> {:.4e} \
              ({:+.3} %), abscissa {:.4} -> {:.4}, largest dropped entry {:.2e} of the largest kept",
@@ -104,7 +108,7 @@ fn set_controller(sc: &mut Scenario, a: &DesignArgs) -> Result<String, CliError>
             rep.dropped_ratio
         );
     }
-    Ok(c.name())
+    Ok((c.name(), report))
 }
 
 pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
@@ -127,7 +131,7 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
     let mut sc = example_on(phys, comm, kind, a.seed).map_err(super::scenario_error)?;
     sc.saturation = a.saturation;
     sc.t_end = a.t_end;
-    let controller = set_controller(&mut sc, &a)?;
+    let (controller, truncation) = set_controller(&mut sc, &a)?;
     let (design, mut extra) = sc
         .design_file(a.theta, a.gamma)
         .map_err(super::scenario_error)?;
@@ -143,6 +147,11 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
             "controller": controller,
         }),
     ));
+    extra.extend(
+        truncation
+            .as_ref()
+            .map(closed_loop::scenario::truncation_key),
+    );
     super::warn_coupling(design.coupling);
     let json = design.to_json(&extra);
     let text = serde_json::to_string(&json).map_err(CliError::numerical)?;

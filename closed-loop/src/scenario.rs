@@ -383,6 +383,24 @@ impl Scenario {
     }
 }
 
+/// What truncating the LQR cost ([`Scenario::use_controller`]), as the
+/// design file's extra key `lqr_truncation`.
+pub fn truncation_key(
+    rep: &observer_design::TruncationReport,
+) -> (&'static str, serde_json::Value) {
+    (
+        "lqr_truncation",
+        serde_json::json!({
+            "full_cost": rep.full_cost,
+            "truncated_cost": rep.truncated_cost,
+            "cost_increase_pct": rep.cost_increase_pct,
+            "full_abscissa": rep.full_abscissa,
+            "truncated_abscissa": rep.truncated_abscissa,
+            "dropped_ratio": rep.dropped_ratio,
+        }),
+    )
+}
+
 /// Theorem 1's condition as extra keys of a design file (MODEL.md §4, §8):
 /// `lambda_op`, `theta_min`, `gamma_min`, `gamma_margin` (`null` where
 /// there is none) and `theorem1`, the constants.
