@@ -61,16 +61,24 @@ def read_edges(path: Union[str, os.PathLike]) -> np.ndarray:
 
 
 def generate(
-    nodes: int, *, similarity: float = 0.85, mean_degree: float = 3.0, seed: int = 1
+    nodes: int,
+    *,
+    similarity: float = 0.85,
+    mean_degree: float = 3.0,
+    seed: int = 1,
+    comm_seed: Optional[int] = None,
 ) -> Tuple[np.ndarray, np.ndarray]:
     """The networks of ``cbdo generate``: ``(physical, comm)`` edge arrays.
 
     A grid-like physical network of ``nodes`` nodes with the given mean
-    degree, and a communication network sharing about ``similarity`` of
-    its edges (S_pc), from ``seed``; the same edges as ``cbdo generate
-    --nodes N --similarity S --mean-degree D --seed SEED``.
+    degree, from ``seed``, and a communication network sharing about
+    ``similarity`` of its edges (S_pc), from ``comm_seed`` (default
+    ``seed + 1``): the same edges as ``cbdo generate --nodes N
+    --similarity S --mean-degree D --seed SEED``. ``cbdo demo --seed S``'s
+    networks are ``generate(47, seed=S, comm_seed=S + 7)``.
     """
-    return _cbdo.generate(int(nodes), float(similarity), float(mean_degree), int(seed))
+    cs = int(seed) + 1 if comm_seed is None else int(comm_seed)
+    return _cbdo.generate(int(nodes), float(similarity), float(mean_degree), int(seed), cs % 2**64)
 
 
 def _is_networkx(g: Any) -> bool:
@@ -327,19 +335,20 @@ def simulate(
     ``elapsed_s``, ``integrator``, and ``divergence`` when the loop
     diverged) and the numpy arrays ``t`` (``samples`` times from 0 to
     ``t_end``, fewer if the run diverged), ``x`` (the plant state under the
-    distributed law, one row per time, node-major) and
-    ``observer_error`` (the norm of all estimate errors). The numbers are
+    distributed law, one row per time, node-major), ``observer_error``
+    (the norm of all estimate errors) and ``x_c`` (the centralized
+    reference at the same times). The numbers are
     bit for bit those of ``cbdo simulate --samples`` with the same
     tolerances.
     """
     if not _is_int(samples):
         raise TypeError(f"samples must be an integer, got {type(samples).__name__}")
-    summary, t, x, err = _cbdo.simulate_json(
+    summary, t, x, err, xc = _cbdo.simulate_json(
         _design_text(design), int(samples), float(rtol), float(atol), str(method),
         float(rk4_step),
     )
     out = json.loads(summary)
-    out["t"], out["x"], out["observer_error"] = t, x, err
+    out["t"], out["x"], out["observer_error"], out["x_c"] = t, x, err, xc
     return out
 
 

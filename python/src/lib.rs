@@ -93,7 +93,7 @@ fn edges_to_numpy<'py>(py: Python<'py>, list: &EdgeList) -> PyResult<Bound<'py, 
 
 /// `cbdo generate`'s networks: a grid-like physical network of `nodes`
 /// nodes with mean degree `mean_degree`, and a communication network that
-/// shares about `similarity` of its edges (seed + 1).
+/// shares about `similarity` of its edges (from `comm_seed`).
 #[pyfunction]
 fn generate<'py>(
     py: Python<'py>,
@@ -101,6 +101,7 @@ fn generate<'py>(
     similarity: f64,
     mean_degree: f64,
     seed: u64,
+    comm_seed: u64,
 ) -> PyResult<(Bound<'py, PyArray2<i64>>, Bound<'py, PyArray2<i64>>)> {
     if !(2..=10_000_000).contains(&nodes) {
         return Err(value_error(format!(
@@ -111,8 +112,7 @@ fn generate<'py>(
     within("mean_degree", mean_degree, 2.0, 1e9, false)?;
     let (phys, comm) = py.detach(|| {
         let phys = cover_graph::random_grid(nodes, mean_degree, seed);
-        let comm =
-            cover_graph::rewire_communication(nodes, &phys, similarity, seed.wrapping_add(1));
+        let comm = cover_graph::rewire_communication(nodes, &phys, similarity, comm_seed);
         (phys, comm)
     });
     Ok((edges_to_numpy(py, &phys)?, edges_to_numpy(py, &comm)?))
@@ -457,10 +457,20 @@ type Simulated<'py> = (
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
 );
 
+/// Rows of equal length as one `(rows, cols)` array (one copy).
+fn rows_to_numpy<'py>(py: Python<'py>, rows: Vec<Vec<f64>>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (r, c) = (rows.len(), rows.first().map_or(0, Vec::len));
+    let flat: Vec<f64> = rows.into_iter().flatten().collect();
+    let a = Array2::from_shape_vec((r, c), flat).map_err(value_error)?;
+    Ok(a.into_pyarray(py))
+}
+
 /// `cbdo simulate` on a design file's text: the summary (JSON text) and
-/// the samples `t`, `x` (samples x N n) and `observer_error`.
+/// the samples `t`, `x` (samples x N n), `observer_error` and the
+/// centralized reference's `x_c` at the same times.
 #[pyfunction]
 #[pyo3(signature = (design, samples, rtol, atol, method, rk4_step))]
 fn simulate_json<'py>(
@@ -510,16 +520,13 @@ fn simulate_json<'py>(
     }
     let run = run.map_err(value_error)?;
     let summary = closed_loop::output::summary_json(&run, elapsed);
-    let d = run.distributed;
-    let rows = d.plant.len();
-    let cols = d.plant.first().map_or(0, Vec::len);
-    let flat: Vec<f64> = d.plant.into_iter().flatten().collect();
-    let x = Array2::from_shape_vec((rows, cols), flat).map_err(value_error)?;
+    let (d, c) = (run.distributed, run.centralized);
     Ok((
         summary.to_string(),
         d.times.into_pyarray(py),
-        x.into_pyarray(py),
+        rows_to_numpy(py, d.plant)?,
         d.observer_error.into_pyarray(py),
+        rows_to_numpy(py, c.plant)?,
     ))
 }
 
