@@ -91,6 +91,9 @@ fn edges_to_numpy<'py>(py: Python<'py>, list: &EdgeList) -> PyResult<Bound<'py, 
     Ok(a.into_pyarray(py))
 }
 
+/// An `(E, 2)` edge array.
+type Edges<'py> = Bound<'py, PyArray2<i64>>;
+
 /// `cbdo generate`'s networks: a grid-like physical network of `nodes`
 /// nodes with mean degree `mean_degree`, and a communication network that
 /// shares about `similarity` of its edges (from `comm_seed`).
@@ -102,7 +105,7 @@ fn generate<'py>(
     mean_degree: f64,
     seed: u64,
     comm_seed: u64,
-) -> PyResult<(Bound<'py, PyArray2<i64>>, Bound<'py, PyArray2<i64>>)> {
+) -> PyResult<(Edges<'py>, Edges<'py>)> {
     if !(2..=10_000_000).contains(&nodes) {
         return Err(value_error(format!(
             "nodes must be in [2, 10000000], got {nodes}"
