@@ -36,6 +36,7 @@ pub mod discrete;
 pub mod faults;
 pub mod model;
 pub mod plant;
+pub mod report;
 pub mod runtime;
 #[cfg(feature = "zenoh")]
 pub mod zenoh_transport;

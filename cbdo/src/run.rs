@@ -5,13 +5,11 @@ use std::process::ExitCode;
 
 use agent_runtime::{Crash, FaultSpec, InProcess, ObserverKind, RunOutput, RunSettings, RunStatus};
 use clap::Args;
-use closed_loop::assembly::centralized_matrix;
 use closed_loop::design_file::Design;
-use closed_loop::integrate::{Bdf, IntegrationStats};
+use closed_loop::integrate::IntegrationStats;
 use closed_loop::output::{write_observer_error_csv, write_trajectory_csv};
 use closed_loop::scenario::Run;
-use closed_loop::simulate::{simulate_linear, SimulationResult, SimulationSettings, Status};
-use serde_json::json;
+use closed_loop::simulate::{SimulationResult, Status};
 
 use super::output::Staging;
 use super::CliError;
@@ -236,22 +234,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode, CliError> {
     )
 }
 
-/// The centralized law `u = K x` over the run's interval, sampled at its
-/// recorded times (the BDF of `cbdo simulate`, at its tolerances).
+/// The centralized law `u = K x` over the run's interval
+/// ([`agent_runtime::report::centralized_reference`]).
 pub(crate) fn centralized(design: &Design, out: &RunOutput) -> Result<SimulationResult, CliError> {
-    let s = SimulationSettings {
-        t_end: out.t_stop.max(f64::MIN_POSITIVE),
-        samples: out.times.len().max(2),
-        blowup: 1e6,
-    };
-    simulate_linear(
-        centralized_matrix(&design.sys, &design.k),
-        design.sys.n(),
-        &design.x0,
-        &s,
-        &Bdf::default(),
-    )
-    .map_err(|e| CliError::numerical(format!("the centralized reference: {e}")))
+    agent_runtime::report::centralized_reference(design, out)
+        .map_err(|e| CliError::numerical(format!("the centralized reference: {e}")))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -272,7 +259,14 @@ pub(crate) fn write_outputs(
     let ep = dir.join("observer_error.csv");
     write_observer_error_csv(&files.stage(ep.clone()), &out.times, &out.observer_error)
         .map_err(|e| Staging::failed(&ep, e))?;
-    let summary = summary(a, transport, processes, design, out, centralized.i_x);
+    let summary = agent_runtime::report::summary_json(
+        &a.settings(),
+        transport,
+        processes,
+        design,
+        out,
+        centralized.i_x,
+    );
     let sp = dir.join("summary.json");
     files.write(
         sp.clone(),
@@ -351,52 +345,4 @@ fn as_simulation(out: &RunOutput) -> SimulationResult {
         i_x: out.i_xr,
         stats: IntegrationStats::default(),
     }
-}
-
-/// `summary.json` of a run.
-fn summary(
-    a: &SampledArgs,
-    transport: &str,
-    processes: usize,
-    design: &Design,
-    out: &RunOutput,
-    i_xc: f64,
-) -> serde_json::Value {
-    let t = &out.traffic;
-    let secs = out.t_stop.max(f64::MIN_POSITIVE);
-    let per_agent: Vec<f64> = t.bytes.iter().map(|&(_, b)| b as f64 / secs).collect();
-    let max = per_agent.iter().copied().fold(0.0, f64::max);
-    let mean = per_agent.iter().sum::<f64>() / per_agent.len().max(1) as f64;
-    json!({
-        "status": match out.status { RunStatus::Completed => "completed", RunStatus::Diverged { .. } => "diverged" },
-        "t_stop": out.t_stop,
-        "I_xr": out.i_xr,
-        "I_xc": i_xc,
-        "gap": out.i_xr - i_xc,
-        "observer_error_final": out.observer_error.last().copied().unwrap_or(f64::NAN),
-        "period": a.period,
-        "observer": a.observer,
-        "samples_done": out.samples_done,
-        "agents": design.sys.nodes(),
-        "transport": transport,
-        "processes": processes,
-        "messages_sent": t.sent,
-        "messages_lost": t.lost,
-        "messages_dropped_at_down_agents": t.dropped_down,
-        "bytes_sent": t.bytes.iter().map(|b| b.1).sum::<u64>(),
-        "bytes_per_agent_per_second": {"max": max, "mean": mean},
-        "samples_per_second": out.samples_done as f64 / out.elapsed_s.max(1e-12),
-        "elapsed_s": out.elapsed_s,
-        "missed_deadlines": out.missed_deadlines,
-        "memory_per_agent_bytes": {"max": out.memory_per_agent.0, "mean": out.memory_per_agent.1},
-        "realtime": out.realtime.as_ref().map(|r| json!({
-            "messages": r.messages,
-            "mean_latency_samples": r.mean_latency_samples,
-            "max_latency_samples": r.max_latency_samples,
-            "late_outputs": r.late_outputs,
-            "late_controls": r.late_controls,
-        })),
-        "faults": {"delay": a.delay, "jitter": a.jitter, "loss": a.loss, "seed": a.seed,
-                   "crashes": a.crash.iter().map(|c| json!({"agent": c.agent, "t1": c.t1, "t2": c.t2, "warm": c.warm})).collect::<Vec<_>>()},
-    })
 }

@@ -40,6 +40,7 @@ __all__ = [
     "obsv",
     "design",
     "simulate",
+    "run",
     "plant_matrices",
     "to_statespace",
 ]
@@ -346,6 +347,50 @@ def simulate(
     summary, t, x, err, xc = _cbdo.simulate_json(
         _design_text(design), int(samples), float(rtol), float(atol), str(method),
         float(rk4_step),
+    )
+    out = json.loads(summary)
+    out["t"], out["x"], out["observer_error"], out["x_c"] = t, x, err, xc
+    return out
+
+
+def run(
+    design: Any,
+    *,
+    period: float,
+    delay: float = 0.0,
+    jitter: float = 0.0,
+    loss: float = 0.0,
+    crashes: Sequence[str] = (),
+    seed: int = 0,
+    samples: int = 201,
+    observer: str = "emulation",
+) -> dict:
+    """Run a design as sampled-data agents that share nothing but messages
+    (MODEL.md section 9), in this process: ``cbdo run --transport local``.
+
+    Every agent advances its estimates at ``t_k = k period`` (which must
+    divide ``t_end``) and holds its neighbours' newest usable messages;
+    messages are delayed by ``delay`` seconds (rounded to whole samples)
+    plus a uniform ``[0, jitter]``, lost with probability ``loss``, and
+    agents crash: ``crashes`` like ``["4@2..3:warm"]`` (agent 4 down on
+    [2, 3) s, restarting with its estimates kept; ``:cold`` resets them).
+    All draws come from ``seed``: the same arguments give the same bits.
+    ``observer``: ``"emulation"`` (section 9) or ``"discrete"`` (9a).
+
+    Returns the keys of ``cbdo run``'s summary.json (``status``,
+    ``I_xr``, ``I_xc``, ``messages_sent``, ``messages_lost``,
+    ``bytes_per_agent_per_second``, ...) and the numpy arrays ``t``, ``x``,
+    ``observer_error`` and ``x_c`` (the centralized law at the same
+    times). For agents in separate processes over Zenoh use the
+    command-line program (``cbdo run --transport zenoh``).
+    """
+    if not _is_int(samples) or not _is_int(seed):
+        raise TypeError("samples and seed must be integers")
+    if isinstance(crashes, str):
+        crashes = [crashes]
+    summary, t, x, err, xc = _cbdo.run_json(
+        _design_text(design), float(period), float(delay), float(jitter), float(loss),
+        [str(c) for c in crashes], int(seed), int(samples), str(observer),
     )
     out = json.loads(summary)
     out["t"], out["x"], out["observer_error"], out["x_c"] = t, x, err, xc

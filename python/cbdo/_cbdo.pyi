@@ -73,3 +73,20 @@ def simulate_json(
     npt.NDArray[np.float64],
     npt.NDArray[np.float64],
 ]: ...
+def run_json(
+    design: str,
+    period: float,
+    delay: float,
+    jitter: float,
+    loss: float,
+    crashes: List[str],
+    seed: int,
+    samples: int,
+    observer: str,
+) -> Tuple[
+    str,
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+]: ...

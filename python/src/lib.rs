@@ -533,6 +533,74 @@ fn simulate_json<'py>(
     ))
 }
 
+/// `cbdo run` with the in-process transport (MODEL.md §9): the summary
+/// (JSON text) and the recorded `t`, `x`, `observer_error` and the
+/// centralized `x_c` at the same times.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (design, period, delay, jitter, loss, crashes, seed, samples, observer))]
+fn run_json<'py>(
+    py: Python<'py>,
+    design: &str,
+    period: f64,
+    delay: f64,
+    jitter: f64,
+    loss: f64,
+    crashes: Vec<String>,
+    seed: u64,
+    samples: usize,
+    observer: &str,
+) -> PyResult<Simulated<'py>> {
+    use agent_runtime::{Crash, FaultSpec, InProcess, ObserverKind, RunSettings};
+    let observer = match observer {
+        "emulation" => ObserverKind::Emulation,
+        "discrete" => ObserverKind::Discrete,
+        _ => {
+            return Err(value_error(format!(
+                "observer must be emulation or discrete, got '{observer}'"
+            )))
+        }
+    };
+    let crashes = crashes
+        .iter()
+        .map(|c| {
+            c.parse::<Crash>()
+                .map_err(|e| value_error(format!("crash {e}")))
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    let settings = RunSettings {
+        period,
+        samples,
+        faults: FaultSpec {
+            delay,
+            jitter,
+            loss,
+            crashes,
+            seed,
+        },
+        blowup: 1e6,
+        realtime: false,
+        observer,
+    };
+    let design = Design::parse(design).map_err(|e| value_error(format!("design: {e}")))?;
+    let (out, reference) = py.detach(|| {
+        let out = agent_runtime::run(&design, &settings, &mut InProcess, &mut |_| {})
+            .map_err(value_error)?;
+        let reference = agent_runtime::report::centralized_reference(&design, &out)
+            .map_err(|e| value_error(format!("the centralized reference: {e}")))?;
+        Ok::<_, PyErr>((out, reference))
+    })?;
+    let summary =
+        agent_runtime::report::summary_json(&settings, "local", 1, &design, &out, reference.i_x);
+    Ok((
+        summary.to_string(),
+        out.times.into_pyarray(py),
+        rows_to_numpy(py, out.plant)?,
+        out.observer_error.into_pyarray(py),
+        rows_to_numpy(py, reference.plant)?,
+    ))
+}
+
 /// The native module.
 #[pymodule]
 fn _cbdo(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -548,5 +616,6 @@ fn _cbdo(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(obsv, m)?)?;
     m.add_function(wrap_pyfunction!(design_json, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_json, m)?)?;
+    m.add_function(wrap_pyfunction!(run_json, m)?)?;
     Ok(())
 }
