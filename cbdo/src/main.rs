@@ -12,6 +12,7 @@ macro_rules! say {
 mod cover;
 mod demo;
 mod design;
+mod draw;
 mod generate;
 mod output;
 mod processes;
@@ -32,7 +33,8 @@ use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 ///
 /// Start with `cbdo demo` (the paper's microgrid example end to end, results
 /// and plots in out/). `cbdo cover` computes the cover of a (physical,
-/// communication) network pair and says how good it is; `cbdo design` and
+/// communication) network pair and says how good it is, `cbdo draw` draws
+/// it (the networks, the cover sets, one agent's view); `cbdo design` and
 /// `cbdo simulate` build and run a closed loop on your networks.
 ///
 /// Edge lists: one edge per line, two 0-based node ids separated by a comma
@@ -63,6 +65,7 @@ enum Command {
     Demo(demo::DemoArgs),
     Cover(cover::CoverArgs),
     Design(design::DesignArgs),
+    Draw(draw::DrawArgs),
     Simulate(simulate::SimulateArgs),
     Run(run::RunArgs),
     Agent(processes::AgentArgs),
@@ -144,6 +147,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         Command::Cover(a) => cover::run(a),
         Command::Generate(a) => generate::run(a),
         Command::Design(a) => design::run(a),
+        Command::Draw(a) => draw::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Run(a) => run::run(a),
         Command::Agent(a) => processes::agent(a),

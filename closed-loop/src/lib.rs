@@ -9,13 +9,17 @@
 //!   validation;
 //! * [`simulate`]: runs, sampled outputs, the performance index `I_x` and
 //!   divergence detection;
-//! * [`memory`]: transparent huge pages for a program's heap.
+//! * [`memory`]: transparent huge pages for a program's heap;
+//! * `plot` and `netplot` (feature `plot`): figures of runs, and drawings
+//!   of the networks with the cover sets.
 
 pub mod assembly;
 mod block_lu;
 pub mod design_file;
 pub mod integrate;
 pub mod memory;
+#[cfg(feature = "plot")]
+pub mod netplot;
 pub mod output;
 #[cfg(feature = "plot")]
 pub mod plot;

@@ -39,6 +39,7 @@ pub mod edgelist;
 mod error;
 pub mod generate;
 pub mod interop;
+pub mod layout;
 mod network;
 
 pub use bfs::{bfs_tree, induced_connected, path_union, shortest_path, BfsScratch};
