@@ -457,9 +457,30 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         a.out.join("summary.json"),
         serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
     )?;
+    let network = super::report::network_figure(a.nodes, &pe.edges, &ce.edges, sc.cover.sets());
+    let fig = |name: &str| a.out.join(format!("{name}.svg"));
+    let (cl, pf, oe, dm) = (
+        fig("closed_loop"),
+        fig("performance"),
+        fig("observer_error"),
+        fig("dimensions"),
+    );
+    super::report::write(
+        &mut files,
+        &a.out,
+        format!("cbdo demo: the paper's example on {} microgrids", a.nodes),
+        &summary,
+        network.into_iter().collect(),
+        &[
+            ("The plant under the centralized law x_c and the distributed law x_r at theta = 2, 7, 15", &cl),
+            ("The observer error over time at theta = 2, 7, 15 (log scale)", &oe),
+            ("I_xr - I_xc against theta (the theta sweep)", &pf),
+            ("Observer dimension per agent: traditional, the paper's cover before and after merging, pair-merge", &dm),
+        ],
+    )?;
     files.commit()?;
     say!(
-        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, observer_error.svg, performance.svg, dimensions.svg}}",
+        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, report.html, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, observer_error.svg, performance.svg, dimensions.svg}}",
         runs.len(),
         sweep_s,
         t_all.elapsed().as_secs_f64(),

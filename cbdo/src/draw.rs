@@ -138,7 +138,7 @@ fn ball(phys: &PhysicalNetwork, comm: &CommNetwork, from: u32, hops: u32) -> Vec
 }
 
 /// Positions for the shown nodes: a layout of their subgraph alone.
-fn positions(shown: &[bool], edges: &[(u32, u32)], seed: u64) -> Vec<(f64, f64)> {
+pub(crate) fn positions(shown: &[bool], edges: &[(u32, u32)], seed: u64) -> Vec<(f64, f64)> {
     let ids: Vec<u32> = (0..shown.len() as u32)
         .filter(|&i| shown[i as usize])
         .collect();

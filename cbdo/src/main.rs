@@ -17,6 +17,7 @@ mod generate;
 mod output;
 mod processes;
 mod ranges;
+mod report;
 mod run;
 mod simulate;
 

@@ -77,6 +77,12 @@ impl Staging {
     }
 
     /// Writes `bytes` to `target` (staged). Exit code 2 naming `target`.
+    /// The bytes staged for `target` so far (a figure to embed, say).
+    pub fn staged_bytes(&self, target: &Path) -> Option<Vec<u8>> {
+        let (tmp, _) = self.files.iter().rev().find(|(_, t)| t == target)?;
+        std::fs::read(tmp).ok()
+    }
+
     pub fn write(&mut self, target: PathBuf, bytes: impl AsRef<[u8]>) -> Result<(), CliError> {
         let tmp = self.stage(target.clone());
         std::fs::write(&tmp, bytes)

@@ -280,6 +280,7 @@ pub(crate) fn write_outputs(
         dim: 0,
     };
     super::simulate::plots(&mut files, dir, &run, n, design.t_end)?;
+    super::simulate::design_report(&mut files, dir, design, &summary, "cbdo run")?;
     files.commit()?;
     let t = &out.traffic;
     say!(
@@ -313,7 +314,7 @@ pub(crate) fn write_outputs(
         );
     }
     say!(
-        "wrote {} and trajectory.csv, observer_error.csv, trajectory.svg, observer_error.svg",
+        "wrote {} and trajectory.csv, observer_error.csv, trajectory.svg, observer_error.svg, report.html",
         sp.display()
     );
     if let RunStatus::Diverged { t } = out.status {

@@ -143,6 +143,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     write_observer_error_csv(&out.stage(ep.clone()), &rows.times, &rows.observer_error)
         .map_err(|e| Staging::failed(&ep, e))?;
     plots(&mut out, &a.out, &run, design.sys.n(), design.t_end)?;
+    design_report(&mut out, &a.out, &design, &summary, "cbdo simulate")?;
     out.commit()?;
     say!(
         "{} closed-loop states; {} steps ({} rejected), {} factorizations; {:.1} ms",
@@ -160,7 +161,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         d.observer_error.last().copied().unwrap_or(f64::NAN)
     );
     say!(
-        "wrote {}, {}, {} and trajectory.svg, observer_error.svg",
+        "wrote {}, {}, {} and trajectory.svg, observer_error.svg, report.html",
         csv.display(),
         ep.display(),
         sp.display()
@@ -170,6 +171,47 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         return Ok(ExitCode::from(3));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `DIR/report.html` of a run of `design`: the networks and the cover, the
+/// two plots of [`plots`], the summary and the command.
+pub(crate) fn design_report(
+    out: &mut Staging,
+    dir: &Path,
+    design: &Design,
+    summary: &serde_json::Value,
+    what: &str,
+) -> Result<(), CliError> {
+    let nodes = design.sys.nodes();
+    let mut physical: Vec<(u32, u32)> = design
+        .sys
+        .a_blocks()
+        .iter()
+        .filter(|b| b.i != b.j)
+        .map(|b| (b.i.min(b.j) as u32, b.i.max(b.j) as u32))
+        .collect();
+    physical.sort_unstable();
+    physical.dedup();
+    let network =
+        super::report::network_figure(nodes, &physical, &design.comm.edges(), design.cover.sets());
+    let (tp, ep) = (dir.join("trajectory.svg"), dir.join("observer_error.svg"));
+    super::report::write(
+        out,
+        dir,
+        format!(
+            "{what}: {nodes} nodes, {} closed-loop states",
+            closed_loop::assembly::state_count(&design.sys, &design.cover)
+        ),
+        summary,
+        network.into_iter().collect(),
+        &[
+            (
+                "The plant state: distributed x_r (dashed) against centralized x_c (solid)",
+                &tp,
+            ),
+            ("The observer error ||x^ - x|| over time (log scale)", &ep),
+        ],
+    )
 }
 
 /// The plots are drawn from at least this many samples (the requested

@@ -23,6 +23,8 @@ pub mod netplot;
 pub mod output;
 #[cfg(feature = "plot")]
 pub mod plot;
+#[cfg(feature = "plot")]
+pub mod report;
 pub mod scenario;
 pub mod simulate;
 pub mod team;
