@@ -33,8 +33,10 @@ const PAPER: (usize, f64, usize) = (20, 10.81, 4);
 /// runs the theta sweep 2, 3, 5, 7, 9, 12, 15 over 6 random initial states
 /// (in parallel, with a progress bar), runs the traditional full-order
 /// observer as baseline, and writes into --out: CSV trajectories and
-/// observer errors, a JSON summary and four SVG plots (closed_loop.svg:
-/// x_c and x_r for theta = 2, 7, 15; observer_error.svg: the observer error
+/// observer errors, a JSON summary and six SVG plots (closed_loop.svg:
+/// x_c and x_r for theta = 2, 7, 15; convergence.svg and deviation.svg:
+/// |x_r|, |x_c| and |x_r - x_c| on a log scale, the paper's steady-state
+/// view; observer_error.svg: the observer error
 /// norm over time for the same runs, log scale; performance.svg: I_xr -
 /// I_xc against theta; dimensions.svg: per-agent observer dimension).
 ///
@@ -269,6 +271,44 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     };
     let mut panels = Vec::new();
     let mut error_curves = Vec::new();
+    // the paper's steady-state view: |x_r|, |x_c| and |x_r - x_c| on a log
+    // scale (a linear axis cannot show the 1e-5 the loop reaches)
+    let norm = |x: &[Vec<f64>]| -> Vec<f64> {
+        x.iter()
+            .map(|v| v.iter().map(|a| a * a).sum::<f64>().sqrt())
+            .collect()
+    };
+    let mut norm_curves = Vec::new();
+    let mut gap_curves = Vec::new();
+    if let Some(r) = pick(15.0) {
+        let c = &r.centralized;
+        norm_curves.push(Curve::solid("centralized |x_c|", &c.times, &norm(&c.plant)));
+    }
+    for th in [2.0, 7.0, 15.0] {
+        if let Some(r) = pick(th) {
+            let (d, c) = (&r.distributed, &r.centralized);
+            norm_curves.push(Curve {
+                dashed: true,
+                ..Curve::solid(format!("|x_r|, theta = {th}"), &d.times, &norm(&d.plant))
+            });
+            let shared = d.plant.len().min(c.plant.len());
+            let diff: Vec<Vec<f64>> = (0..shared)
+                .map(|k| {
+                    d.plant[k]
+                        .iter()
+                        .zip(&c.plant[k])
+                        .map(|(a, b)| a - b)
+                        .collect()
+                })
+                .collect();
+            // from the first sample on: at t = 0 both are x(0)
+            gap_curves.push(Curve::solid(
+                format!("theta = {th}"),
+                &d.times[1.min(shared)..shared],
+                &norm(&diff)[1.min(shared)..],
+            ));
+        }
+    }
     for th in [2.0, 7.0, 15.0] {
         if let Some(r) = pick(th) {
             let path = a.out.join(format!("trajectory_theta{th}.csv"));
@@ -365,6 +405,28 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             "error norm (2-norm)",
         )
         .map_err(CliError::input)?;
+        log_lines(
+            &files.stage(a.out.join(format!("convergence.{ext}"))),
+            &norm_curves,
+            &format!(
+                "|x_r(t)| and |x_c(t)|, {} microgrids, first initial state",
+                a.nodes
+            ),
+            "time t [s]",
+            "state norm (2-norm)",
+        )
+        .map_err(CliError::input)?;
+        log_lines(
+            &files.stage(a.out.join(format!("deviation.{ext}"))),
+            &gap_curves,
+            &format!(
+                "|x_r(t) - x_c(t)|: distributed against centralized, {} microgrids",
+                a.nodes
+            ),
+            "time t [s]",
+            "deviation (2-norm)",
+        )
+        .map_err(CliError::input)?;
         dimensions(
             &files.stage(a.out.join(format!("dimensions.{ext}"))),
             &bars,
@@ -459,6 +521,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     )?;
     let network = super::report::network_figure(a.nodes, &pe.edges, &ce.edges, sc.cover.sets());
     let fig = |name: &str| a.out.join(format!("{name}.svg"));
+    let (cv, dv) = (fig("convergence"), fig("deviation"));
     let (cl, pf, oe, dm) = (
         fig("closed_loop"),
         fig("performance"),
@@ -473,6 +536,8 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         network.into_iter().collect(),
         &[
             ("The plant under the centralized law x_c and the distributed law x_r at theta = 2, 7, 15", &cl),
+            ("|x_r| and |x_c| over time (log scale): both decay to the -1 pole's e^-t", &cv),
+            ("|x_r - x_c| over time at theta = 2, 7, 15 (log scale)", &dv),
             ("The observer error over time at theta = 2, 7, 15 (log scale)", &oe),
             ("I_xr - I_xc against theta (the theta sweep)", &pf),
             ("Observer dimension per agent: traditional, the paper's cover before and after merging, pair-merge", &dm),
@@ -480,7 +545,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     )?;
     files.commit()?;
     say!(
-        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, report.html, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, observer_error.svg, performance.svg, dimensions.svg}}",
+        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, report.html, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, convergence.svg, deviation.svg, observer_error.svg, performance.svg, dimensions.svg}}",
         runs.len(),
         sweep_s,
         t_all.elapsed().as_secs_f64(),

@@ -12,6 +12,9 @@ use cover_solver::{CoverJob, CoverProblem};
 use super::output::Staging;
 use super::CliError;
 
+/// An undirected edge `(u, v)`, `u < v`.
+type Edge = (u32, u32);
+
 /// Whole-network drawings stay readable up to this many nodes.
 pub const DRAW_WHOLE_MAX: usize = 2000;
 
@@ -238,7 +241,7 @@ fn agent_view(
     phys: &PhysicalNetwork,
     comm: &CommNetwork,
     sets: &[Vec<u32>],
-    (pe, ce, both): (&[(u32, u32)], &[(u32, u32)], &[(u32, u32)]),
+    (pe, ce, both): (&[Edge], &[Edge], &[Edge]),
 ) -> Result<(), CliError> {
     let n_nodes = phys.nodes();
     let mine: Vec<(usize, &[u32])> = sets
