@@ -121,7 +121,7 @@ impl Default for CoverJob {
     }
 }
 
-/// What [`CoverJob::pruned`] did.
+/// What pruning ([`CoverJob::prune`]) did.
 #[derive(Debug, Clone, Serialize)]
 pub struct PruneSummary {
     /// Sets deleted.
