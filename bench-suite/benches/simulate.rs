@@ -14,7 +14,7 @@ fn whole_run(c: &mut Criterion) {
     let mut g = c.benchmark_group("simulate_10s");
     g.sample_size(20);
     let sc = example(47, 0.85, CoverKind::Paper, 1).unwrap();
-    let cl = sc.assemble_for_tests(15.0);
+    let cl = sc.assemble(15.0).expect("the example assembles");
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = SimulationSettings::default();
     g.bench_function(BenchmarkId::from_parameter(47), |b| {
@@ -28,7 +28,7 @@ fn set_up(c: &mut Criterion) {
     g.sample_size(20);
     for n in [47usize, 1_000] {
         let sc = example(n, 0.85, CoverKind::Paper, 1).unwrap();
-        let cl = sc.assemble_for_tests(15.0);
+        let cl = sc.assemble(15.0).expect("the example assembles");
         let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
         let s = SimulationSettings {
             t_end: 1e-12,

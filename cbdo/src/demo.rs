@@ -54,6 +54,10 @@ pub struct DemoArgs {
     /// Seed of the networks and of the system parameters.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Mean degree of the physical network, in [2, 22] (the paper's two
+    /// networks have 59 edges on 47 nodes: 2.5).
+    #[arg(long, default_value_t = 3.0, value_parser = mean_degree, allow_negative_numbers = true)]
+    mean_degree: f64,
     /// Random initial states per theta.
     #[arg(long, default_value_t = 6)]
     initial_states: usize,
@@ -66,6 +70,15 @@ pub struct DemoArgs {
     /// Also write PNG versions of the plots.
     #[arg(long)]
     png: bool,
+}
+
+fn mean_degree(s: &str) -> Result<f64, String> {
+    let v = super::ranges::bounded_positive(s)?;
+    if (2.0..=22.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("must be in [2, 22], got {v}"))
+    }
 }
 
 fn status_str(r: &Run) -> String {
@@ -87,7 +100,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     }
     let t_all = Instant::now();
     let mut files = Staging::in_dir(&a.out)?;
-    let pe = random_grid(a.nodes, 3.0, a.seed);
+    let pe = random_grid(a.nodes, a.mean_degree, a.seed);
     let ce = rewire_communication(a.nodes, &pe, a.similarity, a.seed.wrapping_add(7));
     let phys = PhysicalNetwork::from_edges(a.nodes, &pe, false).map_err(CliError::input)?;
     let comm = CommNetwork::from_edges(a.nodes, &ce).map_err(CliError::input)?;
@@ -507,7 +520,8 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             "cover_states": dim_c, "cover_time_s": tc, "cover_gap": gap_c});
     }
     let summary = json!({
-        "nodes": a.nodes, "similarity": spc, "seed": a.seed,
+        "nodes": a.nodes, "similarity": spc, "seed": a.seed, "mean_degree": a.mean_degree,
+        "physical_edges": pe.edges.len(), "comm_edges": ce.edges.len(),
         "cover": {"phase1": {"max": s1.max_dim, "mean": s1.mean_dim, "min": s1.min_dim, "sets": s1.sets_count},
                   "merged": {"max": s2.max_dim, "mean": s2.mean_dim, "min": s2.min_dim, "sets": s2.sets_count},
                   "pair_merge": {"max": s3.max_dim, "mean": s3.mean_dim, "min": s3.min_dim, "sets": s3.sets_count},

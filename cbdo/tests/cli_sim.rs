@@ -237,6 +237,9 @@ fn demo_runs_end_to_end_on_a_small_network() {
         "observer_error_theta15.csv",
         "performance.svg",
         "dimensions.svg",
+        "convergence.svg",
+        "deviation.svg",
+        "report.html",
         "trajectory_theta15.csv",
     ] {
         let p = d.join(f);
@@ -276,6 +279,48 @@ fn demo_runs_end_to_end_on_a_small_network() {
         "{b}"
     );
     assert!(num(b, "cover_states") < num(b, "states"));
+}
+
+#[test]
+fn the_demo_takes_the_papers_mean_degree() {
+    // the paper's networks: 59 edges on 47 nodes (mean degree 2.5)
+    let d = tmp("degree");
+    let edges = |degree: &str| -> (u64, u64) {
+        let out = d.join(degree);
+        let st = cbdo()
+            .args(["demo", "--mean-degree", degree, "--initial-states", "1"])
+            .args(["--no-baseline", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        let lines = std::fs::read_to_string(out.join("physical.csv"))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .count() as u64;
+        assert_eq!(s["physical_edges"].as_u64(), Some(lines));
+        (lines, s["comm_edges"].as_u64().unwrap())
+    };
+    let (p25, c25) = edges("2.5");
+    let (p3, _) = edges("3");
+    assert!((57..=61).contains(&p25), "{p25}");
+    assert!((69..=73).contains(&p3), "{p3}");
+    assert_eq!(c25, p25);
+    let st = cbdo()
+        .args(["demo", "--mean-degree", "1.5", "--out"])
+        .arg(d.join("bad"))
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("must be in [2, 22]"));
 }
 
 #[test]

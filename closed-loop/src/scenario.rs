@@ -351,18 +351,18 @@ impl Scenario {
 
     /// The assembled closed loop at `theta` (gamma = 100 theta^2).
     ///
-    /// # Panics
-    /// If the design or assembly fails (for tests and examples on known
-    /// good scenarios; use [`Scenario::design_file`] and
-    /// [`ClosedLoop::new`] to handle errors).
-    pub fn assemble_for_tests(&self, theta: f64) -> ClosedLoop {
-        let d = self.complete_design(theta, None).expect("design");
+    /// # Errors
+    /// Design or assembly errors.
+    pub fn assemble(&self, theta: f64) -> Result<ClosedLoop, ScenarioError> {
+        let d = self.complete_design(theta, None)?;
         let opt = LoopOptions {
             saturation: d.saturation,
             coupling: d.coupling,
             leader_uses_applied_input: false,
         };
-        ClosedLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt).expect("assembly")
+        Ok(ClosedLoop::new(
+            &d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt,
+        )?)
     }
 
     /// Runs the distributed loop and the centralized reference at `theta`.

@@ -46,7 +46,7 @@ fn the_full_cover_is_the_traditional_observer() {
         sc.cover.d_all().iter().all(|&d| d == 8),
         "every agent estimates all 8 nodes"
     );
-    let cl = sc.assemble_for_tests(10.0);
+    let cl = sc.assemble(10.0).unwrap();
     assert_eq!(cl.dim(), 2 * 8 + 2 * 8 * 8);
     // each agent's fused estimate of node j is its single estimate in the set
     for row in 0..cl.f.nrows() {
@@ -62,7 +62,7 @@ fn the_full_cover_is_the_traditional_observer() {
 #[test]
 fn fused_estimate_is_the_plain_average_over_the_sets() {
     let sc = example(30, 0.7, CoverKind::Paper, 4).unwrap();
-    let cl = sc.assemble_for_tests(5.0);
+    let cl = sc.assemble(5.0).unwrap();
     // row of F for (agent i, node j): one entry per set of P_i containing j,
     // each with weight 1 / count, pointing at x^_ij^(q)
     let mut checked = 0;
@@ -222,7 +222,7 @@ fn bad_design_files_name_the_key() {
 #[test]
 fn a_team_of_threads_gives_the_same_bits_as_one_thread() {
     let sc = example(400, 0.85, CoverKind::Paper, 3).unwrap();
-    let cl = sc.assemble_for_tests(15.0);
+    let cl = sc.assemble(15.0).unwrap();
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = SimulationSettings {
         t_end: 0.3,
@@ -248,7 +248,7 @@ fn a_team_of_threads_gives_the_same_bits_as_one_thread() {
 #[test]
 fn the_observer_error_sums_every_estimate() {
     let sc = example(100, 0.85, CoverKind::Paper, 1).unwrap();
-    let cl = sc.assemble_for_tests(15.0);
+    let cl = sc.assemble(15.0).unwrap();
     assert!(cl.dim() - cl.plant_dim() > closed_loop::team::CHUNK);
     let z: Vec<f64> = (0..cl.dim()).map(|k| (k as f64 * 0.37).sin()).collect();
     let n = cl.n;
@@ -282,7 +282,7 @@ fn the_observer_error_sums_every_estimate() {
 fn state_count_before_assembly_is_the_assembled_dimension() {
     for kind in [CoverKind::Paper, CoverKind::Full] {
         let sc = example(12, 0.85, kind, 5).unwrap();
-        let cl = sc.assemble_for_tests(5.0);
+        let cl = sc.assemble(5.0).unwrap();
         assert_eq!(state_count(&sc.sys, &sc.cover), cl.dim());
     }
 }

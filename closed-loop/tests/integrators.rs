@@ -97,7 +97,7 @@ fn bdf_on_an_oscillator_and_rk4_on_a_mild_problem() {
 fn implicit_and_explicit_agree_on_a_small_closed_loop() {
     let sc = example(8, 0.85, CoverKind::Paper, 3).unwrap();
     let theta = 2.0; // g = 800: RK4 stable with 2e-5 steps
-    let cl = sc.assemble_for_tests(theta);
+    let cl = sc.assemble(theta).unwrap();
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = SimulationSettings {
         t_end: 2.0,
@@ -165,7 +165,7 @@ fn divergence_is_detected_with_time_and_component() {
 #[test]
 fn default_bdf_is_accurate_on_the_stiff_example() {
     let sc = example(20, 0.85, CoverKind::Paper, 2).unwrap();
-    let cl = sc.assemble_for_tests(15.0);
+    let cl = sc.assemble(15.0).unwrap();
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = SimulationSettings {
         t_end: 10.0,

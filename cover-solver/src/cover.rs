@@ -112,17 +112,6 @@ impl Cover {
         self.d.iter().sum()
     }
 
-    /// `O(P_i)`: the union of the sets containing `i`, sorted.
-    pub fn union_of(&self, i: usize) -> Vec<u32> {
-        let mut u: Vec<u32> = self.member[i]
-            .iter()
-            .flat_map(|&p| self.sets[p as usize].iter().copied())
-            .collect();
-        u.sort_unstable();
-        u.dedup();
-        u
-    }
-
     /// Number of sets containing both `a` and `b` (`|P_a ∩ P_b|`).
     pub fn shared_sets(&self, a: usize, b: usize) -> usize {
         intersect_count(&self.member[a], &self.member[b])

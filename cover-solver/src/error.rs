@@ -30,14 +30,6 @@ pub enum CoverError {
         /// Requirement pairs plus nodes without a pair.
         requirements: usize,
     },
-    /// The exact search hit a limit before proving optimality.
-    #[error("the exact search stopped at its limit after {nodes_explored} nodes without proving optimality (best value found {value})")]
-    NotProven {
-        /// Best objective value found.
-        value: f64,
-        /// Branch-and-bound nodes explored.
-        nodes_explored: u64,
-    },
     /// The strategy does not offer what was asked.
     #[error("{0}")]
     Unsupported(String),

@@ -100,19 +100,18 @@ impl CoverStrategy for Exact {
         "exact"
     }
 
-    /// The optimal cover, or [`CoverError::NotProven`] when a limit was hit
-    /// (use [`Exact::search`] to get the best cover found then).
+    /// The optimal cover, or when a limit stopped the search the best cover
+    /// found, with `info.proven_optimal` saying which (a limit is an
+    /// answer, not an error; [`Exact::search`] has the search's counts).
     fn solve(&self, problem: &CoverProblem<'_>) -> Result<CoverSolution, CoverError> {
         let s = self.search(problem)?;
-        if !s.optimal {
-            return Err(CoverError::NotProven {
-                value: s.value,
-                nodes_explored: s.nodes_explored,
-            });
-        }
+        let info = SolveInfo {
+            proven_optimal: Some(s.optimal),
+            ..SolveInfo::new(self.name())
+        };
         Ok(CoverSolution {
             cover: s.cover,
-            info: SolveInfo::new(self.name()),
+            info,
         })
     }
 }

@@ -12,7 +12,7 @@ use crate::{
     lower_bounds, pareto_check, prune, validate, CoverCost, CoverError, CoverObjective,
     CoverProblem, CoverSolution, CoverStats, CoverStrategy, Exact, ExactSettings, LowerBounds,
     MultiStart, MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
-    ParetoMove, SolveInfo, Violation,
+    ParetoMove, Violation,
 };
 
 /// Which strategy a [`CoverJob`] runs.
@@ -285,13 +285,9 @@ impl CoverJob {
                         ..Default::default()
                     },
                 };
-                let s = exact.search(problem)?;
-                let info = SolveInfo::new(exact.name());
-                let sol = CoverSolution {
-                    cover: s.cover,
-                    info,
-                };
-                Ok((exact.name().to_string(), sol, Some(s.optimal)))
+                let sol = exact.solve(problem)?;
+                let proven = sol.info.proven_optimal;
+                Ok((exact.name().to_string(), sol, proven))
             }
             StrategyKind::PairMerge => {
                 let settings = PairMergeSettings {

@@ -88,6 +88,10 @@ pub struct SolveInfo {
     pub merge_limit_hit: Vec<u32>,
     /// The merge limit in force.
     pub merge_limit: usize,
+    /// For a strategy that proves optimality ([`crate::Exact`]): whether it
+    /// did (`Some(false)`: a limit stopped the search, and the cover is
+    /// the best one found); `None` for the heuristics.
+    pub proven_optimal: Option<bool>,
 }
 
 impl SolveInfo {

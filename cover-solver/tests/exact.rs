@@ -149,8 +149,8 @@ fn exact_refuses_large_problems_and_reports_unproven_searches() {
     let s = cut.search(&problem).unwrap();
     assert!(!s.optimal);
     assert!(validate(&problem, &s.cover).is_empty());
-    assert!(matches!(
-        cut.solve(&problem),
-        Err(CoverError::NotProven { .. })
-    ));
+    // through the strategy trait: the same cover, its status in the info
+    let sol = cut.solve(&problem).unwrap();
+    assert_eq!(sol.info.proven_optimal, Some(false));
+    assert_eq!(sol.cover.sets(), s.cover.sets());
 }

@@ -431,11 +431,6 @@ impl Lmi {
         }
     }
 
-    /// Adds `w * x_v` to the objective.
-    pub fn minimize_scalar(&mut self, v: usize, w: f64) {
-        self.objective.push((v, w));
-    }
-
     /// The conic form: every constraint `S(x) = C + sum x_k M_k ⪰ 0`
     /// becomes `s = svec(S(x))`, i.e. `A x + s = b` with `b = svec(C)` and
     /// the columns of `A` the `-svec(M_k)`.

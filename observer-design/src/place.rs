@@ -278,12 +278,6 @@ impl PbhReport {
             .filter(|m| m.2 < self.tolerance)
             .collect()
     }
-
-    /// The modes that fail and are not strictly stable (`Re >= 0`): a pair
-    /// is stabilizable when this is empty.
-    pub fn failing_unstable(&self) -> Vec<(f64, f64, f64)> {
-        self.failing().into_iter().filter(|m| m.0 >= 0.0).collect()
-    }
 }
 
 /// Default PBH tolerance: a mode fails when `sigma_min([A - lambda I, B])`

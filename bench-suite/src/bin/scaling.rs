@@ -140,7 +140,7 @@ fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>)
         std::fs::write(path, d.to_json(&extra).to_string()).expect("write design");
     }
     let t0 = Instant::now();
-    let cl = sc.assemble_for_tests(15.0);
+    let cl = sc.assemble(15.0).expect("the example assembles");
     let t_build = t0.elapsed().as_secs_f64();
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = closed_loop::simulate::SimulationSettings::default();
@@ -366,7 +366,7 @@ fn simulate_tol(nodes: usize, rtol: f64, samples: usize, reps: usize) {
     use closed_loop::scenario::{example, CoverKind};
     use closed_loop::simulate::SimulationSettings;
     let sc = example(nodes, 0.85, CoverKind::Paper, 1).expect("example builds");
-    let cl = sc.assemble_for_tests(15.0);
+    let cl = sc.assemble(15.0).expect("the example assembles");
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = SimulationSettings {
         samples,
