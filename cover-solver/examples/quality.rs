@@ -1,7 +1,8 @@
 //! Cover quality of every strategy on the shipped grids and on random
 //! networks: total states, worst agent, mean, messages, time, and the
 //! lower bounds; the optimum on the grids of at most 40 nodes. Run with
-//! `cargo run --release -p cover-solver --example quality`.
+//! `cargo run --release -p cover-solver --example quality` (`-- --baseline`:
+//! only the path baseline against pair-merge on the grids).
 
 use std::time::Instant;
 
@@ -19,6 +20,29 @@ struct Row {
     cost: CoverCost,
     mean: f64,
     ms: f64,
+}
+
+/// The plainest valid cover, as a baseline: one shortest communication
+/// path per requirement pair `{i, j}` (`j ∈ N_i`), a singleton for every
+/// node without a pair, then every improving Pareto move (`prune`).
+fn path_baseline(problem: &CoverProblem<'_>) -> cover_solver::Cover {
+    let n = problem.nodes();
+    let mut sets = Vec::new();
+    let mut paired = vec![false; n];
+    for (i, j) in problem.requirement_pairs() {
+        let path = cover_graph::shortest_path(problem.communication(), i, j).unwrap();
+        paired[i as usize] = true;
+        paired[j as usize] = true;
+        sets.push(path);
+    }
+    sets.extend(
+        (0..n as u32)
+            .filter(|&i| !paired[i as usize])
+            .map(|i| vec![i]),
+    );
+    let mut cover = cover_solver::Cover::from_sets(n, sets).unwrap();
+    prune(problem, &mut cover);
+    cover
 }
 
 fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
@@ -50,6 +74,13 @@ fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
     let mut pp = PaperGreedy::default().solve(problem).unwrap().cover;
     prune(problem, &mut pp);
     push("paper + prune", &pp, t.elapsed().as_secs_f64() * 1e3);
+    let t = Instant::now();
+    let b = path_baseline(problem);
+    push(
+        "path baseline (+ prune)",
+        &b,
+        t.elapsed().as_secs_f64() * 1e3,
+    );
     for (name, objective) in [
         ("pair-merge (total)", CoverObjective::Total),
         ("pair-merge (max)", CoverObjective::Max),
@@ -88,7 +119,33 @@ fn run_all(problem: &CoverProblem<'_>) -> Vec<Row> {
     rows
 }
 
+/// `--baseline`: the path baseline against pair-merge on the grids.
+fn baseline_only() {
+    println!("| grid | path baseline: total / worst | pair-merge (total): total / worst | pair-merge (mix 0.8): total / worst |");
+    println!("|---|---|---|---|");
+    for name in common::GRIDS {
+        let (p, c) = common::load_grid(name);
+        let problem = CoverProblem::new(&p, &c).unwrap();
+        let cost = |cover: &cover_solver::Cover| CoverCost::of(cover, &c, 2);
+        let b = cost(&path_baseline(&problem));
+        let t = cost(&PairMerge::default().solve(&problem).unwrap().cover);
+        let m = cost(
+            &PairMerge::with_objective(CoverObjective::Mix(0.8))
+                .solve(&problem)
+                .unwrap()
+                .cover,
+        );
+        println!(
+            "| {name} | {} / {} | {} / {} | {} / {} |",
+            b.total, b.max, t.total, t.max, m.total, m.max
+        );
+    }
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "--baseline") {
+        return baseline_only();
+    }
     println!("| grid | strategy | total states | max | mean | messages | time [ms] |");
     println!("|---|---|---|---|---|---|---|");
     for name in common::GRIDS {
