@@ -290,6 +290,25 @@ pub fn run(
     transport: &mut dyn Transport,
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunOutput, RuntimeError> {
+    let mut go_on = |t| {
+        progress(t);
+        true
+    };
+    let out = run_until(design, settings, transport, &mut go_on)?;
+    Ok(out.unwrap_or_else(RunOutput::new))
+}
+
+/// [`run`], asking `progress` every 1,024 samples whether to go on: `None`
+/// when it said no (an interrupted run, e.g. Ctrl-C in a front end).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_until(
+    design: &Design,
+    settings: &RunSettings,
+    transport: &mut dyn Transport,
+    progress: &mut dyn FnMut(f64) -> bool,
+) -> Result<Option<RunOutput>, RuntimeError> {
     let (grid, mut group, mut plant) = build(design, settings)?;
     let mem: Vec<usize> = group.agents().iter().map(Agent::memory_bytes).collect();
     let start = Instant::now();
@@ -326,14 +345,14 @@ pub fn run(
         if settings.realtime {
             out.pace(grid.time(k + 1), start);
         }
-        if k % 1024 == 0 {
-            progress(t);
+        if k % 1024 == 0 && !progress(t) {
+            return Ok(None);
         }
     }
     out.i_xr = plant.performance_index();
     out.traffic = group.traffic().clone();
     out.elapsed_s = start.elapsed().as_secs_f64();
-    Ok(out)
+    Ok(Some(out))
 }
 
 /// The largest magnitude of a state (NaN counts as infinite).

@@ -11,7 +11,8 @@ Networks are given as a path to an edge list (``s,t`` per line), an
 
 Bad input raises ``ValueError`` (``TypeError`` for a wrong type) with the
 command-line program's message; a diverged simulation is a status, not an
-exception. Long calls release the GIL; ``simulate`` stops on Ctrl-C.
+exception. Long calls release the GIL; ``simulate`` and ``run`` stop on
+Ctrl-C.
 """
 
 from __future__ import annotations
@@ -382,7 +383,8 @@ def run(
     ``bytes_per_agent_per_second``, ...) and the numpy arrays ``t``, ``x``,
     ``observer_error`` and ``x_c`` (the centralized law at the same
     times). For agents in separate processes over Zenoh use the
-    command-line program (``cbdo run --transport zenoh``).
+    command-line program (``cbdo run --transport zenoh``). Releases the
+    GIL; Ctrl-C stops it (``KeyboardInterrupt``).
     """
     if not _is_int(samples) or not _is_int(seed):
         raise TypeError("samples and seed must be integers")

@@ -584,8 +584,27 @@ fn run_json<'py>(
     };
     let design = Design::parse(design).map_err(|e| value_error(format!("design: {e}")))?;
     let (out, reference) = py.detach(|| {
-        let out = agent_runtime::run(&design, &settings, &mut InProcess, &mut |_| {})
+        // Ctrl-C: between samples, at most every SIGNAL_CHECK
+        let mut pending: Option<PyErr> = None;
+        let mut last = Instant::now();
+        let mut go_on = |_t: f64| {
+            if last.elapsed() < SIGNAL_CHECK {
+                return true;
+            }
+            last = Instant::now();
+            match Python::attach(|py| py.check_signals()) {
+                Ok(()) => true,
+                Err(e) => {
+                    pending = Some(e);
+                    false
+                }
+            }
+        };
+        let run = agent_runtime::runtime::run_until(&design, &settings, &mut InProcess, &mut go_on)
             .map_err(value_error)?;
+        let Some(out) = run else {
+            return Err(pending.unwrap_or_else(|| value_error("the run was interrupted")));
+        };
         let reference = agent_runtime::report::centralized_reference(&design, &out)
             .map_err(|e| value_error(format!("the centralized reference: {e}")))?;
         Ok::<_, PyErr>((out, reference))

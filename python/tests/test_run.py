@@ -49,3 +49,34 @@ def test_run_refuses_bad_options():
         cbdo.run(d, period=1e-2, crashes=["x@1..2"])
     with pytest.raises(ValueError, match="observer"):
         cbdo.run(d, period=1e-2, observer="kalman")
+
+
+def test_ctrl_c_stops_a_long_run():
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    import time
+    script = textwrap.dedent("""
+        import cbdo
+        phys, comm = cbdo.generate(47, seed=1)
+        d = cbdo.design(phys, comm, theta=15.0, t_end=100.0)
+        print("ready", flush=True)
+        cbdo.run(d, period=1e-4)
+        print("finished", flush=True)
+    """)
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(0.5)
+        t0 = time.perf_counter()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        stopped_in = time.perf_counter() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert "KeyboardInterrupt" in err
+    assert stopped_in < 5.0
