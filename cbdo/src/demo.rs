@@ -7,7 +7,9 @@ use std::time::Instant;
 use clap::Args;
 use closed_loop::integrate::{Bdf, Reporting};
 use closed_loop::output::{write_observer_error_csv, write_trajectory_csv};
-use closed_loop::plot::{dimensions, log_lines, performance, trajectories, Curve, TrajectoryPanel};
+use closed_loop::plot::{
+    dimension_summary, dimensions, log_lines, performance, trajectories, Curve, TrajectoryPanel,
+};
 use closed_loop::scenario::{example_on, random_x0, CoverKind, Run, Scenario};
 use closed_loop::simulate::Status;
 use cover_graph::{random_grid, rewire_communication, similarity, CommNetwork, PhysicalNetwork};
@@ -33,8 +35,10 @@ const PAPER: (usize, f64, usize) = (20, 10.81, 4);
 /// runs the theta sweep 2, 3, 5, 7, 9, 12, 15 over 6 random initial states
 /// (in parallel, with a progress bar), runs the traditional full-order
 /// observer as baseline, and writes into --out: CSV trajectories and
-/// observer errors, a JSON summary and six SVG plots (closed_loop.svg:
-/// x_c and x_r for theta = 2, 7, 15; convergence.svg and deviation.svg:
+/// observer errors, a JSON summary and eight SVG plots (closed_loop.svg:
+/// x_c and x_r for theta = 2, 7, 15; paper_trajectories.svg and
+/// dimension_summary.svg: the paper's trajectory and dimension figures as
+/// it draws them; convergence.svg and deviation.svg:
 /// |x_r|, |x_c| and |x_r - x_c| on a log scale, the paper's steady-state
 /// view; observer_error.svg: the observer error
 /// norm over time for the same runs, log scale; performance.svg: I_xr -
@@ -395,6 +399,41 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             sc.t_end,
         )
         .map_err(CliError::input)?;
+        // the paper's layout: x_c alone, then x_r against x_c at theta =
+        // 15, 7, 2
+        if let Some(r) = pick(15.0) {
+            let c = &r.centralized;
+            let mut paper = vec![TrajectoryPanel {
+                title: "centralized law x_c".into(),
+                t_r: &[],
+                x_r: &[],
+                t_c: &c.times,
+                x_c: &c.plant,
+            }];
+            paper.extend(panels.iter().rev().cloned());
+            trajectories(
+                &files.stage(a.out.join(format!("paper_trajectories.{ext}"))),
+                &paper,
+                &comps,
+                sc.t_end,
+            )
+            .map_err(CliError::input)?;
+        }
+        let stat = |c: &CoverStats| [c.max_dim as f64, c.mean_dim, c.min_dim as f64];
+        let trad = (n * a.nodes) as f64;
+        dimension_summary(
+            &files.stage(a.out.join(format!("dimension_summary.{ext}"))),
+            &[
+                ("traditional".into(), [trad; 3]),
+                ("before merging".into(), stat(&s1)),
+                ("after merging".into(), stat(&s2)),
+            ],
+            &format!(
+                "Observer dimension per agent, {} microgrids (n = {n})",
+                a.nodes
+            ),
+        )
+        .map_err(CliError::input)?;
         performance(
             &files.stage(a.out.join(format!("performance.{ext}"))),
             &thetas,
@@ -536,6 +575,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     let network = super::report::network_figure(a.nodes, &pe.edges, &ce.edges, sc.cover.sets());
     let fig = |name: &str| a.out.join(format!("{name}.svg"));
     let (cv, dv) = (fig("convergence"), fig("deviation"));
+    let (pt, ds) = (fig("paper_trajectories"), fig("dimension_summary"));
     let (cl, pf, oe, dm) = (
         fig("closed_loop"),
         fig("performance"),
@@ -550,16 +590,18 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         network.into_iter().collect(),
         &[
             ("The plant under the centralized law x_c and the distributed law x_r at theta = 2, 7, 15", &cl),
+            ("As the paper draws it: x_c alone, then x_r against x_c at theta = 15, 7, 2", &pt),
             ("|x_r| and |x_c| over time (log scale): both decay to the -1 pole's e^-t", &cv),
             ("|x_r - x_c| over time at theta = 2, 7, 15 (log scale)", &dv),
             ("The observer error over time at theta = 2, 7, 15 (log scale)", &oe),
             ("I_xr - I_xc against theta (the theta sweep)", &pf),
             ("Observer dimension per agent: traditional, the paper's cover before and after merging, pair-merge", &dm),
+            ("As the paper draws it: max / mean / min dimension, traditional, before and after merging", &ds),
         ],
     )?;
     files.commit()?;
     say!(
-        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, report.html, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, convergence.svg, deviation.svg, observer_error.svg, performance.svg, dimensions.svg}}",
+        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, report.html, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, paper_trajectories.svg, convergence.svg, deviation.svg, observer_error.svg, performance.svg, dimensions.svg, dimension_summary.svg}}",
         runs.len(),
         sweep_s,
         t_all.elapsed().as_secs_f64(),

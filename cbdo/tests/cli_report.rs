@@ -167,7 +167,7 @@ fn the_demo_report_opens_and_shows_every_figure() {
         "{}",
         String::from_utf8_lossy(&st.stderr)
     );
-    check_report(&d.join("out/report.html"), 7, &d);
+    check_report(&d.join("out/report.html"), 9, &d);
 }
 
 #[test]

@@ -239,6 +239,8 @@ fn demo_runs_end_to_end_on_a_small_network() {
         "dimensions.svg",
         "convergence.svg",
         "deviation.svg",
+        "paper_trajectories.svg",
+        "dimension_summary.svg",
         "report.html",
         "trajectory_theta15.csv",
     ] {
@@ -250,6 +252,25 @@ fn demo_runs_end_to_end_on_a_small_network() {
     }
     let svg = std::fs::read_to_string(d.join("performance.svg")).unwrap();
     assert!(svg.contains("observer gain theta") && svg.contains("I_xr - I_xc"));
+    // the paper's layouts: x_c alone first, then theta = 15, 7, 2; the
+    // max / mean / min bars with their values
+    let svg = std::fs::read_to_string(d.join("paper_trajectories.svg")).unwrap();
+    let at = |s: &str| svg.find(s).unwrap_or_else(|| panic!("{s}"));
+    assert!(at("centralized law x_c") < at("theta = 15:"));
+    assert!(at("theta = 15:") < at("theta = 7:") && at("theta = 7:") < at("theta = 2:"));
+    let bars = std::fs::read_to_string(d.join("dimension_summary.svg")).unwrap();
+    // (traditional: n N = 20 states on every agent)
+    for label in [
+        "traditional",
+        "before merging",
+        "after merging",
+        "max",
+        "mean",
+        "min",
+        "\n20\n",
+    ] {
+        assert!(bars.contains(label), "{label}");
+    }
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
     let sweep = s["sweep"].as_array().unwrap();

@@ -77,7 +77,9 @@ impl Figure for Dims<'_> {
     }
 }
 
-/// Trajectories of one run for the closed-loop figure.
+/// Trajectories of one run for the closed-loop figure (`x_r` empty: the
+/// centralized law alone, drawn solid).
+#[derive(Debug, Clone)]
 pub struct TrajectoryPanel<'a> {
     /// Panel title.
     pub title: String,
@@ -307,10 +309,19 @@ fn trajectories_draw<DB: DrawingBackend>(
                 pixels,
             );
             drawn.extend(xc.iter().chain(&xr).copied());
+            let style = col.stroke_width(2);
+            if p.x_r.is_empty() {
+                // a panel of the centralized law alone, drawn solid
+                chart
+                    .draw_series(LineSeries::new(xc, style))
+                    .map_err(|e| e.to_string())?
+                    .label(name.as_str())
+                    .legend(move |c| swatch(Swatch::Solid, style, c));
+                continue;
+            }
             chart
                 .draw_series(LineSeries::new(xc, col.mix(0.5).stroke_width(2)))
                 .map_err(|e| e.to_string())?;
-            let style = col.stroke_width(2);
             chart
                 .draw_series(DashedLineSeries::new(xr, 6, 4, style))
                 .map_err(|e| e.to_string())?
@@ -489,6 +500,82 @@ fn dimensions_draw<DB: DrawingBackend>(
     }
     legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
     Ok(())
+}
+
+fn dimension_summary_draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    series: &[(String, [f64; 3])],
+    title: &str,
+) -> Result<(), String> {
+    let top = series.iter().flat_map(|s| s.1).fold(1.0f64, f64::max) * 1.3;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5..2.5, 0.0..top)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(3)
+        .x_label_formatter(&|x: &f64| match x.round() as i64 {
+            0 => "max".into(),
+            1 => "mean".into(),
+            2 => "min".into(),
+            _ => String::new(),
+        })
+        .y_desc("observer dimension per agent n D(P_i)  [states]")
+        .y_label_formatter(&|y| format!("{:.0}", y))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let w = 0.8 / series.len().max(1) as f64;
+    for (k, (name, vals)) in series.iter().enumerate() {
+        let col = PALETTE[k % PALETTE.len()];
+        let off = -0.4 + w * k as f64;
+        chart
+            .draw_series(vals.iter().enumerate().map(|(i, &v)| {
+                let x0 = i as f64 + off;
+                Rectangle::new([(x0, 0.0), (x0 + 0.95 * w, v)], col.filled())
+            }))
+            .map_err(|e| e.to_string())?
+            .label(name.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], col.filled()));
+        chart
+            .draw_series(vals.iter().enumerate().map(|(i, &v)| {
+                let label = if (v - v.round()).abs() < 1e-9 {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.2}")
+                };
+                Text::new(label, (i as f64 + off, v + 0.02 * top), ("sans-serif", 12))
+            }))
+            .map_err(|e| e.to_string())?;
+    }
+    legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
+    Ok(())
+}
+
+struct DimSummary<'a>(&'a [(String, [f64; 3])], &'a str);
+impl Figure for DimSummary<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        dimension_summary_draw(root, self.0, self.1)
+    }
+}
+
+/// The paper's dimension figure: max, mean and min observer dimension per
+/// agent, one bar of each per series (traditional, before merging, after
+/// merging), values written above the bars.
+///
+/// # Errors
+/// [`PlotError`] if the file cannot be written.
+pub fn dimension_summary(
+    path: &Path,
+    series: &[(String, [f64; 3])],
+    title: &str,
+) -> Result<(), PlotError> {
+    render(path, (900, 520), &DimSummary(series, title))
 }
 
 /// The paper's bar chart: per-agent observer dimension for each series
