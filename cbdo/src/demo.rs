@@ -501,7 +501,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             full.t_end,
             format!("traditional observer, {states} states (--no-baseline skips it)"),
         );
-        let report = |t: f64| super::report_time(&pb, t);
+        let report = |t: f64| {
+            super::report_time(&pb, t);
+            closed_loop::integrate::Flow::Continue
+        };
         let reporting = Reporting {
             inner: &bdf,
             report: &report,

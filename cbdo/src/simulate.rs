@@ -113,7 +113,10 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
             closed_loop::assembly::state_count(&design.sys, &design.cover)
         ),
     );
-    let report = |t: f64| super::report_time(&pb, t);
+    let report = |t: f64| {
+        super::report_time(&pb, t);
+        closed_loop::integrate::Flow::Continue
+    };
     let reporting = Reporting {
         inner: integ,
         report: &report,

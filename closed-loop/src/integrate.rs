@@ -222,31 +222,39 @@ pub trait Integrator: Sync {
 }
 
 /// Another integrator that also reports the time reached after every
-/// accepted step, e.g. to a progress bar; results and statistics are the
+/// accepted step, e.g. to a progress bar, and stops where the report says
+/// [`Flow::Stop`] (an interrupt, say); results and statistics are the
 /// wrapped integrator's.
 ///
 /// ```
-/// use closed_loop::integrate::{Bdf, Reporting};
+/// use closed_loop::integrate::{Bdf, Flow, Reporting};
 /// let bdf = Bdf::default();
-/// let report = |t: f64| eprint!("\r{t:.3} s");
+/// let report = |t: f64| {
+///     eprint!("\r{t:.3} s");
+///     Flow::Continue
+/// };
 /// let integrator = Reporting { inner: &bdf, report: &report };
 /// # let _ = integrator;
 /// ```
 pub struct Reporting<'a> {
     /// The integrator that does the work.
     pub inner: &'a dyn Integrator,
-    /// Called with the time reached after every accepted step.
-    pub report: &'a (dyn Fn(f64) + Sync),
+    /// Called with the time reached after every accepted step; the
+    /// integration stops (before the step is observed) where it returns
+    /// [`Flow::Stop`].
+    pub report: &'a (dyn Fn(f64) -> Flow + Sync),
 }
 
 struct ReportingObserver<'a, 'b> {
     inner: &'a mut dyn StepObserver,
-    report: &'b (dyn Fn(f64) + Sync),
+    report: &'b (dyn Fn(f64) -> Flow + Sync),
 }
 
 impl StepObserver for ReportingObserver<'_, '_> {
     fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
-        (self.report)(t_new);
+        if matches!((self.report)(t_new), Flow::Stop) {
+            return Flow::Stop;
+        }
         self.inner.step(t_old, t_new, y, dense)
     }
 }

@@ -221,7 +221,10 @@ fn reporting_wraps_an_integrator_without_changing_it() {
     let bdf = Bdf::default();
     let plain = simulate_linear(a.clone(), 0, &x0, &s, &bdf).unwrap();
     let times = std::sync::Mutex::new(Vec::new());
-    let report = |t: f64| times.lock().unwrap().push(t);
+    let report = |t: f64| {
+        times.lock().unwrap().push(t);
+        closed_loop::integrate::Flow::Continue
+    };
     let wrapped = Reporting {
         inner: &bdf,
         report: &report,

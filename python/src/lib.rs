@@ -11,10 +11,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use closed_loop::design_file::Design;
-use closed_loop::integrate::{
-    Bdf, DenseOutput, Flow, IntegrationError, IntegrationStats, Integrator, OdeSystem, Rk4,
-    StepObserver,
-};
+use closed_loop::integrate::{Bdf, Flow, Integrator, Reporting, Rk4};
 use closed_loop::scenario::{example_on, run_design, Controller, CoverKind};
 use cover_graph::{network_pair, EdgeList, NamedList, NetworkPair};
 use cover_solver::{CoverJob, CoverProblem};
@@ -405,53 +402,44 @@ fn design_json(
 /// How often a simulation looks for Ctrl-C.
 const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 
-/// An integrator that stops when Python has a signal pending (Ctrl-C):
-/// between steps, at most every [`SIGNAL_CHECK`], it takes the GIL and
-/// asks; the exception is kept for the caller to raise.
-struct Interruptible<'a> {
-    inner: &'a dyn Integrator,
-    pending: Mutex<Option<PyErr>>,
+/// Ctrl-C between the steps or samples of a long call: at most every
+/// [`SIGNAL_CHECK`] it takes the GIL and asks Python for a pending signal,
+/// keeping the exception for the caller to raise.
+struct Interrupt {
+    state: Mutex<(Instant, Option<PyErr>)>,
 }
 
-struct InterruptibleObserver<'a, 'b> {
-    inner: &'a mut dyn StepObserver,
-    pending: &'b Mutex<Option<PyErr>>,
-    last: Instant,
-}
+impl Interrupt {
+    fn new() -> Self {
+        Self {
+            state: Mutex::new((Instant::now(), None)),
+        }
+    }
 
-impl StepObserver for InterruptibleObserver<'_, '_> {
-    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
-        if self.last.elapsed() >= SIGNAL_CHECK {
-            self.last = Instant::now();
-            if let Err(e) = Python::attach(|py| py.check_signals()) {
-                if let Ok(mut p) = self.pending.lock() {
-                    *p = Some(e);
-                }
-                return Flow::Stop;
+    /// Whether to go on.
+    fn go_on(&self) -> bool {
+        let Ok(mut s) = self.state.lock() else {
+            return true;
+        };
+        if s.1.is_some() {
+            return false;
+        }
+        if s.0.elapsed() < SIGNAL_CHECK {
+            return true;
+        }
+        s.0 = Instant::now();
+        match Python::attach(|py| py.check_signals()) {
+            Ok(()) => true,
+            Err(e) => {
+                s.1 = Some(e);
+                false
             }
         }
-        self.inner.step(t_old, t_new, y, dense)
     }
-}
 
-impl Integrator for Interruptible<'_> {
-    fn integrate(
-        &self,
-        sys: &dyn OdeSystem,
-        t0: f64,
-        y0: &[f64],
-        t_end: f64,
-        observer: &mut dyn StepObserver,
-    ) -> Result<IntegrationStats, IntegrationError> {
-        if self.pending.lock().map(|p| p.is_some()).unwrap_or(false) {
-            return Ok(IntegrationStats::default());
-        }
-        let mut obs = InterruptibleObserver {
-            inner: observer,
-            pending: &self.pending,
-            last: Instant::now(),
-        };
-        self.inner.integrate(sys, t0, y0, t_end, &mut obs)
+    /// The exception of a signal that stopped the call.
+    fn pending(self) -> Option<PyErr> {
+        self.state.into_inner().ok().and_then(|s| s.1)
     }
 }
 
@@ -509,16 +497,21 @@ fn simulate_json<'py>(
         }
     };
     let design = Design::parse(design).map_err(|e| value_error(format!("design: {e}")))?;
-    let integ = Interruptible {
+    let interrupt = Interrupt::new();
+    let report = |_t: f64| match interrupt.go_on() {
+        true => Flow::Continue,
+        false => Flow::Stop,
+    };
+    let integ = Reporting {
         inner,
-        pending: Mutex::new(None),
+        report: &report,
     };
     let (run, elapsed) = py.detach(|| {
         let t0 = Instant::now();
         let run = run_design(&design, &integ, samples);
         (run, t0.elapsed().as_secs_f64())
     });
-    if let Some(e) = integ.pending.into_inner().ok().flatten() {
+    if let Some(e) = interrupt.pending() {
         return Err(e);
     }
     let run = run.map_err(value_error)?;
@@ -583,32 +576,25 @@ fn run_json<'py>(
         observer,
     };
     let design = Design::parse(design).map_err(|e| value_error(format!("design: {e}")))?;
-    let (out, reference) = py.detach(|| {
-        // Ctrl-C: between samples, at most every SIGNAL_CHECK
-        let mut pending: Option<PyErr> = None;
-        let mut last = Instant::now();
-        let mut go_on = |_t: f64| {
-            if last.elapsed() < SIGNAL_CHECK {
-                return true;
-            }
-            last = Instant::now();
-            match Python::attach(|py| py.check_signals()) {
-                Ok(()) => true,
-                Err(e) => {
-                    pending = Some(e);
-                    false
-                }
-            }
-        };
-        let run = agent_runtime::runtime::run_until(&design, &settings, &mut InProcess, &mut go_on)
-            .map_err(value_error)?;
-        let Some(out) = run else {
-            return Err(pending.unwrap_or_else(|| value_error("the run was interrupted")));
-        };
-        let reference = agent_runtime::report::centralized_reference(&design, &out)
-            .map_err(|e| value_error(format!("the centralized reference: {e}")))?;
-        Ok::<_, PyErr>((out, reference))
-    })?;
+    let interrupt = Interrupt::new();
+    let (out, reference) = py
+        .detach(|| {
+            let mut go_on = |_t: f64| interrupt.go_on();
+            let run =
+                agent_runtime::runtime::run_until(&design, &settings, &mut InProcess, &mut go_on)
+                    .map_err(value_error)?;
+            let Some(out) = run else {
+                return Ok(None);
+            };
+            let reference = agent_runtime::report::centralized_reference(&design, &out)
+                .map_err(|e| value_error(format!("the centralized reference: {e}")))?;
+            Ok::<_, PyErr>(Some((out, reference)))
+        })?
+        .ok_or_else(|| {
+            interrupt
+                .pending()
+                .unwrap_or_else(|| value_error("the run was interrupted"))
+        })?;
     let summary =
         agent_runtime::report::summary_json(&settings, "local", 1, &design, &out, reference.i_x);
     Ok((

@@ -5,7 +5,11 @@ compare with."""
 import json
 import os
 import pathlib
+import signal
 import subprocess
+import sys
+import textwrap
+import time
 
 import pytest
 
@@ -48,3 +52,22 @@ def cli():
 def read_json(path):
     with open(path, encoding="utf-8") as f:
         return json.load(f)
+
+
+def interrupted(script):
+    """Runs ``script`` in a fresh Python, which prints "ready" before its
+    long call; sends it SIGINT half a second later. Returns its exit code,
+    its standard error and how long it took to stop."""
+    p = subprocess.Popen([sys.executable, "-c", textwrap.dedent(script)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(0.5)
+        t0 = time.perf_counter()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        return p.returncode, err, time.perf_counter() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()

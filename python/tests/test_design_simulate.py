@@ -4,10 +4,6 @@ the same design file, and the same numbers bit for bit."""
 import copy
 import csv
 import os
-import signal
-import subprocess
-import sys
-import textwrap
 import threading
 import time
 
@@ -15,7 +11,7 @@ import numpy as np
 import pytest
 
 import cbdo
-from conftest import grid, read_json
+from conftest import grid, interrupted, read_json
 
 
 def without_provenance(d):
@@ -163,7 +159,7 @@ def test_simulate_releases_the_gil():
 
 
 def test_ctrl_c_stops_a_long_simulation():
-    script = textwrap.dedent("""
+    code, err, stopped_in = interrupted("""
         import sys, cbdo
         phys, comm = cbdo.generate(47, seed=1)
         d = cbdo.design(phys, comm, theta=15.0)
@@ -171,19 +167,6 @@ def test_ctrl_c_stops_a_long_simulation():
         cbdo.simulate(d, method="rk4", rk4_step=1e-7)
         print("finished", flush=True)
     """)
-    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    try:
-        assert p.stdout.readline().strip() == "ready"
-        time.sleep(0.5)
-        t0 = time.perf_counter()
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-        stopped_in = time.perf_counter() - t0
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
     assert "KeyboardInterrupt" in err
-    assert p.returncode != 0
+    assert code != 0
     assert stopped_in < 5.0

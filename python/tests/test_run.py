@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import cbdo
-from conftest import grid, read_json
+from conftest import grid, interrupted, read_json
 from test_design_simulate import read_csv
 
 TIMING = {"elapsed_s", "samples_per_second"}
@@ -52,12 +52,7 @@ def test_run_refuses_bad_options():
 
 
 def test_ctrl_c_stops_a_long_run():
-    import signal
-    import subprocess
-    import sys
-    import textwrap
-    import time
-    script = textwrap.dedent("""
+    code, err, stopped_in = interrupted("""
         import cbdo
         phys, comm = cbdo.generate(47, seed=1)
         d = cbdo.design(phys, comm, theta=15.0, t_end=100.0)
@@ -65,18 +60,6 @@ def test_ctrl_c_stops_a_long_run():
         cbdo.run(d, period=1e-4)
         print("finished", flush=True)
     """)
-    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    try:
-        assert p.stdout.readline().strip() == "ready"
-        time.sleep(0.5)
-        t0 = time.perf_counter()
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-        stopped_in = time.perf_counter() - t0
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
     assert "KeyboardInterrupt" in err
+    assert code != 0
     assert stopped_in < 5.0
