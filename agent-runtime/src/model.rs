@@ -139,6 +139,14 @@ struct Owner {
 /// # Errors
 /// [`RuntimeError::Design`] when the closed loop cannot be assembled.
 pub fn agent_models(design: &Design) -> Result<Vec<AgentModel>, RuntimeError> {
+    if design.adaptive.is_some() {
+        return Err(RuntimeError::Design(
+            "the design has adaptive coupling (key \"adaptive\", MODEL.md §4a), whose agents are \
+             not linear; the agent runtime runs fixed-coupling designs only (simulate this one \
+             with cbdo simulate)"
+                .into(),
+        ));
+    }
     let opt = LoopOptions {
         saturation: design.saturation,
         coupling: design.coupling,

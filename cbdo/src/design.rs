@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
+use closed_loop::adaptive::AdaptiveCoupling;
 use closed_loop::scenario::{example_on, Controller, CoverKind, Scenario, ScenarioError};
 
 use super::output::Staging;
@@ -46,6 +47,15 @@ pub struct DesignArgs {
     /// Consensus weight gamma, in (0, 1e30] (default 100 theta^2).
     #[arg(long, value_parser = super::ranges::gamma, allow_negative_numbers = true)]
     gamma: Option<f64>,
+    /// Adaptive coupling (MODEL.md §4a), KAPPA or KAPPA:G0: every member of
+    /// every cover set adapts a consensus gain of its own from its
+    /// disagreement over the set (g' = KAPPA * sum ||xi||^2, from G0,
+    /// default 0), in place of the network-wide g = gamma theta^(n-1).
+    /// Written as the key "adaptive" of the file; the fixed g stays beside
+    /// it for comparison. KAPPA in (0, 1e30], G0 in [0, 1e30]. The agent
+    /// runtime (cbdo run) does not run such designs.
+    #[arg(long, value_name = "KAPPA[:G0]", value_parser = AdaptiveCoupling::parse, allow_negative_numbers = true)]
+    adaptive: Option<AdaptiveCoupling>,
     /// Seed of the system parameters (tau, k_P) and of x(0).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -132,9 +142,10 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
     sc.saturation = a.saturation;
     sc.t_end = a.t_end;
     let (controller, truncation) = set_controller(&mut sc, &a)?;
-    let (design, mut extra) = sc
+    let (mut design, mut extra) = sc
         .design_file(a.theta, a.gamma)
         .map_err(super::scenario_error)?;
+    design.adaptive = a.adaptive;
     extra.push((
         "provenance",
         serde_json::json!({
@@ -170,6 +181,14 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
         design.coupling
     );
     say!("{}", theorem1_line(&extra));
+    if let Some(ad) = a.adaptive {
+        say!(
+            "adaptive coupling: kappa = {}, g0 = {} ({} gains, one per member of each cover set)",
+            ad.kappa,
+            ad.g0,
+            design.cover.sets().iter().map(Vec::len).sum::<usize>()
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

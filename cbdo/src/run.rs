@@ -329,6 +329,7 @@ pub(crate) fn write_outputs(
 /// The run in the shape of a simulation result, for the plots.
 fn as_simulation(out: &RunOutput) -> SimulationResult {
     SimulationResult {
+        adaptive_gains: Vec::new(),
         status: match out.status {
             RunStatus::Completed => Status::Completed,
             RunStatus::Diverged { t } => Status::Diverged {

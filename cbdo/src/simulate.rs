@@ -23,7 +23,8 @@ use super::CliError;
 /// Writes DIR/trajectory.csv (the plant under the distributed law at
 /// --samples equally spaced times), DIR/observer_error.csv (the norm of all
 /// estimate errors at the same times), DIR/summary.json (status, t_stop,
-/// I_xr, I_xc, observer_error_final, integrator statistics) and two plots:
+/// I_xr, I_xc, observer_error_final, integrator statistics; with adaptive
+/// coupling, MODEL.md §4a, the final gains' max and mean) and two plots:
 /// DIR/trajectory.svg (x_r against x_c where they differ most) and
 /// DIR/observer_error.svg (log scale). A run whose
 /// state exceeds 1e6 in magnitude is stopped there: outputs are written up
@@ -163,6 +164,16 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         run.gap(),
         d.observer_error.last().copied().unwrap_or(f64::NAN)
     );
+    if let (Some(g), Some(a)) = (summary["adaptive_gain_max"].as_f64(), design.adaptive) {
+        say!(
+            "adaptive coupling (kappa = {}, g0 = {}): {} gains, at t_stop max {g:.4e}, mean {:.4e} (fixed coupling of the file: g = {:.4e})",
+            a.kappa,
+            a.g0,
+            d.adaptive_gains.len(),
+            summary["adaptive_gain_mean"].as_f64().unwrap_or(f64::NAN),
+            design.coupling
+        );
+    }
     say!(
         "wrote {}, {}, {} and trajectory.svg, observer_error.svg, report.html",
         csv.display(),

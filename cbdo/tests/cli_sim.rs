@@ -694,3 +694,73 @@ fn plots_do_not_depend_on_the_samples_asked_for() {
         "{tb}"
     );
 }
+
+/// `cbdo design --adaptive` writes MODEL.md §4a's key, `cbdo simulate`
+/// integrates the gains and reports them, `cbdo run` refuses the design,
+/// and bad parameters are refused.
+#[test]
+fn adaptive_coupling_from_design_to_summary() {
+    let dir = tmp("adaptive");
+    let out = dir.join("d.json");
+    let design = |adaptive: &str| {
+        cbdo()
+            .args(["design", "--physical"])
+            .arg(grids().join("case14.csv"))
+            .arg("--comm")
+            .arg(grids().join("case14.comm.csv"))
+            .args(["--theta", "5", "--adaptive", adaptive, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let o = design("10:0.5");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("adaptive coupling: kappa = 10, g0 = 0.5"));
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(d["adaptive"], serde_json::json!({"kappa": 10.0, "g0": 0.5}));
+    let members: u64 = d["cover"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_array().unwrap().len() as u64)
+        .sum();
+    let run = dir.join("run");
+    let o = cbdo()
+        .arg("simulate")
+        .arg(&out)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["adaptive_gains"].as_u64(), Some(members));
+    let (max, mean) = (
+        s["adaptive_gain_max"].as_f64().unwrap(),
+        s["adaptive_gain_mean"].as_f64().unwrap(),
+    );
+    assert!(max >= mean && mean > 0.5, "{max} {mean}");
+    assert!(s["observer_error_final"].as_f64().unwrap() < 1e-3);
+    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("max {max:.4e}")));
+    let o = cbdo()
+        .arg("run")
+        .arg(&out)
+        .args(["--period", "0.001", "--out"])
+        .arg(dir.join("agents"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("adaptive coupling"));
+    assert!(!dir.join("agents").exists());
+    for bad in ["0", "-2", "1:-1", "x"] {
+        let o = design(bad);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("--adaptive"),
+            "{bad}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -37,6 +37,7 @@ use faer::Mat;
 use observer_design::{Block, BlockSystem};
 use serde_json::{json, Value};
 
+use crate::adaptive::AdaptiveCoupling;
 use crate::assembly::LeaderGains;
 
 /// The format tag.
@@ -77,6 +78,10 @@ pub struct Design {
     pub xhat0: Vec<f64>,
     /// Horizon.
     pub t_end: f64,
+    /// The adaptive coupling of MODEL.md §4a (optional key `adaptive`):
+    /// when present, the gains `g_l^(p)` replace `coupling` in the
+    /// simulation.
+    pub adaptive: Option<AdaptiveCoupling>,
 }
 
 /// A problem in a design file, with the key path where it is.
@@ -227,6 +232,42 @@ fn per_node(
         .enumerate()
         .map(|(i, v)| matrix(v, rows, cols, &format!("\"{key}\"[{i}]")))
         .collect()
+}
+
+/// The optional key `adaptive`: `{"kappa": K, "g0": G}` (`g0` may be
+/// left out: 0), nothing else.
+fn adaptive(v: &Value) -> Result<AdaptiveCoupling, DesignFileError> {
+    const KEY: &str = "\"adaptive\"";
+    let o = v.as_object().ok_or_else(|| {
+        err(
+            KEY,
+            format!("expected an object {{\"kappa\", \"g0\"}}, got {}", short(v)),
+        )
+    })?;
+    if let Some(k) = o.keys().find(|k| *k != "kappa" && *k != "g0") {
+        return Err(err(
+            format!("{KEY}.{k}"),
+            "unknown key (expected kappa, g0)",
+        ));
+    }
+    let kappa = o
+        .get("kappa")
+        .ok_or_else(|| err(format!("{KEY}.kappa"), "missing"))?;
+    let kappa = num(kappa, &format!("{KEY}.kappa"))?;
+    let g0 = match o.get("g0") {
+        Some(g) => num(g, &format!("{KEY}.g0"))?,
+        None => 0.0,
+    };
+    let a = AdaptiveCoupling { kappa, g0 };
+    a.check().map_err(|m| {
+        let key = if m.starts_with("kappa") {
+            "kappa"
+        } else {
+            "g0"
+        };
+        err(format!("{KEY}.{key}"), m)
+    })?;
+    Ok(a)
 }
 
 fn vector(v: &Value, len: usize, path: &str) -> Result<Vec<f64>, DesignFileError> {
@@ -468,6 +509,10 @@ impl Design {
         if t_end <= 0.0 || t_end > MAX_T_END {
             return Err(err("\"t_end\"", format!("must be in (0, {MAX_T_END:e}]")));
         }
+        let adaptive = match o.get("adaptive") {
+            None => None,
+            Some(v) => Some(adaptive(v)?),
+        };
         Ok(Design {
             sys,
             k,
@@ -479,6 +524,7 @@ impl Design {
             x0,
             xhat0,
             t_end,
+            adaptive,
         })
     }
 
@@ -516,6 +562,9 @@ impl Design {
             "xhat0": if self.xhat0.iter().all(|&v| v.to_bits() == self.xhat0[0].to_bits()) { json!(self.xhat0[0]) } else { json!(self.xhat0) },
             "t_end": self.t_end,
         });
+        if let (Some(a), Some(map)) = (&self.adaptive, o.as_object_mut()) {
+            map.insert("adaptive".into(), json!({"kappa": a.kappa, "g0": a.g0}));
+        }
         if let Some(map) = o.as_object_mut() {
             for (k, v) in extra {
                 map.insert((*k).to_string(), v.clone());

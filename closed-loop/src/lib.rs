@@ -1,6 +1,8 @@
 //! Closed-loop assembly and simulation of the cover-based distributed
 //! observer (the command-line program is the crate `cbdo`).
 //!
+//! * [`adaptive`]: the adaptive coupling of MODEL.md §4a (gains as extra
+//!   states);
 //! * [`assembly`]: the closed loop of MODEL.md §4–6 (plant plus every
 //!   estimate `x^_li^(p)`) as `z' = M z + G sat_M(F z)` with sparse `M`,
 //!   `F`, `G`; the state layout is documented there;
@@ -13,6 +15,7 @@
 //! * `plot` and `netplot` (feature `plot`): figures of runs, and drawings
 //!   of the networks with the cover sets.
 
+pub mod adaptive;
 pub mod assembly;
 mod block_lu;
 pub mod design_file;

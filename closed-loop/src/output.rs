@@ -53,7 +53,9 @@ pub fn write_observer_error_csv(path: &Path, times: &[f64], error: &[f64]) -> st
 
 /// The summary of a run as JSON: `status`, `t_stop`, `I_xr`, `I_xc`,
 /// `observer_error_final` (MODEL.md §8), plus `gap`, `states`, the
-/// divergence details and the integrator statistics.
+/// divergence details and the integrator statistics; with adaptive
+/// coupling (MODEL.md §4a) `adaptive_gains` (how many), `adaptive_gain_max`
+/// and `adaptive_gain_mean`, the gains at `t_stop`.
 pub fn summary_json(run: &Run, elapsed_s: f64) -> Value {
     let d = &run.distributed;
     let st = &d.stats;
@@ -74,6 +76,12 @@ pub fn summary_json(run: &Run, elapsed_s: f64) -> Value {
     });
     if let Status::Diverged { t, index, value } = d.status {
         o["divergence"] = json!({"t": t, "state_index": index, "value": value});
+    }
+    let g = &d.adaptive_gains;
+    if !g.is_empty() {
+        o["adaptive_gains"] = json!(g.len());
+        o["adaptive_gain_max"] = json!(g.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+        o["adaptive_gain_mean"] = json!(g.iter().sum::<f64>() / g.len() as f64);
     }
     o
 }

@@ -11,10 +11,13 @@ use observer_design::{
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::adaptive::AdaptiveLoop;
 use crate::assembly::{centralized_matrix, AssemblyError, ClosedLoop, LeaderGains, LoopOptions};
 use crate::design_file::Design;
 use crate::integrate::{IntegrationError, Integrator};
-use crate::simulate::{simulate_linear, simulate_loop, SimulationResult, SimulationSettings};
+use crate::simulate::{
+    simulate_adaptive, simulate_linear, simulate_loop, SimulationResult, SimulationSettings,
+};
 
 /// Extra keys of a design file (name, value).
 pub type ExtraKeys = Vec<(&'static str, serde_json::Value)>;
@@ -346,6 +349,7 @@ impl Scenario {
             x0: self.x0.clone(),
             xhat0: self.xhat0.clone(),
             t_end: self.t_end,
+            adaptive: None,
         })
     }
 
@@ -445,21 +449,21 @@ pub fn run_design(
         coupling: design.coupling,
         leader_uses_applied_input: false,
     };
-    let cl = ClosedLoop::new(
-        &design.sys,
-        &design.comm,
-        &design.cover,
-        &design.k,
-        &design.gains,
-        &opt,
-    )?;
-    let z0 = cl.initial_state(&design.x0, &design.xhat0);
     let s = SimulationSettings {
         t_end: design.t_end,
         samples,
         blowup: 1e6,
     };
-    let distributed = simulate_loop(&cl, &z0, &s, integrator)?;
+    let d = design;
+    let (distributed, dim) = if let Some(a) = d.adaptive {
+        let al = AdaptiveLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt, a)?;
+        let z0 = al.initial_state(&d.x0, &d.xhat0);
+        (simulate_adaptive(&al, &z0, &s, integrator)?, al.cl.dim())
+    } else {
+        let cl = ClosedLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt)?;
+        let z0 = cl.initial_state(&d.x0, &d.xhat0);
+        (simulate_loop(&cl, &z0, &s, integrator)?, cl.dim())
+    };
     // the reference over the same interval as the distributed run
     let sc = SimulationSettings {
         t_end: distributed.t_stop.max(f64::MIN_POSITIVE),
@@ -477,6 +481,6 @@ pub fn run_design(
         gamma: f64::NAN,
         distributed,
         centralized,
-        dim: cl.dim(),
+        dim,
     })
 }

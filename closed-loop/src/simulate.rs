@@ -1,6 +1,7 @@
 //! Simulation of the closed loop and of the centralized reference, with
 //! the performance index and sampled outputs.
 
+use crate::adaptive::{AdaptiveLoop, AdaptiveOde};
 use crate::assembly::{ClosedLoop, Csr, LinearOde, LoopOde};
 use crate::integrate::{
     DenseOutput, Flow, IntegrationError, IntegrationStats, Integrator, OdeSystem, StepObserver,
@@ -64,6 +65,9 @@ pub struct SimulationResult {
     pub i_x: f64,
     /// Integrator statistics.
     pub stats: IntegrationStats,
+    /// With adaptive coupling (MODEL.md §4a), every gain `g_l^(p)` at
+    /// `t_stop` ([`crate::adaptive`]'s order); empty otherwise.
+    pub adaptive_gains: Vec<f64>,
 }
 
 const GL_X: [f64; 5] = [
@@ -94,6 +98,9 @@ struct Recorder<'a> {
     /// the chunks' largest magnitudes
     scan: Vec<f64>,
     blowup: f64,
+    /// the states checked for divergence, `y[..checked]` (the rest are
+    /// adaptive gains)
+    checked: usize,
 }
 
 impl Recorder<'_> {
@@ -156,7 +163,13 @@ impl StepObserver for Recorder<'_> {
                 self.out.saturation_span = Some((first, t_new));
             }
         }
-        let largest = largest_magnitude(y, &mut self.scan);
+        if y.len() > self.checked {
+            self.out.adaptive_gains.clear();
+            self.out
+                .adaptive_gains
+                .extend_from_slice(&y[self.checked..]);
+        }
+        let largest = largest_magnitude(&y[..self.checked], &mut self.scan);
         if !largest.is_finite() || largest > self.blowup {
             let (index, value) = y
                 .iter()
@@ -223,6 +236,7 @@ fn run(
     sys: &dyn OdeSystem,
     cl: Option<&ClosedLoop>,
     plant_dim: usize,
+    checked: usize,
     z0: &[f64],
     s: &SimulationSettings,
     integrator: &dyn Integrator,
@@ -246,12 +260,14 @@ fn run(
             saturation_span: None,
             i_x: 0.0,
             stats: IntegrationStats::default(),
+            adaptive_gains: z0[checked..].to_vec(),
         },
         buf: vec![0.0; z0.len()],
         gl: vec![0.0; GL_X.len() * plant_dim],
         w: vec![0.0; cl.map_or(0, |c| c.saturated_count())],
         scan: Vec::new(),
         blowup: s.blowup,
+        checked,
     };
     rec.record(0.0, z0);
     let stats = integrator.integrate(sys, 0.0, z0, s.t_end, &mut rec)?;
@@ -274,10 +290,35 @@ pub fn simulate_loop(
 ) -> Result<SimulationResult, IntegrationError> {
     let go = || {
         let ode = LoopOde::new(cl);
-        run(&ode, Some(cl), cl.plant_dim(), z0, s, integrator)
+        run(&ode, Some(cl), cl.plant_dim(), z0.len(), z0, s, integrator)
     };
     if cl.dim() >= TEAM_STATES {
         // the large passes of every step split over a team of threads
+        crate::team::scope(go)
+    } else {
+        go()
+    }
+}
+
+/// Simulates the closed loop with adaptive coupling (MODEL.md §4a) from
+/// `z0` (see [`AdaptiveLoop::initial_state`]); the final gains are in
+/// [`SimulationResult::adaptive_gains`]. Divergence is checked on the plant
+/// and the estimates, not on the gains.
+///
+/// # Errors
+/// As [`simulate_loop`].
+pub fn simulate_adaptive(
+    al: &AdaptiveLoop,
+    z0: &[f64],
+    s: &SimulationSettings,
+    integrator: &dyn Integrator,
+) -> Result<SimulationResult, IntegrationError> {
+    let cl = &al.cl;
+    let go = || {
+        let ode = AdaptiveOde::new(al);
+        run(&ode, Some(cl), cl.plant_dim(), cl.dim(), z0, s, integrator)
+    };
+    if cl.dim() >= TEAM_STATES {
         crate::team::scope(go)
     } else {
         go()
@@ -313,7 +354,7 @@ pub fn simulate_linear(
                 .collect(),
         );
     }
-    run(&ode, None, n, x0, s, integrator)
+    run(&ode, None, n, n, x0, s, integrator)
 }
 
 #[cfg(test)]

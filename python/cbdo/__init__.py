@@ -282,6 +282,7 @@ def design(
     saturation: float = 5.0,
     t_end: float = 10.0,
     nodes: Optional[int] = None,
+    adaptive: Union[None, float, Tuple[float, float]] = None,
 ) -> dict:
     """The paper's example system on the given networks: the design file
     of MODEL.md section 8, as ``cbdo design`` writes it (``provenance``
@@ -294,13 +295,25 @@ def design(
     ``cover`` (``"paper"``, ``"pair-merge"`` or ``"full"``: the
     traditional observer). The dict carries Theorem 1's ``theta_min``,
     ``gamma_min`` and ``gamma_margin`` (MODEL.md section 4).
+
+    ``adaptive`` (``kappa`` or ``(kappa, g0)``) asks for the adaptive
+    coupling of MODEL.md section 4a, as ``cbdo design --adaptive``: the key
+    ``adaptive`` of the dict; :func:`simulate` then reports the final
+    gains (``adaptive_gain_max``, ``adaptive_gain_mean``).
     """
+    if adaptive is None:
+        ad = None
+    elif isinstance(adaptive, (int, float)):
+        ad = (float(adaptive), 0.0)
+    else:
+        kappa, g0 = adaptive
+        ad = (float(kappa), float(g0))
     count = _node_count(nodes, physical, comm)
     (pe, po), (ce, co) = _edges(physical, "physical"), _edges(comm, "comm")
     text, messages = _cbdo.design_json(
         pe, po, ce, co, count, float(theta), None if gamma is None else float(gamma),
         int(seed), str(cover), str(controller), float(lqr_q), float(lqr_r),
-        float(saturation), float(t_end),
+        float(saturation), float(t_end), ad,
     )
     _warn(messages)
     return json.loads(text)

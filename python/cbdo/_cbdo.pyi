@@ -63,6 +63,7 @@ def design_json(
     lqr_r: float,
     saturation: float,
     t_end: float,
+    adaptive: Optional[Tuple[float, float]] = None,
 ) -> Tuple[str, List[str]]: ...
 def simulate_json(
     design: str, samples: int, rtol: float, atol: float, method: str, rk4_step: float

@@ -326,7 +326,7 @@ fn within(name: &str, v: f64, lo: f64, hi: f64, open_low: bool) -> PyResult<f64>
 /// (MODEL.md §8) as JSON text, and the messages `cbdo design` prints.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (physical, physical_origin, comm, comm_origin, nodes, theta, gamma, seed, cover, controller, lqr_q, lqr_r, saturation, t_end))]
+#[pyo3(signature = (physical, physical_origin, comm, comm_origin, nodes, theta, gamma, seed, cover, controller, lqr_q, lqr_r, saturation, t_end, adaptive=None))]
 fn design_json(
     py: Python<'_>,
     physical: PyReadonlyArray2<'_, i64>,
@@ -343,8 +343,17 @@ fn design_json(
     lqr_r: f64,
     saturation: f64,
     t_end: f64,
+    adaptive: Option<(f64, f64)>,
 ) -> PyResult<(String, Vec<String>)> {
     within("theta", theta, 1.0, 1e8, false)?;
+    let adaptive = adaptive
+        .map(|(kappa, g0)| {
+            let a = closed_loop::adaptive::AdaptiveCoupling { kappa, g0 };
+            a.check()
+                .map(|()| a)
+                .map_err(|m| value_error(format!("adaptive: {m}")))
+        })
+        .transpose()?;
     if let Some(g) = gamma {
         within("gamma", g, 0.0, 1e30, true)?;
     }
@@ -376,7 +385,8 @@ fn design_json(
         sc.saturation = saturation;
         sc.t_end = t_end;
         let truncation = sc.use_controller(ctl).map_err(value_error)?;
-        let (design, mut extra) = sc.design_file(theta, gamma).map_err(value_error)?;
+        let (mut design, mut extra) = sc.design_file(theta, gamma).map_err(value_error)?;
+        design.adaptive = adaptive;
         extra.push((
             "provenance",
             serde_json::json!({

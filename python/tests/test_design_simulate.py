@@ -26,6 +26,8 @@ def without_provenance(d):
      ["--theta", 7, "--seed", 4, "--cover", "pair-merge", "--gamma", 2000]),
     ("case14", {"theta": 5.0, "controller": "lqr", "lqr_q": 2.0},
      ["--theta", 5, "--controller", "lqr", "--lqr-q", 2]),
+    ("case14", {"theta": 5.0, "adaptive": (10.0, 0.5)},
+     ["--theta", 5, "--adaptive", "10:0.5"]),
 ])
 def test_design_is_the_clis_file(cli, tmp_path, case, args, flags):
     phys, comm = grid(case)
@@ -170,3 +172,18 @@ def test_ctrl_c_stops_a_long_simulation():
     assert "KeyboardInterrupt" in err
     assert code != 0
     assert stopped_in < 5.0
+
+
+def test_adaptive_coupling_reports_its_gains():
+    phys, comm = grid("case14")
+    d = cbdo.design(phys, comm, theta=5.0, adaptive=10.0)
+    assert d["adaptive"] == {"kappa": 10.0, "g0": 0.0}
+    r = cbdo.simulate(d, samples=11)
+    members = sum(len(s) for s in d["cover"])
+    assert r["adaptive_gains"] == members
+    assert r["adaptive_gain_max"] >= r["adaptive_gain_mean"] > 0.0
+    assert "adaptive_gain_max" not in cbdo.simulate(cbdo.design(phys, comm, theta=5.0), samples=11)
+    with pytest.raises(ValueError, match="adaptive: kappa must be in"):
+        cbdo.design(phys, comm, adaptive=0.0)
+    with pytest.raises(ValueError, match="adaptive coupling"):
+        cbdo.run(d, period=1e-3)
