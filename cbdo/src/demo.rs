@@ -60,7 +60,7 @@ pub struct DemoArgs {
     seed: u64,
     /// Mean degree of the physical network, in [2, 22] (the paper's two
     /// networks have 59 edges on 47 nodes: 2.5).
-    #[arg(long, default_value_t = 3.0, value_parser = mean_degree, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 2.5, value_parser = mean_degree, allow_negative_numbers = true)]
     mean_degree: f64,
     /// Random initial states per theta.
     #[arg(long, default_value_t = 6)]

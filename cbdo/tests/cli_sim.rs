@@ -304,13 +304,15 @@ fn demo_runs_end_to_end_on_a_small_network() {
 
 #[test]
 fn the_demo_takes_the_papers_mean_degree() {
-    // the paper's networks: 59 edges on 47 nodes (mean degree 2.5)
+    // the paper's networks: 59 edges each on 47 nodes (mean degree 2.5),
+    // S_pc = 100/118; the demo's default
     let d = tmp("degree");
-    let edges = |degree: &str| -> (u64, u64) {
-        let out = d.join(degree);
+    let edges = |degree: Option<&str>| -> (u64, u64, f64) {
+        let out = d.join(degree.unwrap_or("default"));
         let st = cbdo()
-            .args(["demo", "--mean-degree", degree, "--initial-states", "1"])
-            .args(["--no-baseline", "--out"])
+            .arg("demo")
+            .args(degree.map(|g| ["--mean-degree", g]).into_iter().flatten())
+            .args(["--initial-states", "1", "--no-baseline", "--out"])
             .arg(&out)
             .output()
             .unwrap();
@@ -328,13 +330,19 @@ fn the_demo_takes_the_papers_mean_degree() {
             .filter(|l| !l.starts_with('#'))
             .count() as u64;
         assert_eq!(s["physical_edges"].as_u64(), Some(lines));
-        (lines, s["comm_edges"].as_u64().unwrap())
+        (
+            lines,
+            s["comm_edges"].as_u64().unwrap(),
+            s["similarity"].as_f64().unwrap(),
+        )
     };
-    let (p25, c25) = edges("2.5");
-    let (p3, _) = edges("3");
-    assert!((57..=61).contains(&p25), "{p25}");
+    let (p, c, spc) = edges(None);
+    assert_eq!((p, c), (59, 59));
+    assert!((spc - 100.0 / 118.0).abs() <= 1e-12, "{spc}");
+    let (p25, c25, _) = edges(Some("2.5"));
+    let (p3, _, _) = edges(Some("3"));
+    assert_eq!((p25, c25), (59, 59));
     assert!((69..=73).contains(&p3), "{p3}");
-    assert_eq!(c25, p25);
     let st = cbdo()
         .args(["demo", "--mean-degree", "1.5", "--out"])
         .arg(d.join("bad"))

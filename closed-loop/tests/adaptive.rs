@@ -211,7 +211,10 @@ fn gains_grow_from_zero_and_the_estimates_converge() {
         let run = run_design(&d, &Bdf::default(), 21).unwrap();
         let r = &run.distributed;
         assert_eq!(r.status, Status::Completed, "{name}");
-        assert_eq!(run.centralized.i_x.to_bits(), fixed.centralized.i_x.to_bits());
+        assert_eq!(
+            run.centralized.i_x.to_bits(),
+            fixed.centralized.i_x.to_bits()
+        );
         assert!(r.adaptive_gains.iter().all(|&g| g >= 0.0));
         let grown = r.adaptive_gains.iter().filter(|&&g| g > 0.0).count();
         assert!(
