@@ -132,6 +132,24 @@ def build(d):
     return Mm, F, G, M, z0, x0, sp.csr_matrix(Ac), n * N, sets, off, pos, n
 
 
+def write_operators(path, Mm, GF, sets, off, pos, n, nx):
+    """The operators of z' = M z + G sat(F z) as this script assembles them:
+    M and the product G F (the Jacobian's part inside the saturation) as
+    sorted (row, column, value) triplets, and where each estimate
+    x^_li^(p) starts in this script's layout (plant first, then per set p,
+    member l, node i)."""
+    def triplets(a):
+        a = sp.coo_matrix(a.tocsr())
+        return sorted([int(r), int(c), float(v)] for r, c, v in zip(a.row, a.col, a.data) if v != 0.0)
+    layout = [[p, l, i, off[p] + (pos[p][l] * len(s) + pos[p][i]) * n]
+              for p, s in enumerate(sets) for l in s for i in s]
+    with open(path, "w") as f:
+        json.dump({"generator": "bench-suite/python/scipy_closed_loop.py --operators",
+                   "plant": nx, "n": n, "estimates": layout,
+                   "M": triplets(Mm), "GF": triplets(GF)}, f)
+        f.write("\n")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("design")
@@ -140,11 +158,16 @@ def main():
     ap.add_argument("--samples", type=int, default=0,
                     help="also print the plant state at this many equally spaced times (dense output)")
     ap.add_argument("--method", default="Radau")
+    ap.add_argument("--operators", metavar="OUT.json",
+                    help="write the assembled operators M and G F (triplets) and the layout, and stop")
     a = ap.parse_args()
     d = json.load(open(a.design))
     t_build = time.perf_counter()
     Mm, F, G, M, z0, x0, Ac, nx, sets, off, pos, n = build(d)
     t_build = time.perf_counter() - t_build
+    if a.operators:
+        write_operators(a.operators, Mm, G @ F, sets, off, pos, n, nx)
+        return
     T = float(d["t_end"])
 
     def f(t, z):

@@ -172,3 +172,12 @@ fn traditional_observer_matches_scipy() {
 fn strongly_coupled_directed_network_matches_scipy() {
     check("coupled12_theta5", &tight(), TIGHT);
 }
+
+/// Two outputs per node and the centralized LQR truncated to the physical
+/// neighbours (made by `make_multi.py` from the strongly coupled design):
+/// `L_i C_i` with full 2 x 2 blocks, gains `K_ij` on every physical
+/// neighbour, agents fusing up to three estimates of a node.
+#[test]
+fn multi_output_nodes_with_truncated_lqr_gains_match_scipy() {
+    check("multi12_theta5", &tight(), TIGHT);
+}
