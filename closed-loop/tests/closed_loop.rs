@@ -125,8 +125,13 @@ fn saturation_is_active_early_and_inactive_later() {
     assert!(!late);
 }
 
+/// MODEL.md §5's option: the leader uses the input it applies, `u_i`
+/// (saturated), instead of `u^_ii`. Where no clamp is ever active the two
+/// are the same signal, so the runs agree to rounding; with the clamps
+/// active from the start (M = 1 against estimates starting at 2) they
+/// differ, and both converge.
 #[test]
-fn leader_applied_input_option_changes_little_and_converges() {
+fn leader_applied_input_option_changes_only_what_saturation_changes() {
     let sc = example(12, 0.85, CoverKind::Paper, 6).unwrap();
     let (d, _) = sc.design_file(7.0, None).unwrap();
     let s = SimulationSettings {
@@ -134,10 +139,9 @@ fn leader_applied_input_option_changes_little_and_converges() {
         samples: 51,
         blowup: 1e6,
     };
-    let mut out = Vec::new();
-    for leader in [false, true] {
+    let run = |leader: bool, saturation: f64| {
         let opt = LoopOptions {
-            saturation: d.saturation,
+            saturation,
             coupling: d.coupling,
             leader_uses_applied_input: leader,
         };
@@ -146,13 +150,26 @@ fn leader_applied_input_option_changes_little_and_converges() {
         let r = simulate_loop(&cl, &z0, &s, &Bdf::default()).unwrap();
         assert_eq!(r.status, Status::Completed);
         assert!(*r.observer_error.last().unwrap() < 1e-6);
-        out.push(r.i_x);
+        r
+    };
+    // never saturated: the same dynamics
+    let (a, b) = (run(false, 1e9), run(true, 1e9));
+    assert!(a.saturation_span.is_none() && b.saturation_span.is_none());
+    assert!((a.i_x - b.i_x).abs() <= 1e-9 * a.i_x, "{} {}", a.i_x, b.i_x);
+    for (x, y) in a.plant.iter().zip(&b.plant) {
+        for (u, v) in x.iter().zip(y) {
+            assert!((u - v).abs() <= 1e-7 * (1.0 + v.abs()), "{u} {v}");
+        }
     }
+    // saturated early: the leaders' estimates see another input
+    let (a, b) = (run(false, 1.0), run(true, 1.0));
+    assert!(a.saturation_span.is_some() && b.saturation_span.is_some());
+    let diff = (a.i_x - b.i_x).abs();
     assert!(
-        (out[0] - out[1]).abs() > 0.0,
-        "the option must change the run (saturation is active early)"
+        diff > 1e-6 * a.i_x,
+        "the option must change the run: {diff:e}"
     );
-    assert!((out[0] - out[1]).abs() < 0.5 * out[0], "{out:?}");
+    assert!(diff < 0.5 * a.i_x, "{} {}", a.i_x, b.i_x);
 }
 
 #[test]
