@@ -397,7 +397,8 @@ impl ClosedLoop {
         Some(self.est(p, a, b))
     }
 
-    /// Assembles the closed loop.
+    /// Assembles the closed loop: one function per equation of MODEL.md
+    /// §4–5 ([`Assembly`]), then the Jacobian's pattern.
     ///
     /// # Errors
     /// [`AssemblyError`] for mismatched sizes, an untruncated gain or a cover
@@ -410,7 +411,7 @@ impl ClosedLoop {
         design: &[LeaderGains],
         opt: &LoopOptions,
     ) -> Result<Self, AssemblyError> {
-        let (n, m_in, nodes) = (sys.n(), sys.m(), sys.nodes());
+        let nodes = sys.nodes();
         if comm.nodes() != nodes || cover.nodes() != nodes || design.len() != nodes {
             return Err(AssemblyError::Mismatch(format!(
                 "system {nodes} nodes, communication {}, cover {}, design {}",
@@ -419,231 +420,32 @@ impl ClosedLoop {
                 design.len()
             )));
         }
-        let phys = sys.physical_network();
-        // K grouped by row, checked truncated
-        let mut k_rows: Vec<Vec<&Block>> = vec![Vec::new(); nodes];
-        for b in k {
-            if b.i >= nodes || b.j >= nodes || b.value.nrows() != m_in || b.value.ncols() != n {
-                return Err(AssemblyError::Mismatch(format!(
-                    "gain block K_({},{}) has the wrong size or index",
-                    b.i, b.j
-                )));
-            }
-            if b.i != b.j && phys.neighbors(b.i).binary_search(&(b.j as u32)).is_err() {
-                return Err(AssemblyError::NotTruncated { i: b.i, j: b.j });
-            }
-            k_rows[b.i].push(b);
-        }
-        let sets: Vec<Vec<u32>> = cover.sets().to_vec();
-        let (est_base, est_groups) = estimate_layout(&sets, n, nodes);
-        let dim = n * nodes + n * sets.iter().map(|s| s.len() * s.len()).sum::<usize>();
-        let est = |p: usize, a: usize, b: usize| est_base[p][b] + a * n;
-        // fused estimates: for agent l, sorted (j, index of x^_lj^(q))
-        let fused: Vec<Vec<(u32, usize)>> = (0..nodes)
-            .map(|l| {
-                let mut v: Vec<(u32, usize)> = Vec::new();
-                for &q in cover.memberships(l) {
-                    let s = &sets[q as usize];
-                    let a = s.binary_search(&(l as u32)).expect("member");
-                    for (b, &j) in s.iter().enumerate() {
-                        v.push((j, est(q as usize, a, b)));
-                    }
-                }
-                v.sort_unstable();
-                v
-            })
-            .collect();
-        let fused_of = |l: usize, j: u32| -> &[(u32, usize)] {
-            let v = &fused[l];
-            let lo = v.partition_point(|e| e.0 < j);
-            let hi = v.partition_point(|e| e.0 <= j);
-            &v[lo..hi]
-        };
-        let mut tm: Vec<(u32, u32, f64)> = Vec::new();
-        let push_block =
-            |t: &mut Vec<(u32, u32, f64)>, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64| {
-                for r in 0..blk.nrows() {
-                    for c in 0..blk.ncols() {
-                        let v = blk[(r, c)] * w;
-                        if v != 0.0 {
-                            t.push(((r0 + r) as u32, (c0 + c) as u32, v));
-                        }
-                    }
-                }
-            };
-        // plant
-        for blk in sys.a_blocks() {
-            push_block(&mut tm, blk.i * n, blk.j * n, &blk.value, 1.0);
-        }
-        // saturated control: groups (i, j) for each K block
-        let mut tf: Vec<(u32, u32, f64)> = Vec::new();
-        let mut tg: Vec<(u32, u32, f64)> = Vec::new();
-        let mut nsat = 0usize;
-        let mut bk: Vec<Vec<(usize, faer::Mat<f64>)>> = vec![Vec::new(); nodes];
-        for i in 0..nodes {
-            for b in &k_rows[i] {
-                bk[i].push((b.j, mat_mul(sys.b(i), &b.value)));
-            }
-        }
-        let mut leader_sat_cols: Vec<Vec<usize>> = vec![Vec::new(); nodes];
-        for i in 0..nodes {
-            for (j, bkij) in &bk[i] {
-                let terms = fused_of(i, *j as u32);
-                if terms.is_empty() {
-                    return Err(AssemblyError::InvalidCover(format!(
-                        "agent {i} holds no estimate of node {j}, which its control needs"
-                    )));
-                }
-                let w = 1.0 / terms.len() as f64;
-                for c in 0..n {
-                    for &(_, e) in terms {
-                        tf.push(((nsat + c) as u32, (e + c) as u32, w));
-                    }
-                }
-                push_block(&mut tg, i * n, nsat, bkij, 1.0);
-                leader_sat_cols[i].push(nsat);
-                nsat += n;
-            }
-        }
-        for (i, d) in design.iter().enumerate() {
-            if d.l.nrows() != n
-                || d.l.ncols() != sys.p()
-                || d.pt_inv.nrows() != n
-                || d.pt_inv.ncols() != n
-            {
-                return Err(AssemblyError::Mismatch(format!(
-                    "node {i}: L_i must be {n}x{} and Pt_i^-1 {n}x{n}",
-                    sys.p()
-                )));
-            }
-        }
-        let lc: Vec<faer::Mat<f64>> = (0..nodes)
-            .map(|i| mat_mul(&design[i].l, sys.c(i)))
-            .collect();
-        let g = opt.coupling;
-        let eye = faer::Mat::<f64>::identity(n, n);
-        for (p, s) in sets.iter().enumerate() {
-            for (a, &l) in s.iter().enumerate() {
-                for (b, &i) in s.iter().enumerate() {
-                    let r0 = est(p, a, b);
-                    let (iu, lu) = (i as usize, l as usize);
-                    let leader = l == i;
-                    for blk in sys.a_row(iu) {
-                        if blk.j == iu {
-                            push_block(&mut tm, r0, r0, &blk.value, 1.0);
-                            continue;
-                        }
-                        let terms = fused_of(lu, blk.j as u32);
-                        if terms.is_empty() {
-                            if leader {
-                                return Err(AssemblyError::InvalidCover(format!(
-                                    "node {i} needs its physical neighbour {}, which none of its sets contains",
-                                    blk.j
-                                )));
-                            }
-                            continue;
-                        }
-                        let w = 1.0 / terms.len() as f64;
-                        for &(_, e) in terms {
-                            push_block(&mut tm, r0, e, &blk.value, w);
-                        }
-                    }
-                    // control estimate u^_li
-                    if leader && opt.leader_uses_applied_input {
-                        for ((_, bkij), &col) in bk[iu].iter().zip(&leader_sat_cols[iu]) {
-                            push_block(&mut tg, r0, col, bkij, 1.0);
-                        }
-                    } else {
-                        for (j, bkij) in &bk[iu] {
-                            let terms = fused_of(lu, *j as u32);
-                            if terms.is_empty() {
-                                continue;
-                            }
-                            let w = 1.0 / terms.len() as f64;
-                            for &(_, e) in terms {
-                                push_block(&mut tm, r0, e, bkij, w);
-                            }
-                        }
-                    }
-                    if leader {
-                        push_block(&mut tm, r0, iu * n, &lc[iu], 1.0);
-                        push_block(&mut tm, r0, r0, &lc[iu], -1.0);
-                    }
-                    // consensus over communication edges inside O_p
-                    let wmat = if leader { &design[iu].pt_inv } else { &eye };
-                    for &j in comm.neighbors(lu) {
-                        if let Ok(aj) = s.binary_search(&j) {
-                            let c0 = est(p, aj, b);
-                            push_block(&mut tm, r0, c0, wmat, g);
-                            push_block(&mut tm, r0, r0, wmat, -g);
-                        }
-                    }
-                }
-            }
-        }
-        let m = Csr::from_triplets(dim, dim, tm);
-        let f = Csr::from_triplets(nsat, dim, tf);
-        let gm = Csr::from_triplets(dim, nsat, tg);
-        // Jacobian pattern: M ∪ (G F) ∪ diag, in CSC
-        let mut entries: Vec<(u32, u32)> = Vec::with_capacity(m.nnz() + dim);
-        for r in 0..dim {
-            for k in m.row_ptr[r]..m.row_ptr[r + 1] {
-                entries.push((m.col[k], r as u32));
-            }
-            entries.push((r as u32, r as u32));
-        }
-        let mut prod: Vec<(u32, u32, u32, f64)> = Vec::new(); // (col, row, k, value)
-        for r in 0..dim {
-            for kk in gm.row_ptr[r]..gm.row_ptr[r + 1] {
-                let ks = gm.col[kk] as usize;
-                for q in f.row_ptr[ks]..f.row_ptr[ks + 1] {
-                    prod.push((f.col[q], r as u32, ks as u32, gm.val[kk] * f.val[q]));
-                    entries.push((f.col[q], r as u32));
-                }
-            }
-        }
-        entries.sort_unstable();
-        entries.dedup();
-        let mut jac_col_ptr = vec![0usize; dim + 1];
-        let mut jac_row = Vec::with_capacity(entries.len());
-        for &(c, r) in &entries {
-            jac_col_ptr[c as usize + 1] += 1;
-            jac_row.push(r as usize);
-        }
-        for c in 0..dim {
-            jac_col_ptr[c + 1] += jac_col_ptr[c];
-        }
-        let pos = |c: u32, r: u32| -> usize {
-            let (s, e) = (jac_col_ptr[c as usize], jac_col_ptr[c as usize + 1]);
-            s + jac_row[s..e]
-                .binary_search(&(r as usize))
-                .expect("entry in pattern")
-        };
-        let mut jac_base = vec![0.0; jac_row.len()];
-        for r in 0..dim {
-            for k in m.row_ptr[r]..m.row_ptr[r + 1] {
-                jac_base[pos(m.col[k], r as u32)] += m.val[k];
-            }
-        }
-        let jac_terms = prod
-            .into_iter()
-            .map(|(c, r, k, v)| (pos(c, r), k, v))
-            .collect();
+        let k_rows = truncated_rows(sys, k)?;
+        check_leader_gains(sys, design)?;
+        let mut asm = Assembly::new(sys, comm, cover, &k_rows, design, opt);
+        asm.plant();
+        asm.applied_control()?;
+        asm.observers()?;
+        let dim = asm.dim;
+        let m = Csr::from_triplets(dim, dim, asm.tm);
+        let f = Csr::from_triplets(asm.nsat, dim, asm.tf);
+        let gm = Csr::from_triplets(dim, asm.nsat, asm.tg);
+        let jac = JacobianPattern::new(&m, &f, &gm);
         let g_rows = gm.nonempty_rows();
         Ok(ClosedLoop {
-            n,
+            n: sys.n(),
             nodes,
-            sets,
-            est_base,
-            est_groups,
+            sets: asm.sets,
+            est_base: asm.est_base,
+            est_groups: asm.est_groups,
             m,
             f,
             g: gm,
             saturation: opt.saturation,
-            jac_col_ptr,
-            jac_row,
-            jac_base,
-            jac_terms,
+            jac_col_ptr: jac.col_ptr,
+            jac_row: jac.row,
+            jac_base: jac.base,
+            jac_terms: jac.terms,
             g_rows,
         })
     }
@@ -751,6 +553,360 @@ fn estimate_error_sq(z: &[f64], n: usize, groups: &[usize], range: std::ops::Ran
         i += 1;
     }
     s
+}
+
+/// The gain blocks grouped by row, checked: sizes, indices, and `K_ij = 0`
+/// for `j` outside `N_i ∪ {i}` (MODEL.md §5: truncated).
+fn truncated_rows<'k>(
+    sys: &BlockSystem,
+    k: &'k [Block],
+) -> Result<Vec<Vec<&'k Block>>, AssemblyError> {
+    let (n, m_in, nodes) = (sys.n(), sys.m(), sys.nodes());
+    let phys = sys.physical_network();
+    let mut k_rows: Vec<Vec<&Block>> = vec![Vec::new(); nodes];
+    for b in k {
+        if b.i >= nodes || b.j >= nodes || b.value.nrows() != m_in || b.value.ncols() != n {
+            return Err(AssemblyError::Mismatch(format!(
+                "gain block K_({},{}) has the wrong size or index",
+                b.i, b.j
+            )));
+        }
+        if b.i != b.j && phys.neighbors(b.i).binary_search(&(b.j as u32)).is_err() {
+            return Err(AssemblyError::NotTruncated { i: b.i, j: b.j });
+        }
+        k_rows[b.i].push(b);
+    }
+    Ok(k_rows)
+}
+
+/// Every `L_i` is `n x p` and every `Pt_i^{-1}` `n x n`.
+fn check_leader_gains(sys: &BlockSystem, design: &[LeaderGains]) -> Result<(), AssemblyError> {
+    let n = sys.n();
+    for (i, d) in design.iter().enumerate() {
+        if d.l.nrows() != n
+            || d.l.ncols() != sys.p()
+            || d.pt_inv.nrows() != n
+            || d.pt_inv.ncols() != n
+        {
+            return Err(AssemblyError::Mismatch(format!(
+                "node {i}: L_i must be {n}x{} and Pt_i^-1 {n}x{n}",
+                sys.p()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Triplets `(row, column, value)`.
+type Triplets = Vec<(u32, u32, f64)>;
+
+/// `w blk` at `(r0, c0)`, its non-zero entries only.
+fn push_block(t: &mut Triplets, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64) {
+    for r in 0..blk.nrows() {
+        for c in 0..blk.ncols() {
+            let v = blk[(r, c)] * w;
+            if v != 0.0 {
+                t.push(((r0 + r) as u32, (c0 + c) as u32, v));
+            }
+        }
+    }
+}
+
+/// Agent `l`'s estimates of node `j` (`fused[l]` sorted by node), the
+/// terms of `x-_lj`.
+fn fused_terms(fused: &[Vec<(u32, usize)>], l: usize, j: u32) -> &[(u32, usize)] {
+    let v = &fused[l];
+    let lo = v.partition_point(|e| e.0 < j);
+    let hi = v.partition_point(|e| e.0 <= j);
+    &v[lo..hi]
+}
+
+/// The closed loop while it is assembled: the state layout, what the
+/// equations share, and the triplets of `M`, `F` and `G`.
+struct Assembly<'a> {
+    sys: &'a BlockSystem,
+    comm: &'a cover_graph::CommNetwork,
+    design: &'a [LeaderGains],
+    opt: &'a LoopOptions,
+    n: usize,
+    dim: usize,
+    sets: Vec<Vec<u32>>,
+    est_base: Vec<Vec<usize>>,
+    est_groups: Vec<usize>,
+    /// for agent `l`, sorted `(j, index of x^_lj^(q))` over its sets `q ∋ j`
+    fused: Vec<Vec<(u32, usize)>>,
+    /// `(j, B_i K_ij)` for each node `i`
+    bk: Vec<Vec<(usize, faer::Mat<f64>)>>,
+    /// `L_i C_i`
+    lc: Vec<faer::Mat<f64>>,
+    /// the columns of `G` of node `i`'s applied control, one per `K_ij`
+    leader_sat_cols: Vec<Vec<usize>>,
+    nsat: usize,
+    tm: Triplets,
+    tf: Triplets,
+    tg: Triplets,
+}
+
+impl<'a> Assembly<'a> {
+    fn new(
+        sys: &'a BlockSystem,
+        comm: &'a cover_graph::CommNetwork,
+        cover: &Cover,
+        k_rows: &[Vec<&Block>],
+        design: &'a [LeaderGains],
+        opt: &'a LoopOptions,
+    ) -> Self {
+        let (n, nodes) = (sys.n(), sys.nodes());
+        let sets: Vec<Vec<u32>> = cover.sets().to_vec();
+        let (est_base, est_groups) = estimate_layout(&sets, n, nodes);
+        let dim = n * nodes + n * sets.iter().map(|s| s.len() * s.len()).sum::<usize>();
+        let est = |p: usize, a: usize, b: usize| est_base[p][b] + a * n;
+        let fused = (0..nodes)
+            .map(|l| {
+                let mut v: Vec<(u32, usize)> = Vec::new();
+                for &q in cover.memberships(l) {
+                    let s = &sets[q as usize];
+                    let a = s.binary_search(&(l as u32)).expect("member");
+                    for (b, &j) in s.iter().enumerate() {
+                        v.push((j, est(q as usize, a, b)));
+                    }
+                }
+                v.sort_unstable();
+                v
+            })
+            .collect();
+        let bk = (0..nodes)
+            .map(|i| {
+                k_rows[i]
+                    .iter()
+                    .map(|b| (b.j, mat_mul(sys.b(i), &b.value)))
+                    .collect()
+            })
+            .collect();
+        let lc = (0..nodes)
+            .map(|i| mat_mul(&design[i].l, sys.c(i)))
+            .collect();
+        Assembly {
+            sys,
+            comm,
+            design,
+            opt,
+            n,
+            dim,
+            sets,
+            est_base,
+            est_groups,
+            fused,
+            bk,
+            lc,
+            leader_sat_cols: vec![Vec::new(); nodes],
+            nsat: 0,
+            tm: Vec::new(),
+            tf: Vec::new(),
+            tg: Vec::new(),
+        }
+    }
+
+    /// Position of `x^_li^(p)` for the `a`-th member and `b`-th node of
+    /// set `p`.
+    fn est(&self, p: usize, a: usize, b: usize) -> usize {
+        self.est_base[p][b] + a * self.n
+    }
+
+    /// MODEL.md §1, the plant: `x_i' = sum_j A_ij x_j (+ B_i u_i)`.
+    fn plant(&mut self) {
+        let n = self.n;
+        for blk in self.sys.a_blocks() {
+            push_block(&mut self.tm, blk.i * n, blk.j * n, &blk.value, 1.0);
+        }
+    }
+
+    /// MODEL.md §5, the applied control:
+    /// `u_i = sum_{j in N_i ∪ {i}} K_ij sat_M(x-_ij)`, `F` picking the
+    /// fused estimates `x-_ij = (1 / N_{j,i}) sum x^_ij^(p)` and `G`
+    /// applying `B_i K_ij`.
+    fn applied_control(&mut self) -> Result<(), AssemblyError> {
+        let n = self.n;
+        for i in 0..self.sys.nodes() {
+            for jk in 0..self.bk[i].len() {
+                let j = self.bk[i][jk].0;
+                let terms = fused_terms(&self.fused, i, j as u32).to_vec();
+                if terms.is_empty() {
+                    return Err(AssemblyError::InvalidCover(format!(
+                        "agent {i} holds no estimate of node {j}, which its control needs"
+                    )));
+                }
+                let w = 1.0 / terms.len() as f64;
+                for c in 0..n {
+                    for &(_, e) in &terms {
+                        self.tf.push(((self.nsat + c) as u32, (e + c) as u32, w));
+                    }
+                }
+                push_block(&mut self.tg, i * n, self.nsat, &self.bk[i][jk].1, 1.0);
+                self.leader_sat_cols[i].push(self.nsat);
+                self.nsat += n;
+            }
+        }
+        Ok(())
+    }
+
+    /// MODEL.md §4, every estimate `x^_li^(p)`: the leader's equation for
+    /// `l = i`, the follower's otherwise, term by term.
+    fn observers(&mut self) -> Result<(), AssemblyError> {
+        for p in 0..self.sets.len() {
+            for a in 0..self.sets[p].len() {
+                for b in 0..self.sets[p].len() {
+                    let (l, i) = (self.sets[p][a] as usize, self.sets[p][b] as usize);
+                    let r0 = self.est(p, a, b);
+                    self.dynamics_copy(r0, l, i)?;
+                    self.control_estimate(r0, l, i);
+                    if l == i {
+                        self.output_injection(r0, i);
+                    }
+                    self.consensus(r0, p, l, i, b);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// MODEL.md §4, the copy of the dynamics:
+    /// `A_ii x^_li + sum_{j in N_i ∩ O(P_l)} A_ij x-_lj`
+    /// (the leader needs every `j in N_i`; a follower uses those it holds).
+    fn dynamics_copy(&mut self, r0: usize, l: usize, i: usize) -> Result<(), AssemblyError> {
+        for blk in self.sys.a_row(i) {
+            if blk.j == i {
+                push_block(&mut self.tm, r0, r0, &blk.value, 1.0);
+                continue;
+            }
+            let terms = fused_terms(&self.fused, l, blk.j as u32);
+            if terms.is_empty() {
+                if l == i {
+                    return Err(AssemblyError::InvalidCover(format!(
+                        "node {i} needs its physical neighbour {}, which none of its sets contains",
+                        blk.j
+                    )));
+                }
+                continue;
+            }
+            let w = 1.0 / terms.len() as f64;
+            for &(_, e) in terms {
+                push_block(&mut self.tm, r0, e, &blk.value, w);
+            }
+        }
+        Ok(())
+    }
+
+    /// MODEL.md §5, the control estimate `B_i u^_li`,
+    /// `u^_li = sum_{j in (N_i ∪ {i}) ∩ O(P_l)} K_ij x-_lj`; with the
+    /// option of §5, the leader's is the applied `B_i u_i`.
+    fn control_estimate(&mut self, r0: usize, l: usize, i: usize) {
+        if l == i && self.opt.leader_uses_applied_input {
+            for ((_, bkij), &col) in self.bk[i].iter().zip(&self.leader_sat_cols[i]) {
+                push_block(&mut self.tg, r0, col, bkij, 1.0);
+            }
+            return;
+        }
+        for (j, bkij) in &self.bk[i] {
+            let terms = fused_terms(&self.fused, l, *j as u32);
+            if terms.is_empty() {
+                continue;
+            }
+            let w = 1.0 / terms.len() as f64;
+            for &(_, e) in terms {
+                push_block(&mut self.tm, r0, e, bkij, w);
+            }
+        }
+    }
+
+    /// MODEL.md §4, the leader's output injection `L_i (y_i - C_i x^_ii)`.
+    fn output_injection(&mut self, r0: usize, i: usize) {
+        push_block(&mut self.tm, r0, i * self.n, &self.lc[i], 1.0);
+        push_block(&mut self.tm, r0, r0, &self.lc[i], -1.0);
+    }
+
+    /// MODEL.md §4, the consensus over the communication edges inside
+    /// `O_p`: `g Pt_i^{-1} sum_j a_ij (x^_ji^(p) - x^_ii^(p))` for the
+    /// leader, `g sum_j a_lj (x^_ji^(p) - x^_li^(p))` for a follower.
+    fn consensus(&mut self, r0: usize, p: usize, l: usize, i: usize, b: usize) {
+        let eye = faer::Mat::<f64>::identity(self.n, self.n);
+        let wmat = if l == i { &self.design[i].pt_inv } else { &eye };
+        let g = self.opt.coupling;
+        for &j in self.comm.neighbors(l) {
+            if let Ok(aj) = self.sets[p].binary_search(&j) {
+                let c0 = self.est(p, aj, b);
+                push_block(&mut self.tm, r0, c0, wmat, g);
+                push_block(&mut self.tm, r0, r0, wmat, -g);
+            }
+        }
+    }
+}
+
+/// The Jacobian of `z' = M z + G sat_M(F z)` in CSC: the pattern
+/// `M ∪ (G F) ∪ diag`, `M`'s values, and the terms `G_rk F_kc` that count
+/// where clamp `k` is inside `(-M, M)`.
+struct JacobianPattern {
+    col_ptr: Vec<usize>,
+    row: Vec<usize>,
+    base: Vec<f64>,
+    /// (CSC position, saturated row k, value G_rk F_kc)
+    terms: Vec<(usize, u32, f64)>,
+}
+
+impl JacobianPattern {
+    fn new(m: &Csr, f: &Csr, gm: &Csr) -> Self {
+        let dim = m.nrows();
+        let mut entries: Vec<(u32, u32)> = Vec::with_capacity(m.nnz() + dim);
+        for r in 0..dim {
+            for k in m.row_ptr[r]..m.row_ptr[r + 1] {
+                entries.push((m.col[k], r as u32));
+            }
+            entries.push((r as u32, r as u32));
+        }
+        let mut prod: Vec<(u32, u32, u32, f64)> = Vec::new(); // (col, row, k, value)
+        for r in 0..dim {
+            for kk in gm.row_ptr[r]..gm.row_ptr[r + 1] {
+                let ks = gm.col[kk] as usize;
+                for q in f.row_ptr[ks]..f.row_ptr[ks + 1] {
+                    prod.push((f.col[q], r as u32, ks as u32, gm.val[kk] * f.val[q]));
+                    entries.push((f.col[q], r as u32));
+                }
+            }
+        }
+        entries.sort_unstable();
+        entries.dedup();
+        let mut col_ptr = vec![0usize; dim + 1];
+        let mut row = Vec::with_capacity(entries.len());
+        for &(c, r) in &entries {
+            col_ptr[c as usize + 1] += 1;
+            row.push(r as usize);
+        }
+        for c in 0..dim {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        let pos = |c: u32, r: u32| -> usize {
+            let (s, e) = (col_ptr[c as usize], col_ptr[c as usize + 1]);
+            s + row[s..e]
+                .binary_search(&(r as usize))
+                .expect("entry in pattern")
+        };
+        let mut base = vec![0.0; row.len()];
+        for r in 0..dim {
+            for k in m.row_ptr[r]..m.row_ptr[r + 1] {
+                base[pos(m.col[k], r as u32)] += m.val[k];
+            }
+        }
+        let terms = prod
+            .into_iter()
+            .map(|(c, r, k, v)| (pos(c, r), k, v))
+            .collect();
+        JacobianPattern {
+            col_ptr,
+            row,
+            base,
+            terms,
+        }
+    }
 }
 
 /// The closed loop as an ODE, with scratch for the saturation.
