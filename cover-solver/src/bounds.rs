@@ -2,7 +2,93 @@
 
 use std::collections::VecDeque;
 
+use rayon::prelude::*;
+
 use crate::CoverProblem;
+
+/// Agents per task of the improved bound's searches (a search costs from
+/// a few nodes to thousands; chunks this small keep the threads even).
+const BOUND_CHUNK: usize = 256;
+
+/// One thread's scratch for the searches of [`lower_bounds`]: stamps
+/// marked with the agent `i` whose search wrote them, so nothing is reset
+/// between searches.
+struct Scratch {
+    /// `in_s[u] == i`: `u ∈ N_i ∪ {i}`
+    in_s: Vec<u32>,
+    dist: Vec<u32>,
+    /// `stamp[u] == i`: `dist[u]` belongs to `i`'s search
+    stamp: Vec<u32>,
+    /// `expanded[u] == i`: `u` was popped (its distance final) in `i`'s search
+    expanded: Vec<u32>,
+    dq: VecDeque<u32>,
+}
+
+impl Scratch {
+    fn new(n: usize) -> Self {
+        Scratch {
+            in_s: vec![u32::MAX; n],
+            dist: vec![u32::MAX; n],
+            stamp: vec![u32::MAX; n],
+            expanded: vec![u32::MAX; n],
+            dq: VecDeque::new(),
+        }
+    }
+
+    /// `max_{j ∈ N_i} e_ij`: a 0-1 BFS from `i` in which entering a node
+    /// outside `S = N_i ∪ {i}` costs 1, stopped once every `j` is settled
+    /// (the first pop of a node carries its final distance; later, stale
+    /// pops are skipped).
+    fn extra(&mut self, problem: &CoverProblem<'_>, i: usize) -> u32 {
+        let (phys, comm) = (problem.physical(), problem.communication());
+        let nb = phys.neighbors(i);
+        let me = i as u32;
+        self.in_s[i] = me;
+        for &j in nb {
+            self.in_s[j as usize] = me;
+        }
+        let mut remaining = nb.len();
+        let mut extra = 0u32;
+        if remaining == 0 {
+            return 0;
+        }
+        let dq = &mut self.dq;
+        dq.clear();
+        dq.push_back(me);
+        self.stamp[i] = me;
+        self.dist[i] = 0;
+        while let Some(u) = dq.pop_front() {
+            let uu = u as usize;
+            if self.expanded[uu] == me {
+                continue;
+            }
+            self.expanded[uu] = me;
+            let du = self.dist[uu];
+            if self.in_s[uu] == me && uu != i {
+                extra = extra.max(du);
+                remaining -= 1;
+                if remaining == 0 {
+                    break;
+                }
+            }
+            for &v in comm.neighbors(uu) {
+                let vv = v as usize;
+                let w = u32::from(self.in_s[vv] != me);
+                let nd = du + w;
+                if self.stamp[vv] != me || nd < self.dist[vv] {
+                    self.stamp[vv] = me;
+                    self.dist[vv] = nd;
+                    if w == 0 {
+                        dq.push_front(v);
+                    } else {
+                        dq.push_back(v);
+                    }
+                }
+            }
+        }
+        extra
+    }
+}
 
 /// Per-agent lower bounds on `D(P_i)` (in units of `n`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -45,58 +131,24 @@ pub struct LowerBounds {
 /// assert_eq!(lb.improved, vec![3, 1, 3]);
 /// ```
 pub fn lower_bounds(problem: &CoverProblem<'_>) -> LowerBounds {
-    let (phys, comm) = (problem.physical(), problem.communication());
-    let n = problem.nodes();
-    // undirected requirement: j ∈ N_i or i ∈ N_j both need a set with i, j;
-    // the bound for i uses its own N_i only (D(P_i) must cover N_i)
-    let mut in_s = vec![u32::MAX; n];
-    let mut dist = vec![u32::MAX; n];
-    let mut stamp = vec![u32::MAX; n];
-    let mut basic = Vec::with_capacity(n);
-    let mut improved = Vec::with_capacity(n);
-    let mut dq: VecDeque<u32> = VecDeque::new();
-    for i in 0..n {
-        let nb = phys.neighbors(i);
-        basic.push(nb.len() + 1);
-        in_s[i] = i as u32;
-        for &j in nb {
-            in_s[j as usize] = i as u32;
-        }
-        let mut remaining = nb.len();
-        let mut extra = 0u32;
-        if remaining > 0 {
-            dq.clear();
-            dq.push_back(i as u32);
-            stamp[i] = i as u32;
-            dist[i] = 0;
-            let mut settled = vec![];
-            while let Some(u) = dq.pop_front() {
-                let du = dist[u as usize];
-                if in_s[u as usize] == i as u32 && u as usize != i && !settled.contains(&u) {
-                    settled.push(u);
-                    extra = extra.max(du);
-                    remaining -= 1;
-                    if remaining == 0 {
-                        break;
-                    }
+    let (phys, n) = (problem.physical(), problem.nodes());
+    let basic: Vec<usize> = (0..n).map(|i| phys.neighbors(i).len() + 1).collect();
+    // one search per agent, independent: by chunks of agents on the thread
+    // pool, each with its own scratch (the bounds do not depend on the
+    // split)
+    let mut improved = vec![0usize; n];
+    improved
+        .par_chunks_mut(BOUND_CHUNK)
+        .enumerate()
+        .for_each_init(
+            || Scratch::new(n),
+            |scratch, (c, out)| {
+                for (k, b) in out.iter_mut().enumerate() {
+                    let i = c * BOUND_CHUNK + k;
+                    *b = basic[i] + scratch.extra(problem, i) as usize;
                 }
-                for &v in comm.neighbors(u as usize) {
-                    let w = u32::from(in_s[v as usize] != i as u32);
-                    let nd = du + w;
-                    if stamp[v as usize] != i as u32 || nd < dist[v as usize] {
-                        stamp[v as usize] = i as u32;
-                        dist[v as usize] = nd;
-                        if w == 0 {
-                            dq.push_front(v);
-                        } else {
-                            dq.push_back(v);
-                        }
-                    }
-                }
-            }
-        }
-        improved.push(nb.len() + 1 + extra as usize);
-    }
+            },
+        );
     LowerBounds {
         basic_sum: basic.iter().sum(),
         improved_sum: improved.iter().sum(),

@@ -240,11 +240,18 @@ impl CoverJob {
         progress: &(dyn Fn(usize) + Sync),
     ) -> Result<CoverReport, CoverError> {
         self.check()?;
-        let t = std::time::Instant::now();
-        let (name, mut sol, proven) = self.solve(problem, progress)?;
-        let pruned = self.prune.then(|| prune(problem, &mut sol.cover));
-        let solve_time = t.elapsed();
-        let mut report = self.report(problem, sol, proven, pruned);
+        // the lower bounds need no cover: computed beside the solve
+        let (solved, bounds) = rayon::join(
+            || {
+                let t = std::time::Instant::now();
+                let (name, mut sol, proven) = self.solve(problem, progress)?;
+                let pruned = self.prune.then(|| prune(problem, &mut sol.cover));
+                Ok::<_, CoverError>((name, sol, proven, pruned, t.elapsed()))
+            },
+            || lower_bounds(problem),
+        );
+        let (name, sol, proven, pruned, solve_time) = solved?;
+        let mut report = self.report(problem, sol, proven, pruned, bounds);
         report.strategy = name;
         report.solve_time = solve_time;
         Ok(report)
@@ -312,12 +319,12 @@ impl CoverJob {
         sol: CoverSolution,
         proven: Option<bool>,
         pruned: Option<crate::PruneReport>,
+        bounds: LowerBounds,
     ) -> CoverReport {
         let cover = &sol.cover;
         let violations = validate(problem, cover);
         let mut hits = sol.info.merge_limit_hit.clone();
         hits.sort_unstable();
-        let bounds = lower_bounds(problem);
         let with_restarts = self.restarts > 0;
         CoverReport {
             nodes: problem.nodes(),

@@ -102,7 +102,8 @@ pub(crate) fn phase1(problem: &CoverProblem<'_>, info: &mut SolveInfo) -> Cover 
     let (phys, comm) = (problem.physical(), problem.communication());
     let n = problem.nodes();
     let mut order: Vec<u32> = (0..n as u32).collect();
-    order.sort_by_key(|&i| {
+    // (the key ends with i: unique, so an unstable sort gives the same order)
+    order.sort_unstable_by_key(|&i| {
         let i = i as usize;
         (
             comm.neighbors(i).len(),
@@ -154,7 +155,8 @@ pub(crate) fn phase2(
     let (phys, comm) = (problem.physical(), problem.communication());
     let n = problem.nodes();
     let mut order: Vec<u32> = (0..n as u32).collect();
-    order.sort_by_key(|&i| {
+    // (the key ends with i: unique, so an unstable sort gives the same order)
+    order.sort_unstable_by_key(|&i| {
         let i = i as usize;
         (
             std::cmp::Reverse(comm.neighbors(i).len()),
@@ -164,6 +166,9 @@ pub(crate) fn phase2(
     });
     let mut enumerator = SubsetEnumerator::default();
     let mut union = Vec::new();
+    let mut live = Vec::new();
+    let mut mark = Marks::new(n);
+    let mut by_size: Vec<usize> = Vec::new();
     for &i in &order {
         let iu = i as usize;
         let s: Vec<u32> = cover.memberships(iu).to_vec();
@@ -174,21 +179,30 @@ pub(crate) fn phase2(
         if hit {
             info.merge_limit_hit.push(i);
         }
-        let mut subsets = std::mem::take(&mut enumerator.found);
-        subsets.sort_by(|a, b| a.len().cmp(&b.len()).then_with(|| a.cmp(b)));
-        for j in &subsets {
-            let live: Vec<u32> = j
-                .iter()
-                .copied()
-                .filter(|&p| !cover.set(p as usize).is_empty())
-                .collect();
+        // the subsets by size, then lexicographically
+        let e = &enumerator;
+        by_size.clear();
+        by_size.extend(0..e.ends.len());
+        by_size.sort_by(|&a, &b| {
+            let (x, y) = (e.subset(a), e.subset(b));
+            x.len().cmp(&y.len()).then_with(|| x.cmp(y))
+        });
+        for &k in &by_size {
+            let j = e.subset(k);
+            live.clear();
+            live.extend(
+                j.iter()
+                    .copied()
+                    .filter(|&p| !cover.set(p as usize).is_empty()),
+            );
             if live.len() < 2 {
                 continue;
             }
-            let check = check_merge(cover, i, &live, &mut union);
+            let check = check_merge_marked(cover, i, &live, &mut union, &mut mark);
             if !(check.c1 && check.c2) {
                 continue;
             }
+            union.sort_unstable();
             let into = live[0];
             for &p in &live[1..] {
                 cover.replace_set(p as usize, Vec::new());
@@ -196,14 +210,60 @@ pub(crate) fn phase2(
             cover.replace_set(into as usize, union.clone());
             info.merges.push(MergeRecord {
                 node: i,
-                subset: j.clone(),
+                subset: j.to_vec(),
                 into,
                 size: union.len(),
             });
         }
-        enumerator.found = subsets;
-        enumerator.found.clear();
     }
+}
+
+/// Node marks with a stamp per use, so that nothing is reset between uses.
+struct Marks {
+    mark: Vec<u32>,
+    stamp: u32,
+}
+
+impl Marks {
+    fn new(n: usize) -> Self {
+        Marks {
+            mark: vec![0; n],
+            stamp: 0,
+        }
+    }
+
+    /// A new, empty marking.
+    fn next(&mut self) -> u32 {
+        self.stamp = self.stamp.wrapping_add(1);
+        if self.stamp == 0 {
+            self.mark.fill(0);
+            self.stamp = 1;
+        }
+        self.stamp
+    }
+}
+
+/// The merge check of MODEL.md §3 with the union collected by marks (in no order: `c1`
+/// and `c2` do not depend on it) instead of a sort; sorting `union` gives
+/// the sorted union of the tests' `check_merge`.
+fn check_merge_marked(
+    cover: &Cover,
+    i: u32,
+    live: &[u32],
+    union: &mut Vec<u32>,
+    marks: &mut Marks,
+) -> MergeCheck {
+    let g = marks.next();
+    union.clear();
+    for &p in live {
+        for &v in cover.set(p as usize) {
+            if marks.mark[v as usize] != g {
+                marks.mark[v as usize] = g;
+                union.push(v);
+            }
+        }
+    }
+    merge_conditions(cover, i, union)
 }
 
 /// The outcome of conditions `c1` and `c2` for merging the (non-empty)
@@ -218,6 +278,10 @@ pub(crate) struct MergeCheck {
 /// on the cover as it is: `U` = their union, `D* = |U|`,
 /// `c1`: `D* - D(P_l) <= D(P_i) - D*` for every `l ∈ U`, `l ≠ i`;
 /// `c2`: `D*^2 <= sum_{l ∈ U} D(P_l)`.
+///
+/// (Phase 2 uses [`check_merge_marked`], which gives the same conditions
+/// without sorting; this sorted form is the tests' reference.)
+#[cfg(test)]
 pub(crate) fn check_merge(cover: &Cover, i: u32, live: &[u32], union: &mut Vec<u32>) -> MergeCheck {
     union.clear();
     for &p in live {
@@ -225,6 +289,11 @@ pub(crate) fn check_merge(cover: &Cover, i: u32, live: &[u32], union: &mut Vec<u
     }
     union.sort_unstable();
     union.dedup();
+    merge_conditions(cover, i, union)
+}
+
+/// `c1` and `c2` for the union `union` (distinct nodes, any order).
+fn merge_conditions(cover: &Cover, i: u32, union: &[u32]) -> MergeCheck {
     let dstar = union.len() as i64;
     let di = cover.d(i as usize) as i64;
     let c1 = union
@@ -241,16 +310,34 @@ pub(crate) fn check_merge(cover: &Cover, i: u32, live: &[u32], union: &mut Vec<u
 /// Depth-first enumeration of `M_i` with intersection pruning.
 #[derive(Default)]
 struct SubsetEnumerator {
-    found: Vec<Vec<u32>>,
+    /// the subsets found, one after the other
+    flat: Vec<u32>,
+    /// where each subset of `flat` ends
+    ends: Vec<usize>,
     stack: Vec<Vec<u32>>,
     prefix: Vec<u32>,
 }
 
 impl SubsetEnumerator {
-    /// Fills `found` with the first `limit` qualifying subsets of `s`
-    /// (ascending ids) in pre-order; returns whether a further one exists.
+    /// Subset `k` found.
+    fn subset(&self, k: usize) -> &[u32] {
+        let start = if k == 0 { 0 } else { self.ends[k - 1] };
+        &self.flat[start..self.ends[k]]
+    }
+
+    /// The subsets found, in order.
+    #[cfg(test)]
+    fn found(&self) -> Vec<Vec<u32>> {
+        (0..self.ends.len())
+            .map(|k| self.subset(k).to_vec())
+            .collect()
+    }
+
+    /// Finds the first `limit` qualifying subsets of `s` (ascending ids)
+    /// in pre-order; returns whether a further one exists.
     fn enumerate(&mut self, cover: &Cover, s: &[u32], limit: usize) -> bool {
-        self.found.clear();
+        self.flat.clear();
+        self.ends.clear();
         self.prefix.clear();
         if self.stack.len() < s.len() + 1 {
             self.stack.resize(s.len() + 1, Vec::new());
@@ -286,11 +373,12 @@ impl SubsetEnumerator {
             if hi[0].len() < 2 {
                 continue;
             }
-            if self.found.len() == limit {
+            if self.ends.len() == limit {
                 return true;
             }
             self.prefix.push(s[b]);
-            self.found.push(self.prefix.clone());
+            self.flat.extend_from_slice(&self.prefix);
+            self.ends.push(self.flat.len());
             let hit = self.extend(cover, s, b + 1, depth + 1, limit);
             self.prefix.pop();
             if hit {
@@ -405,12 +493,12 @@ mod tests {
         let mut e = SubsetEnumerator::default();
         assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4096));
         assert_eq!(
-            e.found,
+            e.found(),
             vec![vec![0, 1], vec![0, 1, 2], vec![0, 2], vec![1, 2]]
         );
         // limit 3: the fourth qualifying subset exists, so the hit counts
         assert!(e.enumerate(&c, &[0, 1, 2, 3], 3));
-        assert_eq!(e.found, vec![vec![0, 1], vec![0, 1, 2], vec![0, 2]]);
+        assert_eq!(e.found(), vec![vec![0, 1], vec![0, 1, 2], vec![0, 2]]);
         // limit 4 keeps all four: no further one, no hit
         assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4));
     }
