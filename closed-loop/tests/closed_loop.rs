@@ -303,3 +303,80 @@ fn state_count_before_assembly_is_the_assembled_dimension() {
         assert_eq!(state_count(&sc.sys, &sc.cover), cl.dim());
     }
 }
+
+/// `ClosedLoop::new` refuses, naming what is wrong, what the design-file
+/// reader would also refuse (a library user can call it directly): gain
+/// blocks of the wrong size or index, an untruncated gain, leader gains of
+/// the wrong shape, sizes that disagree, a cover without a leader's
+/// physical neighbour.
+#[test]
+fn the_assembly_refuses_inconsistent_input() {
+    use closed_loop::assembly::AssemblyError;
+    use observer_design::faer::Mat;
+    let sc = example(8, 0.85, CoverKind::Paper, 3).unwrap();
+    let (d, _) = sc.design_file(5.0, None).unwrap();
+    let opt = LoopOptions {
+        saturation: d.saturation,
+        coupling: d.coupling,
+        leader_uses_applied_input: false,
+    };
+    let build = |k: &[observer_design::Block], gains: &[closed_loop::assembly::LeaderGains]| {
+        ClosedLoop::new(&d.sys, &d.comm, &d.cover, k, gains, &opt).map(|_| ())
+    };
+    assert_eq!(build(&d.k, &d.gains), Ok(()));
+    let mismatch = |r: Result<(), AssemblyError>, what: &str| match r {
+        Err(AssemblyError::Mismatch(m)) => assert!(m.contains(what), "{m}"),
+        other => panic!("expected a mismatch about {what}, got {other:?}"),
+    };
+    // each dimension of a gain block on its own
+    for (rows, cols) in [(2, 2), (1, 3), (1, 1)] {
+        let mut k = d.k.clone();
+        k[0].value = Mat::zeros(rows, cols);
+        mismatch(build(&k, &d.gains), "wrong size or index");
+    }
+    for (i, j) in [(8, 0), (0, 8)] {
+        let mut k = d.k.clone();
+        k[0].i = i;
+        k[0].j = j;
+        mismatch(build(&k, &d.gains), "wrong size or index");
+    }
+    // a gain on a node that is not a physical neighbour
+    let phys = d.sys.physical_network();
+    let far = (1..8)
+        .find(|&j| phys.neighbors(0).binary_search(&(j as u32)).is_err())
+        .unwrap();
+    let mut k = d.k.clone();
+    k.push(observer_design::Block {
+        i: 0,
+        j: far,
+        value: Mat::from_fn(1, 2, |_, _| 1.0),
+    });
+    assert_eq!(
+        build(&k, &d.gains),
+        Err(AssemblyError::NotTruncated { i: 0, j: far })
+    );
+    // each dimension of the leader gains on its own
+    for (l, pt) in [
+        ((3, 1), (2, 2)),
+        ((2, 2), (2, 2)),
+        ((2, 1), (3, 2)),
+        ((2, 1), (2, 3)),
+    ] {
+        let mut g = d.gains.clone();
+        g[5].l = Mat::zeros(l.0, l.1);
+        g[5].pt_inv = Mat::zeros(pt.0, pt.1);
+        mismatch(build(&d.k, &g), "node 5: L_i must be 2x1");
+    }
+    mismatch(build(&d.k, &d.gains[..7]), "design 7");
+    // a cover whose sets do not hold a leader's physical neighbour
+    let j = phys.neighbors(0)[0] as usize;
+    let sets: Vec<Vec<u32>> = (0..8u32).map(|v| vec![v]).collect();
+    let cover = cover_solver::Cover::from_sets(8, sets).unwrap();
+    let r = ClosedLoop::new(&d.sys, &d.comm, &cover, &d.k, &d.gains, &opt).map(|_| ());
+    match r {
+        Err(AssemblyError::InvalidCover(m)) => {
+            assert!(m.contains("needs") || m.contains(&j.to_string()), "{m}")
+        }
+        other => panic!("{other:?}"),
+    }
+}
