@@ -23,6 +23,23 @@ fn as_sets(v: &Value) -> Vec<Vec<u32>> {
 #[test]
 fn paper_cover_matches_reference_on_every_grid() {
     for name in GRIDS {
+        matches_reference(name);
+    }
+}
+
+/// The 25,000-bus synthetic grid (`data/grids/ACTIVSg25k*`): the same
+/// comparison, apart from the other grids because the further tests that
+/// loop over them (exact covers, restarts) are not made for its size.
+#[test]
+fn paper_cover_matches_reference_on_activsg25k() {
+    matches_reference("ACTIVSg25k");
+}
+
+/// Phase 1, the merge log, the sets, `D`, validity, the Pareto moves, the
+/// merge-limit hits, the similarity and the statistics against the
+/// reference cover of `name`.
+fn matches_reference(name: &str) {
+    {
         let (p, c) = load_grid(name);
         let problem = CoverProblem::new(&p, &c).unwrap();
         let sol = PaperGreedy::default().solve(&problem).unwrap();
@@ -52,7 +69,18 @@ fn paper_cover_matches_reference_on_every_grid() {
         assert_eq!(sol.cover.d_all(), d.as_slice(), "{name}: d differs");
         assert!(validate(&problem, &sol.cover).is_empty(), "{name}: invalid");
         let moves = serde_json::to_value(pareto_check(&problem, &sol.cover)).unwrap();
-        assert_eq!(moves, r["pareto_moves"], "{name}: Pareto moves differ");
+        // the same moves; the reference lists every node deletion before the
+        // set deletions, ours set by set (`pareto_check`'s documented order)
+        let sorted = |v: &Value| {
+            let mut m: Vec<String> = v.as_array().unwrap().iter().map(Value::to_string).collect();
+            m.sort();
+            m
+        };
+        assert_eq!(
+            sorted(&moves),
+            sorted(&r["pareto_moves"]),
+            "{name}: Pareto moves differ"
+        );
         let hits: Vec<u32> = serde_json::from_value(r["merge_limit_hit"].clone()).unwrap();
         assert_eq!(sol.info.merge_limit_hit, hits);
         let sim = r["similarity"].as_f64().unwrap();
