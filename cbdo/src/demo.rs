@@ -92,6 +92,10 @@ fn status_str(r: &Run) -> String {
     }
 }
 
+/// One run of the sweep: theta's index, the initial state's, the run and
+/// its wall time in seconds.
+type SweepRun = (usize, usize, Run, f64);
+
 pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     if a.nodes < 3 {
         return Err(CliError::input("--nodes must be at least 3"));
@@ -104,70 +108,174 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     }
     let t_all = Instant::now();
     let mut files = Staging::in_dir(&a.out)?;
-    let pe = random_grid(a.nodes, a.mean_degree, a.seed);
-    let ce = rewire_communication(a.nodes, &pe, a.similarity, a.seed.wrapping_add(7));
-    let phys = PhysicalNetwork::from_edges(a.nodes, &pe, false).map_err(CliError::input)?;
-    let comm = CommNetwork::from_edges(a.nodes, &ce).map_err(CliError::input)?;
-    let pp = a.out.join("physical.csv");
-    pe.write(files.stage(pp.clone()), &["cbdo demo: physical network"])
-        .map_err(|e| Staging::failed(&pp, e))?;
-    let cp = a.out.join("comm.csv");
-    ce.write(
-        files.stage(cp.clone()),
-        &["cbdo demo: communication network"],
-    )
-    .map_err(|e| Staging::failed(&cp, e))?;
-    let spc = similarity(&phys, &comm);
-    let problem = CoverProblem::new(&phys, &comm).map_err(CliError::numerical)?;
-    let p1 = PaperGreedy::new(PaperGreedySettings {
-        phase1_only: true,
-        ..Default::default()
-    })
-    .solve(&problem)
-    .map_err(CliError::numerical)?;
-    let sc: Scenario = example_on(phys.clone(), comm.clone(), CoverKind::Paper, a.seed)
+    let net = Networks::make(&a, &mut files)?;
+    let problem = CoverProblem::new(&net.phys, &net.comm).map_err(CliError::numerical)?;
+    let sc: Scenario = example_on(net.phys.clone(), net.comm.clone(), CoverKind::Paper, a.seed)
         .map_err(CliError::numerical)?;
-    let n = sc.sys.n();
-    let s1 = CoverStats::new(&problem, &p1.cover, n);
-    let s2 = CoverStats::new(&problem, &sc.cover, n);
-    // this library's better cover, for comparison (the sweep uses the paper's)
-    let pm = PairMerge::default()
-        .solve(&problem)
-        .map_err(CliError::numerical)?;
-    let s3 = CoverStats::new(&problem, &pm.cover, n);
+    let covers = Covers::solve(&problem, &sc)?;
+    covers.print(&a, &net, sc.sys.n());
+    let bdf = Bdf::default();
+    let (runs, sweep_s) = sweep(&a, &sc, &bdf)?;
+    files.write(a.out.join("sweep.csv"), sweep_csv(&runs))?;
+    let table = SweepTable::new(&runs, &sc)?;
+    let figures = Figures::new(&runs);
+    figures.write_csv(&mut files, &a.out, sc.sys.n())?;
+    let exts: &[&str] = if a.png { &["svg", "png"] } else { &["svg"] };
+    for ext in exts {
+        figures.draw(&mut files, &a, &sc, &covers, &table, &net, ext)?;
+    }
+    let baseline = if a.no_baseline {
+        None
+    } else {
+        Some(baseline(&a, &net, &bdf, &runs)?)
+    };
+    say!();
+    table.print();
+    let base_json = baseline.as_ref().map_or(json!(null), Baseline::report);
+    let summary = json!({
+        "nodes": a.nodes, "similarity": net.spc, "seed": a.seed, "mean_degree": a.mean_degree,
+        "physical_edges": net.pe.edges.len(), "comm_edges": net.ce.edges.len(),
+        "cover": covers.json(sc.sys.n() * a.nodes),
+        "sweep": table.rows, "theta_min": table.theta_min, "sweep_time_s": sweep_s,
+        "baseline_theta15": base_json,
+        "total_time_s": t_all.elapsed().as_secs_f64(),
+    });
+    files.write(
+        a.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
+    )?;
+    write_report(&mut files, &a, &net, &sc, &summary)?;
+    files.commit()?;
     say!(
-        "network: {} microgrids, {} physical and {} communication edges, S_pc = {:.4}",
-        a.nodes,
-        phys.edge_count(),
-        comm.edge_count(),
-        spc
+        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, report.html, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, paper_trajectories.svg, convergence.svg, deviation.svg, observer_error.svg, performance.svg, dimensions.svg, dimension_summary.svg}}",
+        runs.len(),
+        sweep_s,
+        t_all.elapsed().as_secs_f64(),
+        a.out.display()
     );
-    say!(
-        "observer dimension per agent   max    mean    min   (traditional {})",
-        n * a.nodes
-    );
-    say!(
-        "  after phase 1              {:>5} {:>7.2} {:>6}",
-        s1.max_dim,
-        s1.mean_dim,
-        s1.min_dim
-    );
-    say!(
-        "  after merging              {:>5} {:>7.2} {:>6}",
-        s2.max_dim,
-        s2.mean_dim,
-        s2.min_dim
-    );
-    say!(
-        "  pair-merge (this library)   {:>5} {:>7.2} {:>6}   (cbdo cover --strategy pair-merge; the sweep uses the paper's)",
-        s3.max_dim, s3.mean_dim, s3.min_dim
-    );
-    say!(
-        "  paper (its 47-node network) {:>4} {:>7.2} {:>6}   (our network differs: the paper's graph is only in a figure)",
-        PAPER.0, PAPER.1, PAPER.2
-    );
+    Ok(ExitCode::SUCCESS)
+}
 
-    // theta sweep over initial states, in parallel
+/// The demo's two networks (MODEL.md §1), as generated and as written.
+struct Networks {
+    pe: cover_graph::EdgeList,
+    ce: cover_graph::EdgeList,
+    phys: PhysicalNetwork,
+    comm: CommNetwork,
+    spc: f64,
+}
+
+impl Networks {
+    /// A microgrid-like physical network of `--nodes` nodes and mean degree
+    /// `--mean-degree`, and a communication network at `--similarity`
+    /// (seeded), written to `physical.csv` and `comm.csv`.
+    fn make(a: &DemoArgs, files: &mut Staging) -> Result<Self, CliError> {
+        let pe = random_grid(a.nodes, a.mean_degree, a.seed);
+        let ce = rewire_communication(a.nodes, &pe, a.similarity, a.seed.wrapping_add(7));
+        let phys = PhysicalNetwork::from_edges(a.nodes, &pe, false).map_err(CliError::input)?;
+        let comm = CommNetwork::from_edges(a.nodes, &ce).map_err(CliError::input)?;
+        let pp = a.out.join("physical.csv");
+        pe.write(files.stage(pp.clone()), &["cbdo demo: physical network"])
+            .map_err(|e| Staging::failed(&pp, e))?;
+        let cp = a.out.join("comm.csv");
+        ce.write(
+            files.stage(cp.clone()),
+            &["cbdo demo: communication network"],
+        )
+        .map_err(|e| Staging::failed(&cp, e))?;
+        let spc = similarity(&phys, &comm);
+        Ok(Networks {
+            pe,
+            ce,
+            phys,
+            comm,
+            spc,
+        })
+    }
+}
+
+/// The covers the demo compares: the paper's after phase 1 and after
+/// merging (the scenario's), and this library's pair-merge.
+struct Covers {
+    phase1: cover_solver::CoverSolution,
+    pair_merge: cover_solver::CoverSolution,
+    s1: CoverStats,
+    s2: CoverStats,
+    s3: CoverStats,
+}
+
+impl Covers {
+    fn solve(problem: &CoverProblem<'_>, sc: &Scenario) -> Result<Self, CliError> {
+        let n = sc.sys.n();
+        let phase1 = PaperGreedy::new(PaperGreedySettings {
+            phase1_only: true,
+            ..Default::default()
+        })
+        .solve(problem)
+        .map_err(CliError::numerical)?;
+        // this library's better cover, for comparison (the sweep uses the paper's)
+        let pair_merge = PairMerge::default()
+            .solve(problem)
+            .map_err(CliError::numerical)?;
+        Ok(Covers {
+            s1: CoverStats::new(problem, &phase1.cover, n),
+            s2: CoverStats::new(problem, &sc.cover, n),
+            s3: CoverStats::new(problem, &pair_merge.cover, n),
+            phase1,
+            pair_merge,
+        })
+    }
+
+    /// The network and the dimension table, beside the paper's.
+    fn print(&self, a: &DemoArgs, net: &Networks, n: usize) {
+        let (s1, s2, s3) = (&self.s1, &self.s2, &self.s3);
+        say!(
+            "network: {} microgrids, {} physical and {} communication edges, S_pc = {:.4}",
+            a.nodes,
+            net.phys.edge_count(),
+            net.comm.edge_count(),
+            net.spc
+        );
+        say!(
+            "observer dimension per agent   max    mean    min   (traditional {})",
+            n * a.nodes
+        );
+        say!(
+            "  after phase 1              {:>5} {:>7.2} {:>6}",
+            s1.max_dim,
+            s1.mean_dim,
+            s1.min_dim
+        );
+        say!(
+            "  after merging              {:>5} {:>7.2} {:>6}",
+            s2.max_dim,
+            s2.mean_dim,
+            s2.min_dim
+        );
+        say!(
+            "  pair-merge (this library)   {:>5} {:>7.2} {:>6}   (cbdo cover --strategy pair-merge; the sweep uses the paper's)",
+            s3.max_dim, s3.mean_dim, s3.min_dim
+        );
+        say!(
+            "  paper (its 47-node network) {:>4} {:>7.2} {:>6}   (our network differs: the paper's graph is only in a figure)",
+            PAPER.0, PAPER.1, PAPER.2
+        );
+    }
+
+    /// The summary's `cover` object.
+    fn json(&self, traditional: usize) -> serde_json::Value {
+        let (s1, s2, s3) = (&self.s1, &self.s2, &self.s3);
+        json!({"phase1": {"max": s1.max_dim, "mean": s1.mean_dim, "min": s1.min_dim, "sets": s1.sets_count},
+              "merged": {"max": s2.max_dim, "mean": s2.mean_dim, "min": s2.min_dim, "sets": s2.sets_count},
+              "pair_merge": {"max": s3.max_dim, "mean": s3.mean_dim, "min": s3.min_dim, "sets": s3.sets_count},
+              "traditional": traditional, "paper": {"max": PAPER.0, "mean": PAPER.1, "min": PAPER.2}})
+    }
+}
+
+/// The theta sweep over `--initial-states` random `x(0)`, in parallel with
+/// a progress bar: the runs in job order and the sweep's wall time.
+fn sweep(a: &DemoArgs, sc: &Scenario, bdf: &Bdf) -> Result<(Vec<SweepRun>, f64), CliError> {
+    let n = sc.sys.n();
     let jobs: Vec<(usize, usize)> = (0..THETAS.len())
         .flat_map(|t| (0..a.initial_states).map(move |s| (t, s)))
         .collect();
@@ -178,16 +286,15 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             .progress_chars("=> "),
     );
     pb.set_prefix("theta sweep");
-    let bdf = Bdf::default();
     let t_sweep = Instant::now();
-    let results: Vec<Result<(usize, usize, Run, f64), String>> = jobs
+    let results: Vec<Result<SweepRun, String>> = jobs
         .par_iter()
         .map(|&(ti, si)| {
             let mut s = sc.clone();
             s.x0 = random_x0(n * a.nodes, 1000 + si as u64);
             let t0 = Instant::now();
             let r = s
-                .run(THETAS[ti], &bdf, 201)
+                .run(THETAS[ti], bdf, 201)
                 .map_err(|e| format!("theta = {}: {e}", THETAS[ti]))?;
             pb.inc(1);
             Ok((ti, si, r, t0.elapsed().as_secs_f64()))
@@ -199,11 +306,15 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     for r in results {
         runs.push(r.map_err(CliError::numerical)?);
     }
-    // sweep table and CSV
+    Ok((runs, sweep_s))
+}
+
+/// `sweep.csv`: one row per run.
+fn sweep_csv(runs: &[SweepRun]) -> String {
     let mut csv = String::from(
         "theta,initial_state,status,t_stop,I_xr,I_xc,gap,observer_error_final,steps,time_ms\n",
     );
-    for (ti, si, r, el) in &runs {
+    for (ti, si, r, el) in runs {
         csv.push_str(&format!(
             "{},{},{},{},{:e},{:e},{:e},{:e},{},{:.3}\n",
             THETAS[*ti],
@@ -217,96 +328,169 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             r.distributed.i_x,
             r.centralized.i_x,
             r.gap(),
-            r.distributed
-                .observer_error
-                .last()
-                .copied()
-                .unwrap_or(f64::NAN),
+            last_error(r),
             r.distributed.stats.steps,
             el * 1e3
         ));
     }
-    files.write(a.out.join("sweep.csv"), csv)?;
-    let (mut mean, mut lo, mut hi) = (vec![], vec![], vec![]);
-    let mut table = Vec::new();
-    let mut theta_min = None;
-    for (ti, &th) in THETAS.iter().enumerate() {
-        let rs: Vec<&Run> = runs.iter().filter(|r| r.0 == ti).map(|r| &r.2).collect();
-        let done: Vec<f64> = rs
+    csv
+}
+
+/// The observer error at the end of a run.
+fn last_error(r: &Run) -> f64 {
+    r.distributed
+        .observer_error
+        .last()
+        .copied()
+        .unwrap_or(f64::NAN)
+}
+
+/// The sweep per theta: `I_xr - I_xc` mean, min, max over the initial
+/// states, the summary's rows, and Theorem 1's `theta_min`.
+struct SweepTable {
+    mean: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    rows: Vec<serde_json::Value>,
+    theta_min: Option<f64>,
+}
+
+impl SweepTable {
+    fn new(runs: &[SweepRun], sc: &Scenario) -> Result<Self, CliError> {
+        let mut t = SweepTable {
+            mean: vec![],
+            lo: vec![],
+            hi: vec![],
+            rows: vec![],
+            theta_min: None,
+        };
+        for (ti, &th) in THETAS.iter().enumerate() {
+            let rs: Vec<&Run> = runs.iter().filter(|r| r.0 == ti).map(|r| &r.2).collect();
+            let done: Vec<f64> = rs
+                .iter()
+                .filter(|r| r.distributed.status == Status::Completed)
+                .map(|r| r.gap())
+                .collect();
+            let diverged = rs.len() - done.len();
+            let m = if done.is_empty() {
+                f64::NAN
+            } else {
+                done.iter().sum::<f64>() / done.len() as f64
+            };
+            let mn = done.iter().copied().fold(f64::INFINITY, f64::min);
+            let mx = done.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let err: f64 = rs.iter().map(|r| last_error(r)).fold(0.0, f64::max);
+            let ss = steady_state_error(rs[0]);
+            t.mean.push(m);
+            t.lo.push(if mn.is_finite() { mn } else { f64::NAN });
+            t.hi.push(if mx.is_finite() { mx } else { f64::NAN });
+            let bound = sc.theorem1(th, None).map_err(CliError::numerical)?;
+            let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
+            t.theta_min = finite(bound.theta_min);
+            t.rows.push(json!({"theta": th, "runs": rs.len(), "diverged": diverged, "gap_mean": m, "gap_min": mn, "gap_max": mx,
+                "observer_error_final_max": err, "steady_state_error": ss,
+                "gamma_min": finite(bound.gamma_min), "gamma_margin": finite(bound.gamma_margin)}));
+        }
+        Ok(t)
+    }
+
+    /// The sweep's table and Theorem 1's line.
+    fn print(&self) {
+        say!("theta  runs  diverged   I_xr-I_xc mean [min, max]          max observer error at 10 s   max |x_r - x_c| at 10 s");
+        for row in &self.rows {
+            say!(
+                "{:>5}  {:>4}  {:>8}   {:>11.4e} [{:>11.4e}, {:>11.4e}]   {:>12.3e}                 {:>10.3e}",
+                row["theta"].as_f64().unwrap_or(f64::NAN),
+                row["runs"],
+                row["diverged"],
+                row["gap_mean"].as_f64().unwrap_or(f64::NAN),
+                row["gap_min"].as_f64().unwrap_or(f64::NAN),
+                row["gap_max"].as_f64().unwrap_or(f64::NAN),
+                row["observer_error_final_max"].as_f64().unwrap_or(f64::NAN),
+                row["steady_state_error"].as_f64().unwrap_or(f64::NAN),
+            );
+        }
+        let converged: Vec<String> = self
+            .rows
             .iter()
-            .filter(|r| r.distributed.status == Status::Completed)
-            .map(|r| r.gap())
+            .filter(|r| r["diverged"].as_u64() == Some(0))
+            .map(|r| r["theta"].to_string())
             .collect();
-        let diverged = rs.len() - done.len();
-        let m = if done.is_empty() {
-            f64::NAN
-        } else {
-            done.iter().sum::<f64>() / done.len() as f64
-        };
-        let mn = done.iter().copied().fold(f64::INFINITY, f64::min);
-        let mx = done.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let err: f64 = rs
+        say!(
+            "Theorem 1's condition (sufficient, not necessary) first holds at theta_min = {}; every run converged at theta = {}",
+            self.theta_min.map_or("none up to 1e8".to_string(), |t| format!("{t:.4e}")),
+            if converged.is_empty() { "none".to_string() } else { converged.join(", ") }
+        );
+    }
+}
+
+/// `max_k |x_r - x_c|` at `t_end` (NaN for a diverged run).
+fn steady_state_error(r: &Run) -> f64 {
+    if r.distributed.status != Status::Completed {
+        return f64::NAN;
+    }
+    match (r.distributed.plant.last(), r.centralized.plant.last()) {
+        (Some(xr), Some(xc)) => xr
             .iter()
-            .map(|r| {
-                r.distributed
-                    .observer_error
-                    .last()
-                    .copied()
-                    .unwrap_or(f64::NAN)
-            })
-            .fold(0.0, f64::max);
-        // steady-state error |x_r - x_c| at t_end for the first initial state
-        let r0 = rs[0];
-        let ss = if r0.distributed.status == Status::Completed {
-            let (xr, xc) = (r0.distributed.plant.last(), r0.centralized.plant.last());
-            match (xr, xc) {
-                (Some(xr), Some(xc)) => xr
-                    .iter()
-                    .zip(xc)
-                    .map(|(p, q)| (p - q).abs())
-                    .fold(0.0, f64::max),
-                _ => f64::NAN,
-            }
-        } else {
-            f64::NAN
+            .zip(xc)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max),
+        _ => f64::NAN,
+    }
+}
+
+/// The 2-norm of each state of a trajectory.
+fn norms(x: &[Vec<f64>]) -> Vec<f64> {
+    x.iter()
+        .map(|v| v.iter().map(|a| a * a).sum::<f64>().sqrt())
+        .collect()
+}
+
+/// What the figures draw, from the first initial state's runs at theta =
+/// 2, 7, 15.
+struct Figures<'r> {
+    /// the runs at 2, 7, 15 (those there are)
+    picked: Vec<(f64, &'r Run)>,
+    panels: Vec<TrajectoryPanel<'r>>,
+    error_curves: Vec<Curve>,
+    /// `|x_c|`, then `|x_r|` per theta: the paper's steady-state view (a
+    /// linear axis cannot show the 1e-5 the loop reaches)
+    norm_curves: Vec<Curve>,
+    /// `|x_r - x_c|` per theta
+    gap_curves: Vec<Curve>,
+}
+
+impl<'r> Figures<'r> {
+    fn new(runs: &'r [SweepRun]) -> Self {
+        let pick = |th: f64| {
+            runs.iter()
+                .find(|r| THETAS[r.0].to_bits() == th.to_bits() && r.1 == 0)
+                .map(|r| &r.2)
         };
-        mean.push(m);
-        lo.push(if mn.is_finite() { mn } else { f64::NAN });
-        hi.push(if mx.is_finite() { mx } else { f64::NAN });
-        let bound = sc.theorem1(th, None).map_err(CliError::numerical)?;
-        let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
-        theta_min = finite(bound.theta_min);
-        table.push(json!({"theta": th, "runs": rs.len(), "diverged": diverged, "gap_mean": m, "gap_min": mn, "gap_max": mx,
-            "observer_error_final_max": err, "steady_state_error": ss,
-            "gamma_min": finite(bound.gamma_min), "gamma_margin": finite(bound.gamma_margin)}));
-    }
-    // trajectories for theta = 2, 7, 15 (first initial state)
-    let pick = |th: f64| {
-        runs.iter()
-            .find(|r| THETAS[r.0].to_bits() == th.to_bits() && r.1 == 0)
-            .map(|r| &r.2)
-    };
-    let mut panels = Vec::new();
-    let mut error_curves = Vec::new();
-    // the paper's steady-state view: |x_r|, |x_c| and |x_r - x_c| on a log
-    // scale (a linear axis cannot show the 1e-5 the loop reaches)
-    let norm = |x: &[Vec<f64>]| -> Vec<f64> {
-        x.iter()
-            .map(|v| v.iter().map(|a| a * a).sum::<f64>().sqrt())
-            .collect()
-    };
-    let mut norm_curves = Vec::new();
-    let mut gap_curves = Vec::new();
-    if let Some(r) = pick(15.0) {
-        let c = &r.centralized;
-        norm_curves.push(Curve::solid("centralized |x_c|", &c.times, &norm(&c.plant)));
-    }
-    for th in [2.0, 7.0, 15.0] {
-        if let Some(r) = pick(th) {
+        let picked: Vec<(f64, &Run)> = [2.0, 7.0, 15.0]
+            .into_iter()
+            .filter_map(|th| pick(th).map(|r| (th, r)))
+            .collect();
+        let mut f = Figures {
+            picked,
+            panels: Vec::new(),
+            error_curves: Vec::new(),
+            norm_curves: Vec::new(),
+            gap_curves: Vec::new(),
+        };
+        if let Some(r) = f.at(15.0) {
+            let c = &r.centralized;
+            f.norm_curves.push(Curve::solid(
+                "centralized |x_c|",
+                &c.times,
+                &norms(&c.plant),
+            ));
+        }
+        for &(th, r) in &f.picked {
             let (d, c) = (&r.distributed, &r.centralized);
-            norm_curves.push(Curve {
+            f.norm_curves.push(Curve {
                 dashed: true,
-                ..Curve::solid(format!("|x_r|, theta = {th}"), &d.times, &norm(&d.plant))
+                ..Curve::solid(format!("|x_r|, theta = {th}"), &d.times, &norms(&d.plant))
             });
             let shared = d.plant.len().min(c.plant.len());
             let diff: Vec<Vec<f64>> = (0..shared)
@@ -319,44 +503,20 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
                 })
                 .collect();
             // from the first sample on: at t = 0 both are x(0)
-            gap_curves.push(Curve::solid(
+            f.gap_curves.push(Curve::solid(
                 format!("theta = {th}"),
                 &d.times[1.min(shared)..shared],
-                &norm(&diff)[1.min(shared)..],
+                &norms(&diff)[1.min(shared)..],
             ));
         }
-    }
-    for th in [2.0, 7.0, 15.0] {
-        if let Some(r) = pick(th) {
-            let path = a.out.join(format!("trajectory_theta{th}.csv"));
-            write_trajectory_csv(
-                &files.stage(path.clone()),
-                n,
-                &r.distributed.times,
-                &r.distributed.plant,
-            )
-            .map_err(|e| Staging::failed(&path, e))?;
+        for &(th, r) in &f.picked {
             let d = &r.distributed;
-            let path = a.out.join(format!("observer_error_theta{th}.csv"));
-            write_observer_error_csv(&files.stage(path.clone()), &d.times, &d.observer_error)
-                .map_err(|e| Staging::failed(&path, e))?;
-            error_curves.push(Curve::solid(
+            f.error_curves.push(Curve::solid(
                 format!("theta = {th}"),
                 &d.times,
                 &d.observer_error,
             ));
-            if th.to_bits() == 15f64.to_bits() {
-                // the centralized run is the same for every theta (same x(0))
-                let pc = a.out.join("centralized.csv");
-                write_trajectory_csv(
-                    &files.stage(pc.clone()),
-                    n,
-                    &r.centralized.times,
-                    &r.centralized.plant,
-                )
-                .map_err(|e| Staging::failed(&pc, e))?;
-            }
-            panels.push(TrajectoryPanel {
+            f.panels.push(TrajectoryPanel {
                 title: format!(
                     "theta = {th}: {} (solid: centralized x_c, dashed: distributed x_r)",
                     status_str(r)
@@ -367,41 +527,80 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
                 x_c: &r.centralized.plant,
             });
         }
+        f
     }
-    let comps: Vec<(usize, String)> = [0usize, a.nodes / 2, a.nodes - 1]
-        .iter()
-        .flat_map(|&i| {
-            [
-                (i * n, format!("delta_{i}")),
-                (i * n + 1, format!("omega_{i}")),
-            ]
-        })
-        .collect();
-    let thetas: Vec<f64> = THETAS.to_vec();
-    let trad = vec![n * a.nodes; a.nodes];
-    let dim1: Vec<usize> = p1.cover.d_all().iter().map(|d| n * d).collect();
-    let dim2: Vec<usize> = sc.cover.d_all().iter().map(|d| n * d).collect();
-    let bars = [
-        ("traditional".into(), trad),
-        ("cover, after phase 1".into(), dim1),
-        ("cover, after merging".into(), dim2),
-        (
-            "pair-merge cover".into(),
-            pm.cover.d_all().iter().map(|d| n * d).collect(),
-        ),
-    ];
-    let exts: &[&str] = if a.png { &["svg", "png"] } else { &["svg"] };
-    for ext in exts {
+
+    fn at(&self, th: f64) -> Option<&'r Run> {
+        self.picked
+            .iter()
+            .find(|p| p.0.to_bits() == th.to_bits())
+            .map(|p| p.1)
+    }
+
+    /// `trajectory_theta*.csv`, `observer_error_theta*.csv` and (the
+    /// centralized run is the same for every theta: same `x(0)`)
+    /// `centralized.csv`.
+    fn write_csv(
+        &self,
+        files: &mut Staging,
+        out: &std::path::Path,
+        n: usize,
+    ) -> Result<(), CliError> {
+        for &(th, r) in &self.picked {
+            let d = &r.distributed;
+            let path = out.join(format!("trajectory_theta{th}.csv"));
+            write_trajectory_csv(&files.stage(path.clone()), n, &d.times, &d.plant)
+                .map_err(|e| Staging::failed(&path, e))?;
+            let path = out.join(format!("observer_error_theta{th}.csv"));
+            write_observer_error_csv(&files.stage(path.clone()), &d.times, &d.observer_error)
+                .map_err(|e| Staging::failed(&path, e))?;
+            if th.to_bits() == 15f64.to_bits() {
+                let pc = out.join("centralized.csv");
+                write_trajectory_csv(
+                    &files.stage(pc.clone()),
+                    n,
+                    &r.centralized.times,
+                    &r.centralized.plant,
+                )
+                .map_err(|e| Staging::failed(&pc, e))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Every figure, in format `ext`.
+    #[allow(clippy::too_many_arguments)]
+    fn draw(
+        &self,
+        files: &mut Staging,
+        a: &DemoArgs,
+        sc: &Scenario,
+        covers: &Covers,
+        table: &SweepTable,
+        net: &Networks,
+        ext: &str,
+    ) -> Result<(), CliError> {
+        let n = sc.sys.n();
+        let path = |name: &str| a.out.join(format!("{name}.{ext}"));
+        let comps: Vec<(usize, String)> = [0usize, a.nodes / 2, a.nodes - 1]
+            .iter()
+            .flat_map(|&i| {
+                [
+                    (i * n, format!("delta_{i}")),
+                    (i * n + 1, format!("omega_{i}")),
+                ]
+            })
+            .collect();
         trajectories(
-            &files.stage(a.out.join(format!("closed_loop.{ext}"))),
-            &panels,
+            &files.stage(path("closed_loop")),
+            &self.panels,
             &comps,
             sc.t_end,
         )
         .map_err(CliError::input)?;
         // the paper's layout: x_c alone, then x_r against x_c at theta =
         // 15, 7, 2
-        if let Some(r) = pick(15.0) {
+        if let Some(r) = self.at(15.0) {
             let c = &r.centralized;
             let mut paper = vec![TrajectoryPanel {
                 title: "centralized law x_c".into(),
@@ -410,9 +609,9 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
                 t_c: &c.times,
                 x_c: &c.plant,
             }];
-            paper.extend(panels.iter().rev().cloned());
+            paper.extend(self.panels.iter().rev().cloned());
             trajectories(
-                &files.stage(a.out.join(format!("paper_trajectories.{ext}"))),
+                &files.stage(path("paper_trajectories")),
                 &paper,
                 &comps,
                 sc.t_end,
@@ -422,11 +621,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         let stat = |c: &CoverStats| [c.max_dim as f64, c.mean_dim, c.min_dim as f64];
         let trad = (n * a.nodes) as f64;
         dimension_summary(
-            &files.stage(a.out.join(format!("dimension_summary.{ext}"))),
+            &files.stage(path("dimension_summary")),
             &[
                 ("traditional".into(), [trad; 3]),
-                ("before merging".into(), stat(&s1)),
-                ("after merging".into(), stat(&s2)),
+                ("before merging".into(), stat(&covers.s1)),
+                ("after merging".into(), stat(&covers.s2)),
             ],
             &format!(
                 "Observer dimension per agent, {} microgrids (n = {n})",
@@ -435,147 +634,157 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         )
         .map_err(CliError::input)?;
         performance(
-            &files.stage(a.out.join(format!("performance.{ext}"))),
-            &thetas,
-            &mean,
-            &lo,
-            &hi,
+            &files.stage(path("performance")),
+            THETAS.as_slice(),
+            &table.mean,
+            &table.lo,
+            &table.hi,
             &format!(
                 "I_xr - I_xc against theta ({} initial states, {} microgrids)",
                 a.initial_states, a.nodes
             ),
         )
         .map_err(CliError::input)?;
-        log_lines(
-            &files.stage(a.out.join(format!("observer_error.{ext}"))),
-            &error_curves,
-            &format!(
-                "Observer error ||x^ - x|| (all estimates), {} microgrids, first initial state",
-                a.nodes
+        let logs = [
+            (
+                "observer_error",
+                &self.error_curves,
+                format!(
+                    "Observer error ||x^ - x|| (all estimates), {} microgrids, first initial state",
+                    a.nodes
+                ),
+                "error norm (2-norm)",
             ),
-            "time t [s]",
-            "error norm (2-norm)",
-        )
-        .map_err(CliError::input)?;
-        log_lines(
-            &files.stage(a.out.join(format!("convergence.{ext}"))),
-            &norm_curves,
-            &format!(
-                "|x_r(t)| and |x_c(t)|, {} microgrids, first initial state",
-                a.nodes
+            (
+                "convergence",
+                &self.norm_curves,
+                format!(
+                    "|x_r(t)| and |x_c(t)|, {} microgrids, first initial state",
+                    a.nodes
+                ),
+                "state norm (2-norm)",
             ),
-            "time t [s]",
-            "state norm (2-norm)",
-        )
-        .map_err(CliError::input)?;
-        log_lines(
-            &files.stage(a.out.join(format!("deviation.{ext}"))),
-            &gap_curves,
-            &format!(
-                "|x_r(t) - x_c(t)|: distributed against centralized, {} microgrids",
-                a.nodes
+            (
+                "deviation",
+                &self.gap_curves,
+                format!(
+                    "|x_r(t) - x_c(t)|: distributed against centralized, {} microgrids",
+                    a.nodes
+                ),
+                "deviation (2-norm)",
             ),
-            "time t [s]",
-            "deviation (2-norm)",
-        )
-        .map_err(CliError::input)?;
+        ];
+        for (name, curves, title, y) in logs {
+            log_lines(&files.stage(path(name)), curves, &title, "time t [s]", y)
+                .map_err(CliError::input)?;
+        }
+        let dim = |d: &[usize]| d.iter().map(|d| n * d).collect::<Vec<usize>>();
+        let bars = [
+            ("traditional".into(), vec![n * a.nodes; a.nodes]),
+            (
+                "cover, after phase 1".into(),
+                dim(covers.phase1.cover.d_all()),
+            ),
+            ("cover, after merging".into(), dim(sc.cover.d_all())),
+            (
+                "pair-merge cover".into(),
+                dim(covers.pair_merge.cover.d_all()),
+            ),
+        ];
         dimensions(
-            &files.stage(a.out.join(format!("dimensions.{ext}"))),
+            &files.stage(path("dimensions")),
             &bars,
             &format!(
-                "Observer dimension per agent ({} microgrids, S_pc = {spc:.2})",
-                a.nodes
+                "Observer dimension per agent ({} microgrids, S_pc = {:.2})",
+                a.nodes, net.spc
             ),
         )
-        .map_err(CliError::input)?;
+        .map_err(CliError::input)
     }
-    // traditional baseline at theta = 15
-    let baseline = if a.no_baseline {
-        None
-    } else {
-        let full = example_on(phys, comm, CoverKind::Full, a.seed).map_err(CliError::numerical)?;
-        // the traditional observer grows with N^2 (180,600 states and
-        // about 14 s at 300 nodes): show its progress in simulated time
-        let states = closed_loop::assembly::state_count(&full.sys, &full.cover);
-        let pb = super::time_bar(
-            full.t_end,
-            format!("traditional observer, {states} states (--no-baseline skips it)"),
-        );
-        let report = |t: f64| {
-            super::report_time(&pb, t);
-            closed_loop::integrate::Flow::Continue
+}
+
+/// The traditional observer at theta = 15 beside the cover-based run of
+/// the first initial state.
+struct Baseline {
+    full: Run,
+    seconds: f64,
+    /// the cover-based run: states, seconds, gap
+    cover: Option<(usize, f64, f64)>,
+}
+
+impl Baseline {
+    /// Says how the two compare; the summary's `baseline_theta15`.
+    fn report(&self) -> serde_json::Value {
+        let (rf, tf) = (&self.full, self.seconds);
+        let Some((dim_c, tc, gap_c)) = self.cover else {
+            return json!(null);
         };
-        let reporting = Reporting {
-            inner: &bdf,
-            report: &report,
-        };
-        let t0 = Instant::now();
-        let rf = full.run(15.0, &reporting, 201);
-        pb.finish_and_clear();
-        let rf = rf.map_err(CliError::numerical)?;
-        let tf = t0.elapsed().as_secs_f64();
-        let rc = runs
-            .iter()
-            .find(|r| THETAS[r.0].to_bits() == 15f64.to_bits() && r.1 == 0)
-            .map(|r| (&r.2, r.3));
-        Some((rf, tf, rc.map(|(r, t)| (r.dim, t, r.gap()))))
-    };
-    say!();
-    say!("theta  runs  diverged   I_xr-I_xc mean [min, max]          max observer error at 10 s   max |x_r - x_c| at 10 s");
-    for row in &table {
-        say!(
-            "{:>5}  {:>4}  {:>8}   {:>11.4e} [{:>11.4e}, {:>11.4e}]   {:>12.3e}                 {:>10.3e}",
-            row["theta"].as_f64().unwrap_or(f64::NAN),
-            row["runs"],
-            row["diverged"],
-            row["gap_mean"].as_f64().unwrap_or(f64::NAN),
-            row["gap_min"].as_f64().unwrap_or(f64::NAN),
-            row["gap_max"].as_f64().unwrap_or(f64::NAN),
-            row["observer_error_final_max"].as_f64().unwrap_or(f64::NAN),
-            row["steady_state_error"].as_f64().unwrap_or(f64::NAN),
-        );
-    }
-    let converged: Vec<String> = table
-        .iter()
-        .filter(|r| r["diverged"].as_u64() == Some(0))
-        .map(|r| r["theta"].to_string())
-        .collect();
-    say!(
-        "Theorem 1's condition (sufficient, not necessary) first holds at theta_min = {}; every run converged at theta = {}",
-        theta_min.map_or("none up to 1e8".to_string(), |t| format!("{t:.4e}")),
-        if converged.is_empty() { "none".to_string() } else { converged.join(", ") }
-    );
-    let mut base_json = json!(null);
-    if let Some((rf, tf, Some((dim_c, tc, gap_c)))) = &baseline {
         say!(
             "traditional observer (theta = 15): {} states, {:.1} ms, I_xr - I_xc = {:.4e}; cover-based: {} states ({:.1}x fewer), {:.1} ms ({:.1}x faster), I_xr - I_xc = {:.4e}",
             rf.dim,
             tf * 1e3,
             rf.gap(),
             dim_c,
-            rf.dim as f64 / *dim_c as f64,
+            rf.dim as f64 / dim_c as f64,
             tc * 1e3,
             tf / tc,
             gap_c
         );
-        base_json = json!({"states": rf.dim, "time_s": tf, "gap": rf.gap(), "status": status_str(rf),
-            "cover_states": dim_c, "cover_time_s": tc, "cover_gap": gap_c});
+        json!({"states": rf.dim, "time_s": tf, "gap": rf.gap(), "status": status_str(rf),
+            "cover_states": dim_c, "cover_time_s": tc, "cover_gap": gap_c})
     }
-    let summary = json!({
-        "nodes": a.nodes, "similarity": spc, "seed": a.seed, "mean_degree": a.mean_degree,
-        "physical_edges": pe.edges.len(), "comm_edges": ce.edges.len(),
-        "cover": {"phase1": {"max": s1.max_dim, "mean": s1.mean_dim, "min": s1.min_dim, "sets": s1.sets_count},
-                  "merged": {"max": s2.max_dim, "mean": s2.mean_dim, "min": s2.min_dim, "sets": s2.sets_count},
-                  "pair_merge": {"max": s3.max_dim, "mean": s3.mean_dim, "min": s3.min_dim, "sets": s3.sets_count},
-                  "traditional": n * a.nodes, "paper": {"max": PAPER.0, "mean": PAPER.1, "min": PAPER.2}},
-        "sweep": table, "theta_min": theta_min, "sweep_time_s": sweep_s, "baseline_theta15": base_json,
-        "total_time_s": t_all.elapsed().as_secs_f64(),
-    });
-    files.write(
-        a.out.join("summary.json"),
-        serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
-    )?;
-    let network = super::report::network_figure(a.nodes, &pe.edges, &ce.edges, sc.cover.sets());
+}
+
+/// Runs the traditional observer (one set of all nodes) at theta = 15,
+/// with its progress in simulated time (it grows with N^2: 180,600 states
+/// and about 14 s at 300 nodes).
+fn baseline(
+    a: &DemoArgs,
+    net: &Networks,
+    bdf: &Bdf,
+    runs: &[SweepRun],
+) -> Result<Baseline, CliError> {
+    let full = example_on(net.phys.clone(), net.comm.clone(), CoverKind::Full, a.seed)
+        .map_err(CliError::numerical)?;
+    let states = closed_loop::assembly::state_count(&full.sys, &full.cover);
+    let pb = super::time_bar(
+        full.t_end,
+        format!("traditional observer, {states} states (--no-baseline skips it)"),
+    );
+    let report = |t: f64| {
+        super::report_time(&pb, t);
+        closed_loop::integrate::Flow::Continue
+    };
+    let reporting = Reporting {
+        inner: bdf,
+        report: &report,
+    };
+    let t0 = Instant::now();
+    let rf = full.run(15.0, &reporting, 201);
+    pb.finish_and_clear();
+    let rf = rf.map_err(CliError::numerical)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    let cover = runs
+        .iter()
+        .find(|r| THETAS[r.0].to_bits() == 15f64.to_bits() && r.1 == 0)
+        .map(|r| (r.2.dim, r.3, r.2.gap()));
+    Ok(Baseline {
+        full: rf,
+        seconds,
+        cover,
+    })
+}
+
+/// `report.html`: the networks and the cover, every figure, the summary.
+fn write_report(
+    files: &mut Staging,
+    a: &DemoArgs,
+    net: &Networks,
+    sc: &Scenario,
+    summary: &serde_json::Value,
+) -> Result<(), CliError> {
+    let network =
+        super::report::network_figure(a.nodes, &net.pe.edges, &net.ce.edges, sc.cover.sets());
     let fig = |name: &str| a.out.join(format!("{name}.svg"));
     let (cv, dv) = (fig("convergence"), fig("deviation"));
     let (pt, ds) = (fig("paper_trajectories"), fig("dimension_summary"));
@@ -586,10 +795,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         fig("dimensions"),
     );
     super::report::write(
-        &mut files,
+        files,
         &a.out,
         format!("cbdo demo: the paper's example on {} microgrids", a.nodes),
-        &summary,
+        summary,
         network.into_iter().collect(),
         &[
             ("The plant under the centralized law x_c and the distributed law x_r at theta = 2, 7, 15", &cl),
@@ -601,14 +810,5 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
             ("Observer dimension per agent: traditional, the paper's cover before and after merging, pair-merge", &dm),
             ("As the paper draws it: max / mean / min dimension, traditional, before and after merging", &ds),
         ],
-    )?;
-    files.commit()?;
-    say!(
-        "sweep: {} runs in {:.2} s; total {:.2} s; wrote {}/{{summary.json, report.html, sweep.csv, trajectory_theta*.csv, observer_error_theta*.csv, centralized.csv, closed_loop.svg, paper_trajectories.svg, convergence.svg, deviation.svg, observer_error.svg, performance.svg, dimensions.svg, dimension_summary.svg}}",
-        runs.len(),
-        sweep_s,
-        t_all.elapsed().as_secs_f64(),
-        a.out.display()
-    );
-    Ok(ExitCode::SUCCESS)
+    )
 }
