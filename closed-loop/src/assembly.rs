@@ -1057,26 +1057,8 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
 
     /// The clamps are the saturated inputs `F z` (level `M`), entering
     /// through the columns of `G`.
-    fn switch_count(&self) -> usize {
-        self.cl.saturated_count()
-    }
-
-    fn switch_value(&self, k: usize, y: &[f64]) -> f64 {
-        self.cl.f.row_product(k, y)
-    }
-
-    fn switch_values(&self, y: &[f64], w: &mut [f64]) {
-        self.cl.f.apply_par(y, w, false);
-    }
-
-    fn switch_level(&self) -> f64 {
-        self.cl.saturation
-    }
-
-    fn switch_column(&self, k: usize, out: &mut Vec<(usize, f64)>) {
-        out.clear();
-        let (cols, vals) = self.g_t.row(k);
-        out.extend(cols.iter().zip(vals).map(|(&c, &v)| (c as usize, v)));
+    fn clamps(&self) -> Option<&dyn crate::integrate::Clamps> {
+        Some(self)
     }
 
     /// The saturation state of every clamped input: -1, 0 or 1.
@@ -1088,6 +1070,32 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         piece.clear();
         piece.extend(w.iter().map(|&a| crate::integrate::clamp_state(a, m)));
         true
+    }
+}
+
+/// The saturated inputs `F z` as clamps of level `M`, entering through the
+/// columns of `G`.
+impl crate::integrate::Clamps for LoopOde<'_> {
+    fn count(&self) -> usize {
+        self.cl.saturated_count()
+    }
+
+    fn value(&self, k: usize, y: &[f64]) -> f64 {
+        self.cl.f.row_product(k, y)
+    }
+
+    fn values(&self, y: &[f64], w: &mut [f64]) {
+        self.cl.f.apply_par(y, w, false);
+    }
+
+    fn level(&self) -> f64 {
+        self.cl.saturation
+    }
+
+    fn column(&self, k: usize, out: &mut Vec<(usize, f64)>) {
+        out.clear();
+        let (cols, vals) = self.g_t.row(k);
+        out.extend(cols.iter().zip(vals).map(|(&c, &v)| (c as usize, v)));
     }
 }
 

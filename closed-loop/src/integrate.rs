@@ -23,7 +23,7 @@
 //! from the contraction rate measured on earlier steps (with a margin of
 //! 10).
 //!
-//! A system with clamps `sat(w_k)`, `w = S y` ([`OdeSystem::switch_count`])
+//! A system with clamps `sat(w_k)`, `w = S y` ([`OdeSystem::clamps`])
 //! has a kink at every switch: `y''` jumps by `± b_k w_k'`. A multistep
 //! method's differences, made on the old piece, do not follow it, so a
 //! step across a switch would commit an error of the order of the jump
@@ -70,38 +70,35 @@ pub trait OdeSystem {
     fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {
         None
     }
-    /// For a piecewise-linear system `y' = A y + sum_k b_k sat(w_k) + c`
-    /// whose pieces are cut where a clamp argument `w = S y` crosses
-    /// `±level` ([`OdeSystem::switch_level`]): the number of clamps
-    /// (default 0, none). With clamps, [`Bdf`] locates every crossing inside
-    /// a step and moves its differences to the new piece (see
-    /// [`Bdf::locate_switches`]); the system must then also give
-    /// [`OdeSystem::switch_value`], [`OdeSystem::switch_level`] and
-    /// [`OdeSystem::switch_column`].
-    fn switch_count(&self) -> usize {
-        0
+    /// The clamps of a piecewise-linear system (see [`Clamps`]); `None`
+    /// (the default) for a system without.
+    fn clamps(&self) -> Option<&dyn Clamps> {
+        None
     }
+}
+
+/// The clamps of a piecewise-linear system `y' = A y + sum_k b_k sat(w_k)
+/// + c` whose pieces are cut where a clamp argument `w = S y` crosses
+/// `±level`: with them, [`Bdf`] locates every crossing inside a step and
+/// moves its differences to the new piece (see [`Bdf::locate_switches`]).
+/// A system offers them through [`OdeSystem::clamps`].
+pub trait Clamps {
+    /// The number of clamps.
+    fn count(&self) -> usize;
     /// `w_k = (S y)_k` (linear in `y`: it is also applied to differences
     /// of states).
-    fn switch_value(&self, _k: usize, _y: &[f64]) -> f64 {
-        0.0
-    }
-    /// `w = S y` (all clamps; by default one [`OdeSystem::switch_value`]
-    /// each).
-    fn switch_values(&self, y: &[f64], w: &mut [f64]) {
+    fn value(&self, k: usize, y: &[f64]) -> f64;
+    /// `w = S y` (all clamps; by default one [`Clamps::value`] each).
+    fn values(&self, y: &[f64], w: &mut [f64]) {
         for (k, wk) in w.iter_mut().enumerate() {
-            *wk = self.switch_value(k, y);
+            *wk = self.value(k, y);
         }
     }
     /// The clamp level (`sat(w) = w.clamp(-level, level)`).
-    fn switch_level(&self) -> f64 {
-        f64::INFINITY
-    }
+    fn level(&self) -> f64;
     /// The entries `(row, value)` of the column `b_k` through which clamp
     /// `k` enters `f`, into `out` (cleared first).
-    fn switch_column(&self, _k: usize, out: &mut Vec<(usize, f64)>) {
-        out.clear();
-    }
+    fn column(&self, k: usize, out: &mut Vec<(usize, f64)>);
 }
 
 /// How [`Bdf`] solves its Newton systems.
@@ -306,7 +303,7 @@ pub struct Bdf {
     pub refactor_ratio: f64,
     /// The Newton linear solver (default [`NewtonSolver::Auto`]).
     pub solver: NewtonSolver,
-    /// For a system with clamps ([`OdeSystem::switch_count`]): locate the
+    /// For a system with clamps ([`OdeSystem::clamps`]): locate the
     /// time of every clamp switch inside a step and move the differences,
     /// and the step's solution with them, to the new piece (default
     /// `true`). Across a switch the solution's second derivative jumps,
@@ -496,7 +493,9 @@ pub fn clamp_state(w: f64, level: f64) -> i8 {
 }
 
 /// What [`Bdf`] tracks of a system's clamps.
-struct Switches {
+struct Switches<'c> {
+    /// the system's clamps (`None`: none, or not located)
+    clamps: Option<&'c dyn Clamps>,
     level: f64,
     /// `S y` at the step's start
     w_start: Vec<f64>,
@@ -512,14 +511,16 @@ struct Switches {
     pred: Vec<f64>,
 }
 
-impl Switches {
-    fn new(sys: &dyn OdeSystem, count: usize, y0: &[f64]) -> Self {
+impl<'c> Switches<'c> {
+    fn new(clamps: Option<&'c dyn Clamps>, y0: &[f64]) -> Self {
+        let count = clamps.map_or(0, |c| c.count());
         let mut w_start = vec![0.0; count];
-        if count > 0 {
-            sys.switch_values(y0, &mut w_start);
+        if let Some(c) = clamps {
+            c.values(y0, &mut w_start);
         }
         Switches {
-            level: sys.switch_level(),
+            clamps,
+            level: clamps.map_or(f64::INFINITY, |c| c.level()),
             w_end: vec![0.0; count],
             w_start,
             kinks: Vec::new(),
@@ -542,17 +543,12 @@ impl Switches {
     /// Locates the clamp switches of the step `t .. t_new` (differences
     /// `d` before the step, correction `dcorr`, end `y_new`) on the step's
     /// interpolating polynomial; returns whether there are any.
-    fn locate(
-        &mut self,
-        sys: &dyn OdeSystem,
-        d: &[Vec<f64>],
-        dcorr: &[f64],
-        y_new: &[f64],
-        t: f64,
-        t_new: f64,
-    ) -> bool {
+    fn locate(&mut self, d: &[Vec<f64>], dcorr: &[f64], y_new: &[f64], t: f64, t_new: f64) -> bool {
         let level = self.level;
-        sys.switch_values(y_new, &mut self.w_end);
+        let Some(sys) = self.clamps else {
+            return false;
+        };
+        sys.values(y_new, &mut self.w_end);
         let changed = self
             .w_start
             .iter()
@@ -575,9 +571,9 @@ impl Switches {
             // the new polynomial's differences of w_k:
             // S_k (dcorr + sum_{i >= j} d_i)
             let mut wd = [0.0; MAX_ORDER + 1];
-            let mut acc = sys.switch_value(k, dcorr);
+            let mut acc = sys.value(k, dcorr);
             for j in (1..=order).rev() {
-                acc += sys.switch_value(k, &d[j]);
+                acc += sys.value(k, &d[j]);
                 wd[j] = acc;
             }
             wd[0] = self.w_end[k];
@@ -629,7 +625,7 @@ impl Switches {
                 }
                 let ts = 0.5 * (a + c);
                 let slope = poly(ts).1;
-                sys.switch_column(k, &mut self.column);
+                sys.column(k, &mut self.column);
                 self.kinks.push(Kink {
                     t: ts,
                     jump: self
@@ -699,9 +695,11 @@ impl Switches {
 
     /// After an accepted step ending at `y`: the clamp arguments there
     /// (those of [`Switches::locate`] unless the step was taken again).
-    fn accept(&mut self, sys: &dyn OdeSystem, y: &[f64]) {
+    fn accept(&mut self, y: &[f64]) {
         if self.moved {
-            sys.switch_values(y, &mut self.w_start);
+            if let Some(c) = self.clamps {
+                c.values(y, &mut self.w_start);
+            }
         } else {
             std::mem::swap(&mut self.w_start, &mut self.w_end);
         }
@@ -1151,12 +1149,13 @@ impl Integrator for Bdf {
         // clamps: their arguments at the step's start, the kinks located in
         // the current step, the differences before they were moved to the
         // new piece
-        let n_sw = if self.locate_switches {
-            sys.switch_count()
+        let clamps = if self.locate_switches {
+            sys.clamps()
         } else {
-            0
+            None
         };
-        let mut switches = Switches::new(sys, n_sw, y0);
+        let n_sw = clamps.map_or(0, |c| c.count());
+        let mut switches = Switches::new(clamps, y0);
 
         loop {
             let min_step = 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
@@ -1349,7 +1348,7 @@ impl Integrator for Bdf {
                     n_equal = 0;
                     continue;
                 }
-                if n_sw > 0 && switches.locate(sys, &d[..=order], &dcorr, &y_new, t, t_new) {
+                if n_sw > 0 && switches.locate(&d[..=order], &dcorr, &y_new, t, t_new) {
                     // move the differences to the new piece and the step's
                     // solution with them: the Newton equation
                     // c f(y_pred + d) - psi - d = 0 is affine on the piece,
@@ -1435,7 +1434,7 @@ impl Integrator for Bdf {
                 },
             );
             if n_sw > 0 {
-                switches.accept(sys, &d[0]);
+                switches.accept(&d[0]);
             }
             if flow == Flow::Stop {
                 st.stopped = true;

@@ -330,16 +330,22 @@ impl closed_loop::integrate::OdeSystem for Ramp {
         });
         true
     }
-    fn switch_count(&self) -> usize {
+    fn clamps(&self) -> Option<&dyn closed_loop::integrate::Clamps> {
+        Some(self)
+    }
+}
+
+impl closed_loop::integrate::Clamps for Ramp {
+    fn count(&self) -> usize {
         1
     }
-    fn switch_value(&self, _k: usize, y: &[f64]) -> f64 {
+    fn value(&self, _k: usize, y: &[f64]) -> f64 {
         y[1]
     }
-    fn switch_level(&self) -> f64 {
+    fn level(&self) -> f64 {
         1.0
     }
-    fn switch_column(&self, _k: usize, out: &mut Vec<(usize, f64)>) {
+    fn column(&self, _k: usize, out: &mut Vec<(usize, f64)>) {
         out.clear();
         out.push((0, 1.0));
     }
