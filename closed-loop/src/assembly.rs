@@ -398,7 +398,9 @@ impl ClosedLoop {
     }
 
     /// Assembles the closed loop: one function per equation of MODEL.md
-    /// §4–5 ([`Assembly`]), then the Jacobian's pattern.
+    /// §4–5 (plant, applied control, and per estimate the dynamics copy,
+    /// the control estimate, the output injection and the consensus), then
+    /// the Jacobian's pattern.
     ///
     /// # Errors
     /// [`AssemblyError`] for mismatched sizes, an untruncated gain or a cover
