@@ -46,8 +46,10 @@ fn pipeline(c: &mut Criterion) {
             b.iter(|| cover_pipeline(p, cm))
         });
     }
-    let (p, cm) = shipped_grid_texts("case1354pegase");
-    g.bench_function("case1354pegase", |b| b.iter(|| cover_pipeline(&p, &cm)));
+    for name in ["case1354pegase", "ACTIVSg25k"] {
+        let (p, cm) = shipped_grid_texts(name);
+        g.bench_function(name, |b| b.iter(|| cover_pipeline(&p, &cm)));
+    }
     g.finish();
 }
 

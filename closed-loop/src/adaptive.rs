@@ -19,7 +19,9 @@
 //! The loop is no longer piecewise linear, so the integrator gets no clamp
 //! protocol from it; its Jacobian is exact, gains included.
 
-use crate::assembly::{AssemblyError, ClosedLoop, Csr, LeaderGains, LoopOde, LoopOptions};
+use crate::assembly::{
+    push_block, AssemblyError, ClosedLoop, Csr, LeaderGains, LoopOde, LoopOptions, Triplets,
+};
 use crate::integrate::OdeSystem;
 use cover_solver::Cover;
 use observer_design::{Block, BlockSystem};
@@ -91,18 +93,6 @@ pub struct AdaptiveLoop {
     gains: usize,
 }
 
-/// The block `w blk` at `(r0, c0)`, as triplets.
-fn push(t: &mut Vec<(u32, u32, f64)>, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64) {
-    for r in 0..blk.nrows() {
-        for c in 0..blk.ncols() {
-            let v = blk[(r, c)] * w;
-            if v != 0.0 {
-                t.push(((r0 + r) as u32, (c0 + c) as u32, v));
-            }
-        }
-    }
-}
-
 impl AdaptiveLoop {
     /// Assembles the loop of MODEL.md §4a: as [`ClosedLoop::new`], with
     /// `opt.coupling` unused (the gains replace it).
@@ -127,7 +117,7 @@ impl AdaptiveLoop {
         let cl = ClosedLoop::new(sys, comm, cover, k, design, &without)?;
         let (n, dim) = (cl.n, cl.dim());
         let eye = faer::Mat::<f64>::identity(n, n);
-        let (mut tw, mut tx) = (Vec::new(), Vec::new());
+        let (mut tw, mut tx): (Triplets, Triplets) = (Vec::new(), Vec::new());
         let mut row_gain = vec![NO_GAIN; dim];
         let mut q = 0u32;
         for (p, s) in cl.sets.iter().enumerate() {
@@ -144,10 +134,10 @@ impl AdaptiveLoop {
                     };
                     for &j in comm.neighbors(l as usize) {
                         if let Some(c0) = cl.estimate_index(p, j, i) {
-                            push(&mut tw, r0, c0, w, 1.0);
-                            push(&mut tw, r0, r0, w, -1.0);
-                            push(&mut tx, r0, c0, &eye, 1.0);
-                            push(&mut tx, r0, r0, &eye, -1.0);
+                            push_block(&mut tw, r0, c0, w, 1.0);
+                            push_block(&mut tw, r0, r0, w, -1.0);
+                            push_block(&mut tx, r0, c0, &eye, 1.0);
+                            push_block(&mut tx, r0, r0, &eye, -1.0);
                         }
                     }
                 }

@@ -600,10 +600,10 @@ fn check_leader_gains(sys: &BlockSystem, design: &[LeaderGains]) -> Result<(), A
 }
 
 /// Triplets `(row, column, value)`.
-type Triplets = Vec<(u32, u32, f64)>;
+pub(crate) type Triplets = Vec<(u32, u32, f64)>;
 
 /// `w blk` at `(r0, c0)`, its non-zero entries only.
-fn push_block(t: &mut Triplets, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64) {
+pub(crate) fn push_block(t: &mut Triplets, r0: usize, c0: usize, blk: &faer::Mat<f64>, w: f64) {
     for r in 0..blk.nrows() {
         for c in 0..blk.ncols() {
             let v = blk[(r, c)] * w;

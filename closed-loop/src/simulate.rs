@@ -288,12 +288,16 @@ pub fn simulate_loop(
     s: &SimulationSettings,
     integrator: &dyn Integrator,
 ) -> Result<SimulationResult, IntegrationError> {
-    let go = || {
+    on_team(cl.dim(), || {
         let ode = LoopOde::new(cl);
         run(&ode, Some(cl), cl.plant_dim(), z0.len(), z0, s, integrator)
-    };
-    if cl.dim() >= TEAM_STATES {
-        // the large passes of every step split over a team of threads
+    })
+}
+
+/// Runs `go` with the large passes of every step split over a team of
+/// threads when the loop has [`TEAM_STATES`] states or more.
+fn on_team<R>(dim: usize, go: impl FnOnce() -> R) -> R {
+    if dim >= TEAM_STATES {
         crate::team::scope(go)
     } else {
         go()
@@ -314,15 +318,10 @@ pub fn simulate_adaptive(
     integrator: &dyn Integrator,
 ) -> Result<SimulationResult, IntegrationError> {
     let cl = &al.cl;
-    let go = || {
+    on_team(cl.dim(), || {
         let ode = AdaptiveOde::new(al);
         run(&ode, Some(cl), cl.plant_dim(), cl.dim(), z0, s, integrator)
-    };
-    if cl.dim() >= TEAM_STATES {
-        crate::team::scope(go)
-    } else {
-        go()
-    }
+    })
 }
 
 /// Loops with fewer states run on one thread: handing out a pass costs a
