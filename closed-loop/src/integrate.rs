@@ -1047,6 +1047,675 @@ fn check_initial(n: usize, y0: &[f64]) -> Result<(), IntegrationError> {
     Ok(())
 }
 
+/// The fixed coefficients of the NDF family (scipy's `BDF`, after
+/// Shampine & Reichelt 1997): `gamma_k = sum_{j <= k} 1/j`,
+/// `alpha_k = (1 - kappa_k) gamma_k`, the error constants
+/// `kappa_k gamma_k + 1/(k+1)`, and the Newton tolerance.
+struct Coefficients {
+    gamma: [f64; MAX_ORDER + 2],
+    alpha: [f64; MAX_ORDER + 1],
+    error_const: [f64; MAX_ORDER + 2],
+    newton_tol: f64,
+}
+
+impl Coefficients {
+    fn new(rtol: f64) -> Self {
+        let mut gamma = [0.0; MAX_ORDER + 2];
+        for k in 1..=MAX_ORDER + 1 {
+            gamma[k] = gamma[k - 1] + 1.0 / k as f64;
+        }
+        let mut alpha = [0.0; MAX_ORDER + 1];
+        let mut error_const = [0.0; MAX_ORDER + 2];
+        for k in 0..=MAX_ORDER {
+            alpha[k] = (1.0 - KAPPA[k]) * gamma[k];
+            error_const[k] = KAPPA[k] * gamma[k] + 1.0 / (k + 1) as f64;
+        }
+        error_const[MAX_ORDER + 1] = 1.0 / (MAX_ORDER + 2) as f64;
+        let newton_tol = (10.0 * f64::EPSILON / rtol).max(0.03f64.min(rtol.sqrt()));
+        Coefficients {
+            gamma,
+            alpha,
+            error_const,
+            newton_tol,
+        }
+    }
+}
+
+/// The first step (Hairer, Nørsett & Wanner, as scipy's
+/// `select_initial_step`): `h0 = 0.01 ||y0|| / ||f0||`, then
+/// `h1 = (0.01 / max(||f0||, ||f(y0 + h0 f0) - f0|| / h0))^(1/2)`, in the
+/// norm weighted by `atol + rtol |y0|`; the step is `min(100 h0, h1)`.
+fn initial_step(
+    cfg: &Bdf,
+    sys: &dyn OdeSystem,
+    (t0, t_end): (f64, f64),
+    y0: &[f64],
+    f0: &[f64],
+    st: &mut IntegrationStats,
+) -> f64 {
+    let (n, rtol, atol) = (y0.len(), cfg.rtol, cfg.atol);
+    let scale0: Vec<f64> = y0.iter().map(|y| atol + rtol * y.abs()).collect();
+    let d0 = rms(y0.iter().zip(&scale0).map(|(y, s)| y / s), n);
+    let d1 = rms(f0.iter().zip(&scale0).map(|(f, s)| f / s), n);
+    let mut h0 = if d0 < 1e-5 || d1 < 1e-5 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    };
+    h0 = h0.min(t_end - t0);
+    let y1: Vec<f64> = y0.iter().zip(f0).map(|(y, f)| y + h0 * f).collect();
+    let mut f1 = vec![0.0; n];
+    sys.rhs(t0 + h0, &y1, &mut f1);
+    st.rhs_evaluations += 1;
+    let d2 = rms(
+        f1.iter()
+            .zip(f0)
+            .zip(&scale0)
+            .map(|((a, b), s)| (a - b) / s),
+        n,
+    ) / h0;
+    let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
+        (1e-6f64).max(h0 * 1e-3)
+    } else {
+        (0.01 / d1.max(d2)).sqrt()
+    };
+    (100.0 * h0).min(h1).min(t_end - t0).min(cfg.max_step)
+}
+
+/// One integration by [`Bdf`]: the method's state between steps and its
+/// scratch vectors. A step is [`BdfRun::step`] (attempts until one is
+/// accepted), then [`BdfRun::update_differences`], the observer, and
+/// [`BdfRun::choose_step_and_order`].
+struct BdfRun<'a> {
+    cfg: &'a Bdf,
+    sys: &'a dyn OdeSystem,
+    co: Coefficients,
+    n: usize,
+    t: f64,
+    t_end: f64,
+    h_abs: f64,
+    order: usize,
+    /// steps taken with the current h and order
+    n_equal: usize,
+    /// the modified divided differences `D_0..D_{MAX_ORDER+2}`
+    d: Vec<Vec<f64>>,
+    newton: Newton,
+    /// Newton failures in a row with a fresh Jacobian
+    fresh_failures: usize,
+    /// the c the current LU was made with
+    lu_c: f64,
+    /// the contraction rate of the block-LU iteration, measured on the
+    /// second correction of a step at the factorised c
+    known_rate: Option<f64>,
+    /// linear pieces: of the Jacobian's state, of the prediction and of
+    /// the first correction
+    piece_jac: Vec<i8>,
+    piece_pred: Vec<i8>,
+    piece_new: Vec<i8>,
+    jac_piecewise: bool,
+    psi: Vec<f64>,
+    y_new: Vec<f64>,
+    dcorr: Vec<f64>,
+    f: Vec<f64>,
+    dy: Vec<f64>,
+    inv_scale: Vec<f64>,
+    /// partial sums of the chunked passes
+    sums: Vec<f64>,
+    /// clamps: their arguments at the step's start, the kinks located in
+    /// the current step, the differences before they were moved to the
+    /// new piece
+    switches: Switches<'a>,
+    n_sw: usize,
+    st: IntegrationStats,
+}
+
+/// What one Newton iteration starts from: the matrix's standing on the
+/// linear pieces of the system.
+struct NewtonStart {
+    /// the factorised matrix is the exact `I - c J` of the prediction's
+    /// piece, so one correction solves an affine Newton equation
+    piecewise_exact: bool,
+    /// the prediction lies on the Jacobian's piece
+    on_jac_piece: bool,
+    /// a contraction rate measured on earlier steps at this matrix
+    rate_before: Option<f64>,
+}
+
+impl<'a> BdfRun<'a> {
+    /// The first evaluations, the first step and the differences
+    /// `D_0 = y0`, `D_1 = h f(y0)` of order 1.
+    fn start(
+        cfg: &'a Bdf,
+        sys: &'a dyn OdeSystem,
+        (t0, t_end): (f64, f64),
+        y0: &[f64],
+        mut st: IntegrationStats,
+    ) -> Result<Self, IntegrationError> {
+        let n = sys.dim();
+        let mut f0 = vec![0.0; n];
+        sys.rhs(t0, y0, &mut f0);
+        st.rhs_evaluations += 1;
+        let h_abs = initial_step(cfg, sys, (t0, t_end), y0, &f0, &mut st);
+        let mut d: Vec<Vec<f64>> = vec![vec![0.0; n]; MAX_ORDER + 3];
+        d[0].copy_from_slice(y0);
+        for (x, f) in d[1].iter_mut().zip(&f0) {
+            *x = f * h_abs;
+        }
+        let mut newton = Newton::new(sys, cfg.solver)?;
+        sys.jacobian(t0, y0, &mut newton.jac);
+        st.jacobian_evaluations += 1;
+        let mut piece_jac = Vec::new();
+        let jac_piecewise = sys.linear_piece(y0, &mut piece_jac);
+        let clamps = if cfg.locate_switches {
+            sys.clamps()
+        } else {
+            None
+        };
+        Ok(BdfRun {
+            cfg,
+            sys,
+            co: Coefficients::new(cfg.rtol),
+            n,
+            t: t0,
+            t_end,
+            h_abs,
+            order: 1,
+            n_equal: 0,
+            d,
+            newton,
+            fresh_failures: 0,
+            lu_c: f64::NAN,
+            known_rate: None,
+            piece_jac,
+            piece_pred: Vec::new(),
+            piece_new: Vec::new(),
+            jac_piecewise,
+            psi: vec![0.0; n],
+            y_new: vec![0.0; n],
+            dcorr: vec![0.0; n],
+            f: vec![0.0; n],
+            dy: vec![0.0; n],
+            inv_scale: vec![0.0; n],
+            sums: Vec::new(),
+            n_sw: clamps.map_or(0, |c| c.count()),
+            switches: Switches::new(clamps, y0),
+            st,
+        })
+    }
+
+    /// The shortest step at the current time.
+    fn min_step(&self) -> f64 {
+        10.0 * (self.t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE)
+    }
+
+    /// Rescales the differences to a new step `h_abs * factor`
+    /// (Shampine's `D <- D R U`) and restarts the count of equal steps.
+    fn rescale(&mut self, factor: f64) {
+        change_d(&mut self.d, self.order, factor);
+        self.n_equal = 0;
+    }
+
+    /// Keeps the step within `[min_step, max_step]`.
+    fn bound_step(&mut self) {
+        let min_step = self.min_step();
+        if self.h_abs > self.cfg.max_step {
+            self.rescale(self.cfg.max_step / self.h_abs);
+            self.h_abs = self.cfg.max_step;
+        } else if self.h_abs < min_step {
+            self.rescale(min_step / self.h_abs);
+            self.h_abs = min_step;
+        }
+    }
+
+    /// Attempts steps, halving on a Newton failure and shrinking on a
+    /// failed error test, until one is accepted; returns its end and its
+    /// Newton iterations. On return `y_new` is the step's solution and
+    /// `dcorr` its correction `y_new - y_pred`.
+    fn step(&mut self) -> Result<(f64, usize), IntegrationError> {
+        let min_step = self.min_step();
+        let mut current_jac = false;
+        loop {
+            if self.h_abs < min_step {
+                let (index, value) = largest(&self.d[0]);
+                return Err(IntegrationError::StepTooSmall {
+                    t: self.t,
+                    h: self.h_abs,
+                    index,
+                    value,
+                });
+            }
+            let mut t_new = self.t + self.h_abs;
+            if t_new > self.t_end || (self.t_end - t_new) < min_step {
+                t_new = self.t_end;
+                self.rescale((t_new - self.t) / self.h_abs);
+            }
+            let h = t_new - self.t;
+            self.h_abs = h;
+            let mut gk = [0.0; MAX_ORDER + 1];
+            for k in 1..=self.order {
+                gk[k] = self.co.gamma[k] / self.co.alpha[self.order];
+            }
+            self.predict(&gk);
+            let c = h / self.co.alpha[self.order];
+            let (converged, iters) = self.solve_newton(c, t_new, &mut current_jac)?;
+            if !converged {
+                self.st.rejected += 1;
+                self.h_abs *= 0.5;
+                self.rescale(0.5);
+                continue;
+            }
+            if self.n_sw > 0 {
+                let order = self.order;
+                if self
+                    .switches
+                    .locate(&self.d[..=order], &self.dcorr, &self.y_new, self.t, t_new)
+                {
+                    self.move_to_new_piece(h, &gk);
+                }
+            }
+            let err = self.error_norm();
+            if err > 1.0 {
+                self.switches.restore(&mut self.d);
+                self.st.rejected += 1;
+                let safety = safety(iters);
+                let factor = MIN_FACTOR.max(safety * err.powf(-1.0 / (self.order as f64 + 1.0)));
+                self.h_abs *= factor;
+                self.rescale(factor);
+                continue;
+            }
+            return Ok((t_new, iters));
+        }
+    }
+
+    /// The prediction `y_pred = sum_{k <= order} D_k` (into `y_new`, the
+    /// Newton iteration's start, with `dcorr = 0`),
+    /// `psi = sum_k gamma_k / alpha_order D_k` and the inverse weights
+    /// `1 / (atol + rtol |y_pred|)`, in one pass.
+    fn predict(&mut self, gk: &[f64; MAX_ORDER + 1]) {
+        let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
+        let dd = &self.d[..=self.order];
+        team::chunked(
+            [
+                &mut self.y_new,
+                &mut self.dcorr,
+                &mut self.psi,
+                &mut self.inv_scale,
+            ],
+            &mut self.sums,
+            &|r, [y_pred, dcorr, psi, inv_scale]| {
+                // one pass per difference over the chunk (in cache)
+                y_pred.copy_from_slice(&dd[0][r.clone()]);
+                dcorr.fill(0.0);
+                psi.fill(0.0);
+                for (dk, &g) in dd[1..].iter().zip(&gk[1..]) {
+                    for ((yp, ps), &v) in y_pred.iter_mut().zip(psi.iter_mut()).zip(&dk[r.clone()])
+                    {
+                        *yp += v;
+                        *ps += g * v;
+                    }
+                }
+                for (w, yp) in inv_scale.iter_mut().zip(y_pred.iter()) {
+                    *w = 1.0 / (atol + rtol * yp.abs());
+                }
+                0.0
+            },
+        );
+    }
+
+    /// Solves the step's equation `c f(t_new, y_pred + d) - psi - d = 0`
+    /// by a modified Newton iteration, refactorising when `c` moved by
+    /// more than [`Bdf::refactor_ratio`] and retrying once with a fresh
+    /// Jacobian. Returns whether it converged and the iterations.
+    fn solve_newton(
+        &mut self,
+        c: f64,
+        t_new: f64,
+        current_jac: &mut bool,
+    ) -> Result<(bool, usize), IntegrationError> {
+        loop {
+            self.refactor_if_stale(c)?;
+            // y_new is at the prediction here (every path back to this
+            // point puts it there)
+            let start = self.newton_start(c, t_new)?;
+            let (converged, iters) = self.iterate(c, t_new, &start);
+            if converged {
+                self.fresh_failures = 0;
+                return Ok((true, iters));
+            }
+            if *current_jac {
+                self.fresh_failures += 1;
+                if self.fresh_failures >= 2
+                    && !self.newton.exact()
+                    && self.cfg.solver == NewtonSolver::Auto
+                {
+                    // the couplings between blocks are not mild here
+                    self.newton.fall_back();
+                    self.st.solver_fallback = true;
+                    self.fresh_failures = 0;
+                }
+                return Ok((false, iters));
+            }
+            // back to the prediction for the Jacobian and the next try
+            let order = self.order;
+            predict(
+                &self.d[..=order],
+                &mut self.y_new,
+                &mut self.dcorr,
+                &mut self.sums,
+            );
+            self.sys.jacobian(t_new, &self.y_new, &mut self.newton.jac);
+            self.jac_piecewise = self.sys.linear_piece(&self.y_new, &mut self.piece_jac);
+            self.st.jacobian_evaluations += 1;
+            self.newton.factored = false;
+            *current_jac = true;
+        }
+    }
+
+    /// Factorises `I - c J` unless the current factorisation is of a `c`
+    /// within [`Bdf::refactor_ratio`].
+    fn refactor_if_stale(&mut self, c: f64) -> Result<(), IntegrationError> {
+        let stale = !self.newton.factored || (c / self.lu_c - 1.0).abs() > self.cfg.refactor_ratio;
+        if !stale {
+            return Ok(());
+        }
+        // the rate of a block matrix comes from the couplings between
+        // blocks, which scale with c; another matrix starts unknown
+        self.known_rate = if self.newton.cheap() && self.newton.factored {
+            self.known_rate.map(|r| r * (c / self.lu_c).max(1.0))
+        } else {
+            None
+        };
+        self.newton.factor(c, self.t)?;
+        self.st.factorizations += 1;
+        self.lu_c = c;
+        Ok(())
+    }
+
+    /// Where the iteration stands on the system's linear pieces; a block
+    /// matrix is remade on the prediction's piece if the Jacobian's
+    /// differs (it is cheap to remake).
+    fn newton_start(&mut self, c: f64, t_new: f64) -> Result<NewtonStart, IntegrationError> {
+        let newton = &mut self.newton;
+        // the matrix is that of this c up to the rounding of `t + h - t`,
+        // which moves `c` by ulps of `t / h`
+        let c_exact = (c / self.lu_c - 1.0).abs() <= C_ROUNDING;
+        let pred_piecewise = c_exact
+            && self.jac_piecewise
+            && (newton.exact() || newton.cheap())
+            && self.sys.linear_piece(&self.y_new, &mut self.piece_pred);
+        if pred_piecewise && newton.cheap() && self.piece_pred != self.piece_jac {
+            // a block matrix is cheap to remake: keep its blocks exact on
+            // the prediction's piece
+            self.sys.jacobian(t_new, &self.y_new, &mut newton.jac);
+            self.st.jacobian_evaluations += 1;
+            self.piece_jac.clone_from(&self.piece_pred);
+            newton.factor(c, self.t)?;
+            self.st.factorizations += 1;
+        }
+        let on_jac_piece = pred_piecewise && self.piece_pred == self.piece_jac;
+        // the block LU at its own c, made on the prediction's piece, with
+        // a measured contraction rate: the first correction may be
+        // accepted from that rate (the faer fallback of block-Jacobi
+        // always checks a second one)
+        let rate_before = if newton.cheap() {
+            self.known_rate.filter(|_| on_jac_piece)
+        } else {
+            None
+        };
+        Ok(NewtonStart {
+            piecewise_exact: newton.exact() && on_jac_piece,
+            on_jac_piece,
+            rate_before,
+        })
+    }
+
+    /// At most `NEWTON_MAXITER` corrections
+    /// `d += (I - c J)^-1 (c f(y_pred + d) - psi - d)`, stopped when the
+    /// contraction rate `r` says the remaining error `r / (1 - r) ||dd||`
+    /// is below the Newton tolerance, or (one correction) when the
+    /// equation is affine on the matrix's piece. Returns whether it
+    /// converged and the iterations.
+    fn iterate(&mut self, c: f64, t_new: f64, start: &NewtonStart) -> (bool, usize) {
+        let newton_tol = self.co.newton_tol;
+        let mut old_norm: Option<f64> = None;
+        let mut k_done = 0;
+        for k in 0..NEWTON_MAXITER {
+            k_done = k + 1;
+            self.sys.rhs(t_new, &self.y_new, &mut self.f);
+            self.st.rhs_evaluations += 1;
+            let x = Correction {
+                c,
+                f: &self.f,
+                psi: &self.psi,
+                inv_scale: &self.inv_scale,
+            };
+            // the correction's weighted norm, applied in the same pass (a
+            // diverging iteration is discarded as a whole)
+            let Some(sum) = self.newton.correct(
+                &x,
+                &mut self.dy,
+                &mut self.y_new,
+                &mut self.dcorr,
+                &mut self.sums,
+            ) else {
+                break;
+            };
+            self.st.solves += 1;
+            let dy_norm = (sum / self.n as f64).sqrt();
+            let rate = old_norm.map(|o| dy_norm / o);
+            if k == 1 && self.newton.cheap() && start.on_jac_piece {
+                self.known_rate = rate;
+            }
+            if let Some(r) = rate {
+                if r >= 1.0
+                    || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * dy_norm > newton_tol
+                {
+                    break;
+                }
+            }
+            if dy_norm == 0.0
+                || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol)
+                || (k == 0 && self.affine_after_first(start, dy_norm))
+            {
+                return (true, k_done);
+            }
+            old_norm = Some(dy_norm);
+        }
+        (false, k_done)
+    }
+
+    /// Whether the first correction solved the step's equation: an exact
+    /// Jacobian of an affine piece solves the (affine) Newton equation in
+    /// one step, and so, within the measured rate, does a block matrix;
+    /// either only if the correction stayed on the matrix's piece.
+    fn affine_after_first(&mut self, start: &NewtonStart, dy_norm: f64) -> bool {
+        let newton_tol = self.co.newton_tol;
+        (start.piecewise_exact && self.stays_on_jac_piece())
+            || (start
+                .rate_before
+                .is_some_and(|r| r < 0.5 && r / (1.0 - r) * dy_norm < RATE_MARGIN * newton_tol)
+                && self.stays_on_jac_piece())
+    }
+
+    /// Whether `y_new` lies on the Jacobian's linear piece.
+    fn stays_on_jac_piece(&mut self) -> bool {
+        self.sys.linear_piece(&self.y_new, &mut self.piece_new) && self.piece_new == self.piece_jac
+    }
+
+    /// Moves the differences to the new piece after a located clamp
+    /// switch, and the step's solution with them: the Newton equation
+    /// `c f(y_pred + d) - psi - d = 0` is affine on the piece, and the
+    /// moved differences shift the prediction by `P = sum_j dD_j` and psi
+    /// by `sum_j g_j dD_j`, so the solution moves by
+    /// `(I - c J)^-1 (P - sum_j g_j dD_j)` and the correction `d` by that
+    /// less `P`.
+    fn move_to_new_piece(&mut self, h: f64, gk: &[f64; MAX_ORDER + 1]) {
+        let order = self.order;
+        self.switches
+            .move_differences(&mut self.d, order, self.t, h);
+        self.st.switch_steps += 1;
+        let mut coef = [1.0; 3];
+        for (j, cj) in coef.iter_mut().enumerate().take(order + 1).skip(1) {
+            *cj -= gk[j];
+        }
+        self.dy.fill(0.0);
+        let shift = self.switches.shift(order, self.t, h, &coef, &mut self.dy);
+        self.newton.solve(&mut self.dy);
+        self.st.solves += 1;
+        for (((yv, dc), &v), &p) in self
+            .y_new
+            .iter_mut()
+            .zip(self.dcorr.iter_mut())
+            .zip(&*self.dy)
+            .zip(shift)
+        {
+            *yv += v;
+            *dc += v - p;
+        }
+    }
+
+    /// The local error estimate `C_k ||dcorr||` in the norm weighted at
+    /// the new state; the inverse weights are kept for the order choice.
+    fn error_norm(&mut self) -> f64 {
+        let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
+        let (yv, dv) = (&self.y_new, &self.dcorr);
+        let sum = team::chunked([&mut self.inv_scale], &mut self.sums, &|r, [w]| {
+            let mut sum = 0.0;
+            for (q, i) in r.enumerate() {
+                w[q] = 1.0 / (atol + rtol * yv[i].abs());
+                let e = dv[i] * w[q];
+                sum += e * e;
+            }
+            sum
+        });
+        self.co.error_const[self.order].abs() * (sum / self.n as f64).sqrt()
+    }
+
+    /// After an accepted step: `D_{k+2} = dcorr - D_{k+1}`,
+    /// `D_{k+1} = dcorr`, then `D_j += D_{j+1}` for `j = k..0`.
+    fn update_differences(&mut self, t_new: f64) {
+        let order = self.order;
+        let dv = &self.dcorr;
+        team::chunked(d_slices(&mut self.d), &mut self.sums, &|r, mut v| {
+            // one pass per difference over the chunk (in cache)
+            let (lo, hi) = v.split_at_mut(order + 2);
+            for ((a, b), &x) in hi[0].iter_mut().zip(lo[order + 1].iter_mut()).zip(&dv[r]) {
+                *a = x - *b;
+                *b = x;
+            }
+            for k in (0..=order).rev() {
+                let (lo, hi) = v.split_at_mut(k + 1);
+                for (a, b) in lo[k].iter_mut().zip(hi[0].iter()) {
+                    *a += b;
+                }
+            }
+            0.0
+        });
+        self.st.steps += 1;
+        self.n_equal += 1;
+        self.t = t_new;
+        self.st.t_final = t_new;
+    }
+
+    /// Hands the accepted step, with its dense output, to the observer.
+    fn report(&mut self, t_old: f64, observer: &mut dyn StepObserver) -> Flow {
+        let flow = observer.step(
+            t_old,
+            self.t,
+            &self.d[0],
+            &BdfDense {
+                t: self.t,
+                h: self.t - t_old,
+                order: self.order,
+                d: &self.d[..=self.order],
+                kinks: self.switches.kinks(),
+            },
+        );
+        if self.n_sw > 0 {
+            self.switches.accept(&self.d[0]);
+        }
+        flow
+    }
+
+    /// After `order + 1` equal steps: the order among `k - 1, k, k + 1`
+    /// whose error estimate allows the longest step, and that step
+    /// (snapped to keep the factorised matrix where it is close).
+    fn choose_step_and_order(&mut self, n_iter: usize) {
+        let order = self.order;
+        if self.n_equal < order + 1 {
+            return;
+        }
+        let (ec, w, sums) = (&self.co.error_const, &self.inv_scale, &mut self.sums);
+        let e_m = if order > 1 {
+            weighted_error(ec[order - 1], &self.d[order], w, sums)
+        } else {
+            f64::INFINITY
+        };
+        let e_0 = weighted_error(ec[order], &self.dcorr, w, sums);
+        let e_p = if order < self.cfg.max_order {
+            weighted_error(ec[order + 1], &self.d[order + 2], w, sums)
+        } else {
+            f64::INFINITY
+        };
+        let factors = [
+            e_m.powf(-1.0 / order as f64),
+            e_0.powf(-1.0 / (order as f64 + 1.0)),
+            e_p.powf(-1.0 / (order as f64 + 2.0)),
+        ];
+        let best = (0..3)
+            .max_by(|&a, &b| factors[a].total_cmp(&factors[b]))
+            .unwrap_or(1);
+        let new_order = (order as isize + best as isize - 1) as usize;
+        let factor = self.snap(new_order, MAX_FACTOR.min(safety(n_iter) * factors[best]));
+        if new_order == order && (1.0..1.2).contains(&factor) {
+            // keep h (and the factorisation) for small gains
+            return;
+        }
+        self.order = new_order;
+        self.h_abs *= factor;
+        self.rescale(factor);
+    }
+
+    /// A step a little shorter than proposed that keeps the factorised
+    /// matrix exact (`c = h / alpha` equal to the LU's) is cheaper than the
+    /// proposed one with a stale matrix: snap to it. A shorter step with a
+    /// stale block matrix costs a Newton iteration on every step, a
+    /// factorisation by blocks about one: drop it.
+    fn snap(&mut self, new_order: usize, factor: f64) -> f64 {
+        if !(self.newton.factored && self.lu_c.is_finite()) {
+            return factor;
+        }
+        let alpha = self.co.alpha[new_order];
+        let c_prop = self.h_abs * factor / alpha;
+        if c_prop >= self.lu_c && c_prop <= self.lu_c * (1.0 + self.cfg.refactor_ratio) {
+            return self.lu_c * alpha / self.h_abs;
+        }
+        if c_prop < self.lu_c && self.newton.cheap() {
+            self.newton.factored = false;
+        }
+        factor
+    }
+}
+
+/// The weighted RMS norm of `e_k a` (`w` the inverse weights).
+fn weighted_error(e_k: f64, a: &[f64], w: &[f64], sums: &mut Vec<f64>) -> f64 {
+    let n = a.len();
+    team::scan(n, sums, &|r| {
+        let mut s = 0.0;
+        for (a, w) in a[r.clone()].iter().zip(&w[r]) {
+            let e = e_k * a * w;
+            s += e * e;
+        }
+        s
+    });
+    (sums.iter().sum::<f64>() / n as f64).sqrt()
+}
+
+/// The step-size safety factor after `iters` Newton iterations (scipy's).
+fn safety(iters: usize) -> f64 {
+    0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64
+}
+
 impl Integrator for Bdf {
     fn integrate(
         &self,
@@ -1063,7 +1732,7 @@ impl Integrator for Bdf {
                 "rtol, atol must be positive and max_order in 1..=5".into(),
             ));
         }
-        let mut st = IntegrationStats {
+        let st = IntegrationStats {
             t_final: t0,
             threads: team::parts(),
             ..Default::default()
@@ -1071,438 +1740,20 @@ impl Integrator for Bdf {
         if t_end <= t0 || n == 0 {
             return Ok(st);
         }
-        let (rtol, atol) = (self.rtol, self.atol);
-        let mut gamma = [0.0; MAX_ORDER + 2];
-        for k in 1..=MAX_ORDER + 1 {
-            gamma[k] = gamma[k - 1] + 1.0 / k as f64;
-        }
-        let mut alpha = [0.0; MAX_ORDER + 1];
-        let mut error_const = [0.0; MAX_ORDER + 2];
-        for k in 0..=MAX_ORDER {
-            alpha[k] = (1.0 - KAPPA[k]) * gamma[k];
-            error_const[k] = KAPPA[k] * gamma[k] + 1.0 / (k + 1) as f64;
-        }
-        error_const[MAX_ORDER + 1] = 1.0 / (MAX_ORDER + 2) as f64;
-        let newton_tol = (10.0 * f64::EPSILON / rtol).max(0.03f64.min(rtol.sqrt()));
-
-        let mut f0 = vec![0.0; n];
-        sys.rhs(t0, y0, &mut f0);
-        st.rhs_evaluations += 1;
-        // initial step (Hairer, Nørsett & Wanner, as scipy's select_initial_step)
-        let scale0: Vec<f64> = y0.iter().map(|y| atol + rtol * y.abs()).collect();
-        let d0 = rms(y0.iter().zip(&scale0).map(|(y, s)| y / s), n);
-        let d1 = rms(f0.iter().zip(&scale0).map(|(f, s)| f / s), n);
-        let mut h0 = if d0 < 1e-5 || d1 < 1e-5 {
-            1e-6
-        } else {
-            0.01 * d0 / d1
-        };
-        h0 = h0.min(t_end - t0);
-        let y1: Vec<f64> = y0.iter().zip(&f0).map(|(y, f)| y + h0 * f).collect();
-        let mut f1 = vec![0.0; n];
-        sys.rhs(t0 + h0, &y1, &mut f1);
-        st.rhs_evaluations += 1;
-        let d2 = rms(
-            f1.iter()
-                .zip(&f0)
-                .zip(&scale0)
-                .map(|((a, b), s)| (a - b) / s),
-            n,
-        ) / h0;
-        let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
-            (1e-6f64).max(h0 * 1e-3)
-        } else {
-            (0.01 / d1.max(d2)).sqrt()
-        };
-        let mut h_abs = (100.0 * h0).min(h1).min(t_end - t0).min(self.max_step);
-
-        let mut d: Vec<Vec<f64>> = vec![vec![0.0; n]; MAX_ORDER + 3];
-        d[0].copy_from_slice(y0);
-        for (x, f) in d[1].iter_mut().zip(&f0) {
-            *x = f * h_abs;
-        }
-        let mut order = 1usize;
-        let mut n_equal = 0usize;
-        let mut t = t0;
-        let mut newton = Newton::new(sys, self.solver)?;
-        let mut fresh_failures = 0usize;
-        sys.jacobian(t0, y0, &mut newton.jac);
-        st.jacobian_evaluations += 1;
-        // the c the current LU was made with
-        let mut lu_c = f64::NAN;
-        // the contraction rate of the block-LU iteration, measured on the
-        // second correction of a step at the factorised c
-        let mut known_rate: Option<f64> = None;
-        // linear pieces: of the Jacobian's state, of the prediction and of
-        // the first correction
-        let mut piece_jac = Vec::new();
-        let (mut piece_pred, mut piece_new) = (Vec::new(), Vec::new());
-        let mut jac_piecewise = sys.linear_piece(y0, &mut piece_jac);
-        let mut psi = vec![0.0; n];
-        let mut y_new = vec![0.0; n];
-        let mut dcorr = vec![0.0; n];
-        let mut f = vec![0.0; n];
-        let mut dy = vec![0.0; n];
-        let mut inv_scale = vec![0.0; n];
-        // partial sums of the chunked passes
-        let mut sums = Vec::new();
-        // clamps: their arguments at the step's start, the kinks located in
-        // the current step, the differences before they were moved to the
-        // new piece
-        let clamps = if self.locate_switches {
-            sys.clamps()
-        } else {
-            None
-        };
-        let n_sw = clamps.map_or(0, |c| c.count());
-        let mut switches = Switches::new(clamps, y0);
-
+        let mut run = BdfRun::start(self, sys, (t0, t_end), y0, st)?;
         loop {
-            let min_step = 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
-            if h_abs > self.max_step {
-                change_d(&mut d, order, self.max_step / h_abs);
-                h_abs = self.max_step;
-                n_equal = 0;
-            } else if h_abs < min_step {
-                change_d(&mut d, order, min_step / h_abs);
-                h_abs = min_step;
-                n_equal = 0;
+            run.bound_step();
+            let (t_new, n_iter) = run.step()?;
+            let t_old = run.t;
+            run.update_differences(t_new);
+            if run.report(t_old, observer) == Flow::Stop {
+                run.st.stopped = true;
+                return Ok(run.st);
             }
-            let mut current_jac = false;
-            let (t_new, n_iter) = loop {
-                if h_abs < min_step {
-                    let (index, value) = largest(&d[0]);
-                    return Err(IntegrationError::StepTooSmall {
-                        t,
-                        h: h_abs,
-                        index,
-                        value,
-                    });
-                }
-                let mut t_new = t + h_abs;
-                if t_new > t_end || (t_end - t_new) < min_step {
-                    t_new = t_end;
-                    change_d(&mut d, order, (t_new - t) / h_abs);
-                    n_equal = 0;
-                }
-                let h = t_new - t;
-                h_abs = h;
-                // prediction, psi and the inverse weights in one pass
-                let mut gk = [0.0; MAX_ORDER + 1];
-                for k in 1..=order {
-                    gk[k] = gamma[k] / alpha[order];
-                }
-                // the prediction (into y_new, the Newton iteration's start,
-                // with dcorr = 0), psi and the inverse weights
-                let dd = &d[..=order];
-                team::chunked(
-                    [&mut y_new, &mut dcorr, &mut psi, &mut inv_scale],
-                    &mut sums,
-                    &|r, [y_pred, dcorr, psi, inv_scale]| {
-                        // one pass per difference over the chunk (in cache)
-                        y_pred.copy_from_slice(&dd[0][r.clone()]);
-                        dcorr.fill(0.0);
-                        psi.fill(0.0);
-                        for (dk, &g) in dd[1..].iter().zip(&gk[1..]) {
-                            for ((yp, ps), &v) in
-                                y_pred.iter_mut().zip(psi.iter_mut()).zip(&dk[r.clone()])
-                            {
-                                *yp += v;
-                                *ps += g * v;
-                            }
-                        }
-                        for (w, yp) in inv_scale.iter_mut().zip(y_pred.iter()) {
-                            *w = 1.0 / (atol + rtol * yp.abs());
-                        }
-                        0.0
-                    },
-                );
-                let c = h / alpha[order];
-                // Newton iterations
-                let (converged, iters) = loop {
-                    if !newton.factored || (c / lu_c - 1.0).abs() > self.refactor_ratio {
-                        // the rate of a block matrix comes from the couplings
-                        // between blocks, which scale with c; another matrix
-                        // starts unknown
-                        known_rate = if newton.cheap() && newton.factored {
-                            known_rate.map(|r| r * (c / lu_c).max(1.0))
-                        } else {
-                            None
-                        };
-                        newton.factor(c, t)?;
-                        st.factorizations += 1;
-                        lu_c = c;
-                    }
-                    // y_new is at the prediction here (every path back to
-                    // this point puts it there)
-                    let mut converged = false;
-                    let mut old_norm: Option<f64> = None;
-                    let mut k_done = 0;
-                    // the matrix is that of this c up to the rounding of
-                    // `t + h - t`, which moves `c` by ulps of `t / h`
-                    let c_exact = (c / lu_c - 1.0).abs() <= C_ROUNDING;
-                    let pred_piecewise = c_exact
-                        && jac_piecewise
-                        && (newton.exact() || newton.cheap())
-                        && sys.linear_piece(&y_new, &mut piece_pred);
-                    if pred_piecewise && newton.cheap() && piece_pred != piece_jac {
-                        // a block matrix is cheap to remake: keep its blocks
-                        // exact on the prediction's piece
-                        sys.jacobian(t_new, &y_new, &mut newton.jac);
-                        st.jacobian_evaluations += 1;
-                        piece_jac.clone_from(&piece_pred);
-                        newton.factor(c, t)?;
-                        st.factorizations += 1;
-                    }
-                    let on_jac_piece = pred_piecewise && piece_pred == piece_jac;
-                    let piecewise_exact = newton.exact() && on_jac_piece;
-                    // the block LU at its own c, made on the prediction's
-                    // piece, with a measured contraction rate: the first
-                    // correction may be accepted from that rate (the faer
-                    // fallback of block-Jacobi always checks a second one)
-                    let rate_before = if newton.cheap() {
-                        known_rate.filter(|_| on_jac_piece)
-                    } else {
-                        None
-                    };
-                    for k in 0..NEWTON_MAXITER {
-                        k_done = k + 1;
-                        sys.rhs(t_new, &y_new, &mut f);
-                        st.rhs_evaluations += 1;
-                        let x = Correction {
-                            c,
-                            f: &f,
-                            psi: &psi,
-                            inv_scale: &inv_scale,
-                        };
-                        // the correction's weighted norm, applied in the same
-                        // pass (a diverging iteration is discarded as a whole)
-                        let Some(sum) =
-                            newton.correct(&x, &mut dy, &mut y_new, &mut dcorr, &mut sums)
-                        else {
-                            break;
-                        };
-                        st.solves += 1;
-                        let dy_norm = (sum / n as f64).sqrt();
-                        let rate = old_norm.map(|o| dy_norm / o);
-                        if k == 1 && newton.cheap() && on_jac_piece {
-                            known_rate = rate;
-                        }
-                        if let Some(r) = rate {
-                            if r >= 1.0
-                                || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * dy_norm
-                                    > newton_tol
-                            {
-                                break;
-                            }
-                        }
-                        // an exact Jacobian of an affine piece solves the
-                        // (affine) Newton equation in one step
-                        if dy_norm == 0.0
-                            || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol)
-                            || (k == 0
-                                && piecewise_exact
-                                && sys.linear_piece(&y_new, &mut piece_new)
-                                && piece_new == piece_jac)
-                            || (k == 0
-                                && rate_before.is_some_and(|r| {
-                                    r < 0.5 && r / (1.0 - r) * dy_norm < RATE_MARGIN * newton_tol
-                                })
-                                && sys.linear_piece(&y_new, &mut piece_new)
-                                && piece_new == piece_jac)
-                        {
-                            converged = true;
-                            break;
-                        }
-                        old_norm = Some(dy_norm);
-                    }
-                    if converged {
-                        fresh_failures = 0;
-                        break (converged, k_done);
-                    }
-                    if current_jac {
-                        fresh_failures += 1;
-                        if fresh_failures >= 2
-                            && !newton.exact()
-                            && self.solver == NewtonSolver::Auto
-                        {
-                            // the couplings between blocks are not mild here
-                            newton.fall_back();
-                            st.solver_fallback = true;
-                            fresh_failures = 0;
-                        }
-                        break (converged, k_done);
-                    }
-                    // back to the prediction for the Jacobian and the next try
-                    predict(&d[..=order], &mut y_new, &mut dcorr, &mut sums);
-                    sys.jacobian(t_new, &y_new, &mut newton.jac);
-                    jac_piecewise = sys.linear_piece(&y_new, &mut piece_jac);
-                    st.jacobian_evaluations += 1;
-                    newton.factored = false;
-                    current_jac = true;
-                };
-                if !converged {
-                    st.rejected += 1;
-                    h_abs *= 0.5;
-                    change_d(&mut d, order, 0.5);
-                    n_equal = 0;
-                    continue;
-                }
-                if n_sw > 0 && switches.locate(&d[..=order], &dcorr, &y_new, t, t_new) {
-                    // move the differences to the new piece and the step's
-                    // solution with them: the Newton equation
-                    // c f(y_pred + d) - psi - d = 0 is affine on the piece,
-                    // and the moved differences shift the prediction by
-                    // P = sum_j dD_j and psi by sum_j g_j dD_j, so the
-                    // solution moves by (I - c J)^-1 (P - sum_j g_j dD_j)
-                    // and the correction d by that less P
-                    switches.move_differences(&mut d, order, t, h);
-                    st.switch_steps += 1;
-                    let mut coef = [1.0; 3];
-                    for (j, cj) in coef.iter_mut().enumerate().take(order + 1).skip(1) {
-                        *cj -= gk[j];
-                    }
-                    dy.fill(0.0);
-                    let shift = switches.shift(order, t, h, &coef, &mut dy);
-                    newton.solve(&mut dy);
-                    st.solves += 1;
-                    for (((yv, dc), &v), &p) in
-                        y_new.iter_mut().zip(dcorr.iter_mut()).zip(&*dy).zip(shift)
-                    {
-                        *yv += v;
-                        *dc += v - p;
-                    }
-                }
-                let safety =
-                    0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
-                // inverse weights at the new state (kept for the order choice)
-                let (yv, dv) = (&y_new, &dcorr);
-                let sum = team::chunked([&mut inv_scale], &mut sums, &|r, [w]| {
-                    let mut sum = 0.0;
-                    for (q, i) in r.enumerate() {
-                        w[q] = 1.0 / (atol + rtol * yv[i].abs());
-                        let e = dv[i] * w[q];
-                        sum += e * e;
-                    }
-                    sum
-                });
-                let err = error_const[order].abs() * (sum / n as f64).sqrt();
-                if err > 1.0 {
-                    switches.restore(&mut d);
-                    st.rejected += 1;
-                    let factor = MIN_FACTOR.max(safety * err.powf(-1.0 / (order as f64 + 1.0)));
-                    h_abs *= factor;
-                    change_d(&mut d, order, factor);
-                    n_equal = 0;
-                    continue;
-                }
-                break (t_new, iters);
-            };
-            let h_step = t_new - t;
-            st.steps += 1;
-            n_equal += 1;
-            // update differences
-            let dv = &dcorr;
-            team::chunked(d_slices(&mut d), &mut sums, &|r, mut v| {
-                // one pass per difference over the chunk (in cache)
-                let (lo, hi) = v.split_at_mut(order + 2);
-                for ((a, b), &x) in hi[0].iter_mut().zip(lo[order + 1].iter_mut()).zip(&dv[r]) {
-                    *a = x - *b;
-                    *b = x;
-                }
-                for k in (0..=order).rev() {
-                    let (lo, hi) = v.split_at_mut(k + 1);
-                    for (a, b) in lo[k].iter_mut().zip(hi[0].iter()) {
-                        *a += b;
-                    }
-                }
-                0.0
-            });
-            let t_old = t;
-            t = t_new;
-            st.t_final = t;
-            let flow = observer.step(
-                t_old,
-                t,
-                &d[0],
-                &BdfDense {
-                    t,
-                    h: h_step,
-                    order,
-                    d: &d[..=order],
-                    kinks: switches.kinks(),
-                },
-            );
-            if n_sw > 0 {
-                switches.accept(&d[0]);
+            if run.t >= t_end {
+                return Ok(run.st);
             }
-            if flow == Flow::Stop {
-                st.stopped = true;
-                return Ok(st);
-            }
-            if t >= t_end {
-                return Ok(st);
-            }
-            if n_equal < order + 1 {
-                continue;
-            }
-            let safety =
-                0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + n_iter) as f64;
-            let err_at = |k: usize, src: &[f64], sums: &mut Vec<f64>| {
-                let w = &inv_scale;
-                team::scan(n, sums, &|r| {
-                    let mut s = 0.0;
-                    for (a, w) in src[r.clone()].iter().zip(&w[r]) {
-                        let e = error_const[k] * a * w;
-                        s += e * e;
-                    }
-                    s
-                });
-                (sums.iter().sum::<f64>() / n as f64).sqrt()
-            };
-            let e_m = if order > 1 {
-                err_at(order - 1, &d[order], &mut sums)
-            } else {
-                f64::INFINITY
-            };
-            let e_0 = err_at(order, &dcorr, &mut sums);
-            let e_p = if order < self.max_order {
-                err_at(order + 1, &d[order + 2], &mut sums)
-            } else {
-                f64::INFINITY
-            };
-            let factors = [
-                e_m.powf(-1.0 / order as f64),
-                e_0.powf(-1.0 / (order as f64 + 1.0)),
-                e_p.powf(-1.0 / (order as f64 + 2.0)),
-            ];
-            let best = (0..3)
-                .max_by(|&a, &b| factors[a].total_cmp(&factors[b]))
-                .unwrap_or(1);
-            let new_order = (order as isize + best as isize - 1) as usize;
-            let mut factor = MAX_FACTOR.min(safety * factors[best]);
-            // a step a little shorter than proposed that keeps the factorised
-            // matrix exact (c = h / alpha equal to the LU's) is cheaper than
-            // the proposed one with a stale matrix: snap to it
-            if newton.factored && lu_c.is_finite() {
-                let c_prop = h_abs * factor / alpha[new_order];
-                if c_prop >= lu_c && c_prop <= lu_c * (1.0 + self.refactor_ratio) {
-                    factor = lu_c * alpha[new_order] / h_abs;
-                } else if c_prop < lu_c && newton.cheap() {
-                    // a shorter step with a stale matrix costs a Newton
-                    // iteration on every step; a factorisation by blocks
-                    // costs about one
-                    newton.factored = false;
-                }
-            }
-            if new_order == order && (1.0..1.2).contains(&factor) {
-                // keep h (and the factorisation) for small gains
-                continue;
-            }
-            order = new_order;
-            h_abs *= factor;
-            change_d(&mut d, order, factor);
-            n_equal = 0;
+            run.choose_step_and_order(n_iter);
         }
     }
 }
