@@ -61,6 +61,8 @@ thread_local! {
     /// The team this thread leads, and whether a job is running on it.
     static CURRENT: Cell<Option<*const Team<'static>>> = const { Cell::new(None) };
     static IN_JOB: Cell<bool> = const { Cell::new(false) };
+    /// This thread hands its passes to rayon's pool (see [`scope_rayon`]).
+    static ON_RAYON: Cell<bool> = const { Cell::new(false) };
 }
 
 impl Team<'_> {
@@ -162,7 +164,10 @@ fn work(shared: &Shared, part: usize, parts: usize) {
 /// uses the team.
 pub fn scope<R>(f: impl FnOnce() -> R) -> R {
     let threads = rayon::current_num_threads();
-    if threads < 2 || rayon::current_thread_index().is_some() || CURRENT.with(|c| c.get()).is_some()
+    if threads < 2
+        || rayon::current_thread_index().is_some()
+        || CURRENT.with(|c| c.get()).is_some()
+        || ON_RAYON.with(|r| r.get())
     {
         return f();
     }
@@ -220,10 +225,39 @@ pub fn scope_with<R>(threads: usize, f: impl FnOnce() -> R) -> R {
     })
 }
 
+/// Runs `f` with the passes of this thread handed to rayon's current
+/// pool instead of a team: [`pieces`] (and so [`chunked`], [`scan`],
+/// [`ranges`]) becomes a `par_iter` over the pieces, [`broadcast`]
+/// `rayon::broadcast`, and a [`scope`] inside `f` makes no team. The
+/// pieces and their partial sums are the same, so the results are the same
+/// bits. It exists to measure the team against the pool it replaces
+/// (`scaling threads` in `bench-suite`).
+pub fn scope_rayon<R>(f: impl FnOnce() -> R) -> R {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            ON_RAYON.with(|r| r.set(self.0));
+        }
+    }
+    let _restore = Restore(ON_RAYON.with(|r| r.replace(true)));
+    f()
+}
+
+/// Whether this thread's passes go to rayon (in [`scope_rayon`], outside
+/// a job and outside rayon's own workers).
+fn on_rayon() -> bool {
+    ON_RAYON.with(|r| r.get())
+        && !IN_JOB.with(|f| f.get())
+        && rayon::current_thread_index().is_none()
+}
+
 /// The number of parts [`broadcast`] would run now.
 pub fn parts() -> usize {
     if IN_JOB.with(|f| f.get()) {
         return 1;
+    }
+    if on_rayon() {
+        return rayon::current_num_threads();
     }
     CURRENT.with(|c| match c.get() {
         // SAFETY: the pointer is set by `scope_with` for the lifetime of
@@ -239,6 +273,10 @@ pub fn parts() -> usize {
 pub fn broadcast(job: &(dyn Fn(usize, usize) + Sync)) {
     if IN_JOB.with(|f| f.get()) {
         job(0, 1);
+        return;
+    }
+    if on_rayon() {
+        rayon::broadcast(|ctx| job(ctx.index(), ctx.num_threads()));
         return;
     }
     match CURRENT.with(|c| c.get()) {
@@ -258,6 +296,11 @@ pub fn pieces(count: usize, body: &(dyn Fn(usize) + Sync)) {
     let parts = parts();
     if count <= 1 || parts == 1 {
         (0..count).for_each(body);
+        return;
+    }
+    if on_rayon() {
+        use rayon::iter::{IntoParallelIterator, ParallelIterator};
+        (0..count).into_par_iter().for_each(body);
         return;
     }
     /// One cache line per counter, so that threads do not contend.

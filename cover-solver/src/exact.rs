@@ -122,21 +122,6 @@ struct Cand {
     size: u32,
 }
 
-fn objective_value(objective: CoverObjective, total: f64, max: f64, nodes: usize) -> f64 {
-    match objective {
-        CoverObjective::Total => total,
-        CoverObjective::Max => max,
-        CoverObjective::Mix(w) => w * total / nodes.max(1) as f64 + (1.0 - w) * max,
-        CoverObjective::Budget(k) => {
-            if max <= k as f64 {
-                total
-            } else {
-                f64::INFINITY
-            }
-        }
-    }
-}
-
 impl Exact {
     /// An exact solver for an objective.
     pub fn new(objective: CoverObjective) -> Self {
@@ -179,10 +164,7 @@ impl Exact {
                 requirements: elements,
             });
         }
-        let value_of = |c: &Cover| {
-            let cost = CoverCost::of(c, comm, 1);
-            objective_value(obj, cost.total as f64, cost.max as f64, nn)
-        };
+        let value_of = |c: &Cover| CoverCost::of(c, comm, 1).value(obj, nn);
         // incumbent: the best heuristic cover
         let mut incumbent = PaperGreedy::default().solve(problem)?.cover;
         let mut best_value = value_of(&incumbent);
@@ -227,7 +209,7 @@ impl Exact {
             }
             let t = lb_sum + excess as f64;
             let mx = lb_max.max(size as f64);
-            objective_value(obj, t, mx, nn) <= best_value + eps
+            obj.of(t, mx, 1, nn) <= best_value + eps
         };
 
         let mut cands: Vec<Cand> = Vec::new();
@@ -567,7 +549,9 @@ impl Bb<'_> {
             worst = worst.max(self.d[v]);
         }
         let t = (total + (s * s) as u64) as f64;
-        objective_value(self.obj, t, cur_max.max((worst + s) as f64), self.nodes) < self.best - 1e-9
+        self.obj
+            .of(t, cur_max.max((worst + s) as f64), 1, self.nodes)
+            < self.best - 1e-9
     }
 
     fn go(&mut self, covered: u128, total: u64) {
@@ -580,7 +564,7 @@ impl Bb<'_> {
         }
         let cur_max = self.d.iter().copied().max().unwrap_or(0) as f64;
         if covered == self.universe {
-            let v = objective_value(self.obj, total as f64, cur_max, self.nodes);
+            let v = self.obj.of(total as f64, cur_max, 1, self.nodes);
             if v < self.best - 1e-9 {
                 self.best = v;
                 self.best_chosen = Some(self.chosen.clone());
@@ -638,7 +622,7 @@ impl Bb<'_> {
                 return;
             }
         }
-        let bound = objective_value(self.obj, t_lb, mx, self.nodes);
+        let bound = self.obj.of(t_lb, mx, 1, self.nodes);
         if bound >= self.best - 1e-9 {
             return;
         }

@@ -73,15 +73,23 @@ impl CoverCost {
 
     /// The scalar value of an objective (lower is better).
     pub fn value(&self, objective: CoverObjective, nodes: usize) -> f64 {
-        match objective {
-            CoverObjective::Total => self.total as f64,
-            CoverObjective::Max => self.max as f64,
-            CoverObjective::Mix(w) => {
-                w * self.total as f64 / nodes.max(1) as f64 + (1.0 - w) * self.max as f64
-            }
+        objective.of(self.total as f64, self.max as f64, self.n, nodes)
+    }
+}
+
+impl CoverObjective {
+    /// The objective's value for a total `total` and a worst agent `max`
+    /// counted with state dimension `n`, on `nodes` nodes (lower is
+    /// better); the two need not be integers (the exact search ranks
+    /// lower bounds with it).
+    pub(crate) fn of(self, total: f64, max: f64, n: usize, nodes: usize) -> f64 {
+        match self {
+            CoverObjective::Total => total,
+            CoverObjective::Max => max,
+            CoverObjective::Mix(w) => w * total / nodes.max(1) as f64 + (1.0 - w) * max,
             CoverObjective::Budget(k) => {
-                if self.max <= self.n * k {
-                    self.total as f64
+                if max <= (n * k) as f64 {
+                    total
                 } else {
                     f64::INFINITY
                 }

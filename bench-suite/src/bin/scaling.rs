@@ -42,6 +42,10 @@
 //!   `target/release/cbdo` is built, the same 47-node run over Zenoh in 3
 //!   agent processes, side by side with the in-process one.
 //!
+//! * `scaling threads [--max N]`: the integration's passes on one thread,
+//!   on `closed_loop::team` and on rayon's pool, for N = 47, 1000, 10000,
+//!   alternating runs, the same bits asserted.
+//!
 //! The harness, like `cbdo`, starts itself again with its heap on
 //! transparent huge pages (`closed_loop::memory`); the cases it runs
 //! inherit that. scipy runs in the environment the harness was started
@@ -123,6 +127,77 @@ fn peak_mib() -> f64 {
             })
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// The integration's passes on one thread, on the crate's team, and on
+/// rayon's pool (`team::scope_rayon`), each with as many threads as the
+/// rayon pool (`RAYON_NUM_THREADS`), on the paper's example at theta = 15.
+/// The runs alternate (serial, team, rayon, serial, ...) so that the
+/// machine's load falls on all alike; the best of each is reported, and
+/// the three must give the same bits.
+fn threads(max: usize) {
+    use closed_loop::integrate::Bdf;
+    use closed_loop::scenario::{example, CoverKind};
+    use closed_loop::team;
+    let pool = rayon::current_num_threads();
+    println!("threads: one, the team ({pool}), rayon's pool ({pool}); paper's example, theta = 15, best of the alternating runs");
+    println!(
+        "{:>7} {:>8} {:>5} {:>11} {:>11} {:>11} {:>12} {:>12}",
+        "N", "states", "reps", "one [ms]", "team [ms]", "rayon [ms]", "one/team", "rayon/team"
+    );
+    for nodes in [47usize, 1_000, 10_000] {
+        if nodes > max {
+            break;
+        }
+        let sc = example(nodes, 0.85, CoverKind::Paper, 1).expect("example builds");
+        let cl = sc.assemble(15.0).expect("the example assembles");
+        let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+        let s = closed_loop::simulate::SimulationSettings::default();
+        let bdf = Bdf::default();
+        let reps = match nodes {
+            ..=100 => 15,
+            101..=2_000 => 5,
+            _ => 2,
+        };
+        let mut best = [f64::INFINITY; 3];
+        let mut results = [None, None, None];
+        for _ in 0..reps {
+            for (mode, b) in best.iter_mut().enumerate() {
+                let go = || closed_loop::simulate::simulate_loop(&cl, &z0, &s, &bdf);
+                let t = Instant::now();
+                let r = match mode {
+                    0 => team::scope_with(1, go),
+                    1 => team::scope_with(pool, go),
+                    _ => team::scope_rayon(go),
+                }
+                .expect("simulates");
+                *b = b.min(t.elapsed().as_secs_f64());
+                results[mode] = Some(r);
+            }
+        }
+        let bits = |r: &Option<closed_loop::simulate::SimulationResult>| {
+            let r = r.as_ref().expect("ran");
+            let last = r.plant.last().expect("a sample");
+            (
+                r.i_x.to_bits(),
+                r.stats.steps,
+                last.iter().map(|v| v.to_bits()).collect::<Vec<u64>>(),
+            )
+        };
+        assert!(
+            bits(&results[0]) == bits(&results[1]) && bits(&results[1]) == bits(&results[2]),
+            "the three runs differ at N = {nodes}"
+        );
+        println!(
+            "{nodes:>7} {:>8} {reps:>5} {:>11.1} {:>11.1} {:>11.1} {:>12.2} {:>12.2}",
+            cl.dim(),
+            best[0] * 1e3,
+            best[1] * 1e3,
+            best[2] * 1e3,
+            best[0] / best[1],
+            best[2] / best[1]
+        );
+    }
 }
 
 /// One case in this process: prints a JSON line.
@@ -980,6 +1055,7 @@ fn main() {
         ),
         Some("precision") => precision(max.unwrap_or(1000)),
         Some("runtime") => runtime(max.unwrap_or(1000)),
+        Some("threads") => threads(max.unwrap_or(10_000)),
         Some("simulate-tol") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let rtol = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(1e-8);
@@ -995,7 +1071,7 @@ fn main() {
         }
         Some(other) => {
             eprintln!(
-                "error: unknown harness '{other}' (known: cover, simulate, precision, dense, design, quality)"
+                "error: unknown harness '{other}' (known: cover, simulate, precision, dense, design, quality, runtime, threads)"
             );
             std::process::exit(2);
         }
