@@ -518,7 +518,7 @@ mod tests {
             .map(|i| ((i * 7919) % 1000) as f64 * 1e-3 + 1e-9)
             .collect();
         let run = |threads: usize| {
-            scope_with(threads, || {
+            let pass = || {
                 let mut y = vec![0.0; n];
                 let mut z = vec![1.0; n];
                 let mut scratch = Vec::new();
@@ -532,10 +532,20 @@ mod tests {
                     s
                 });
                 (s, y, z)
-            })
+            };
+            // 0: rayon's global pool instead of a team
+            if threads == 0 {
+                return scope_rayon(|| {
+                    assert_eq!(parts(), rayon::current_num_threads());
+                    // a scope inside makes no team
+                    scope(|| assert!(CURRENT.with(|c| c.get()).is_none()));
+                    pass()
+                });
+            }
+            scope_with(threads, pass)
         };
         let (s1, y1, z1) = run(1);
-        for t in [2, 3, 4] {
+        for t in [2, 3, 4, 0] {
             let (s, y, z) = run(t);
             assert_eq!(s.to_bits(), s1.to_bits());
             assert_eq!(y, y1);

@@ -17,6 +17,7 @@
 //! `spring_layout(iterations=300)` and 6.9 s for its default 50: 100x at
 //! the same iterations, 17x against networkx's default.
 
+use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// Settings of [`layout`].
@@ -69,10 +70,11 @@ pub fn layout(nodes: usize, edges: &[(u32, u32)], settings: &LayoutSettings) -> 
         .filter(|&(u, v)| u != v && u < nodes && v < nodes)
         .collect();
     let mut disp = vec![(0.0, 0.0); nodes];
+    let mut grid = Grid::default();
     let t0 = 0.1 * side;
     for it in 0..settings.iterations {
         let temperature = t0 * (1.0 - it as f64 / settings.iterations as f64);
-        repulse(&pos, k, &mut disp);
+        repulse(&pos, k, &mut disp, &mut grid);
         for &(u, v) in &edges {
             let (dx, dy) = (pos[u].0 - pos[v].0, pos[u].1 - pos[v].1);
             let d = (dx * dx + dy * dy).sqrt().max(1e-9);
@@ -96,8 +98,57 @@ pub fn layout(nodes: usize, edges: &[(u32, u32)], settings: &LayoutSettings) -> 
 }
 
 /// Adds to `disp` the repulsion `k² / d` along each close pair, from the
-/// nodes in the 3 × 3 grid cells of side `2k` around each node.
-fn repulse(pos: &[(f64, f64)], k: f64, disp: &mut [(f64, f64)]) {
+/// nodes in the 3 × 3 grid cells of side `2k` around each node. The cells
+/// are a counting sort of the nodes (each cell's members in id order, as
+/// a map from cell to members would hold them) over the drawing's bounding
+/// box; a drawing spread far beyond `N` cells falls back to such a map.
+fn repulse(pos: &[(f64, f64)], k: f64, disp: &mut [(f64, f64)], grid: &mut Grid) {
+    let cell = 2.0 * k;
+    let key = |p: (f64, f64)| ((p.0 / cell).floor() as i64, (p.1 / cell).floor() as i64);
+    if !grid.sort(pos, key) {
+        return repulse_sparse(pos, k, disp);
+    }
+    let grid = &*grid;
+    let one = |i: usize, d: &mut (f64, f64)| {
+        let p = pos[i];
+        let (cx, cy) = key(p);
+        for gx in cx - 1..=cx + 1 {
+            for gy in cy - 1..=cy + 1 {
+                for &j in grid.members(gx, gy) {
+                    let j = j as usize;
+                    if j != i {
+                        push_apart(p, pos[j], k, cell, d);
+                    }
+                }
+            }
+        }
+    };
+    // every node's push is its own sum: shared among threads, the same bits
+    if pos.len() >= PARALLEL_NODES {
+        disp.par_iter_mut().enumerate().for_each(|(i, d)| one(i, d));
+    } else {
+        disp.iter_mut().enumerate().for_each(|(i, d)| one(i, d));
+    }
+}
+
+/// Drawings of at least this many nodes share the repulsion among threads.
+const PARALLEL_NODES: usize = 512;
+
+/// The repulsion of `q` on a node at `p`, if closer than `cell`.
+#[inline]
+fn push_apart(p: (f64, f64), q: (f64, f64), k: f64, cell: f64, disp: &mut (f64, f64)) {
+    let (dx, dy) = (p.0 - q.0, p.1 - q.1);
+    let d2 = (dx * dx + dy * dy).max(1e-12);
+    if d2 < cell * cell {
+        let f = k * k / d2; // (k² / d) / d
+        disp.0 += dx * f;
+        disp.1 += dy * f;
+    }
+}
+
+/// [`repulse`] with a map from cell to members, for drawings whose
+/// bounding box holds far more cells than nodes.
+fn repulse_sparse(pos: &[(f64, f64)], k: f64, disp: &mut [(f64, f64)]) {
     let cell = 2.0 * k;
     let key = |p: (f64, f64)| ((p.0 / cell).floor() as i64, (p.1 / cell).floor() as i64);
     let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
@@ -112,19 +163,79 @@ fn repulse(pos: &[(f64, f64)], k: f64, disp: &mut [(f64, f64)]) {
                     continue;
                 };
                 for &j in members {
-                    if j == i {
-                        continue;
-                    }
-                    let (dx, dy) = (p.0 - pos[j].0, p.1 - pos[j].1);
-                    let d2 = (dx * dx + dy * dy).max(1e-12);
-                    if d2 < cell * cell {
-                        let f = k * k / d2; // (k² / d) / d
-                        disp[i].0 += dx * f;
-                        disp[i].1 += dy * f;
+                    if j != i {
+                        push_apart(p, pos[j], k, cell, &mut disp[i]);
                     }
                 }
             }
         }
+    }
+}
+
+/// The nodes sorted by grid cell (kept between iterations: no allocation
+/// after the first).
+#[derive(Default)]
+struct Grid {
+    /// the cell of the lowest corner of the bounding box
+    origin: (i64, i64),
+    /// cells per row and rows
+    size: (i64, i64),
+    /// `start[c]..start[c + 1]` are cell `c`'s members in `order`
+    start: Vec<u32>,
+    order: Vec<u32>,
+    cells: Vec<u32>,
+    next: Vec<u32>,
+}
+
+impl Grid {
+    /// Sorts the nodes by cell; `false` if the bounding box holds more
+    /// than `4 N + 64` cells.
+    fn sort(&mut self, pos: &[(f64, f64)], key: impl Fn((f64, f64)) -> (i64, i64)) -> bool {
+        let (mut lo, mut hi) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
+        for &p in pos {
+            let (x, y) = key(p);
+            lo = (lo.0.min(x), lo.1.min(y));
+            hi = (hi.0.max(x), hi.1.max(y));
+        }
+        let size = (hi.0 - lo.0 + 1, hi.1 - lo.1 + 1);
+        let limit = 4 * pos.len() as i64 + 64;
+        if size.0 > limit || size.1 > limit || size.0 * size.1 > limit {
+            return false;
+        }
+        self.origin = lo;
+        self.size = size;
+        let count = (size.0 * size.1) as usize;
+        self.start.clear();
+        self.start.resize(count + 1, 0);
+        self.cells.clear();
+        for &p in pos {
+            let (x, y) = key(p);
+            let c = ((y - lo.1) * size.0 + (x - lo.0)) as u32;
+            self.cells.push(c);
+            self.start[c as usize + 1] += 1;
+        }
+        for c in 0..count {
+            self.start[c + 1] += self.start[c];
+        }
+        self.order.clear();
+        self.order.resize(pos.len(), 0);
+        self.next.clone_from(&self.start);
+        for (i, &c) in self.cells.iter().enumerate() {
+            let at = &mut self.next[c as usize];
+            self.order[*at as usize] = i as u32;
+            *at += 1;
+        }
+        true
+    }
+
+    /// The members of cell `(x, y)` in id order (none outside the box).
+    fn members(&self, x: i64, y: i64) -> &[u32] {
+        let (x, y) = (x - self.origin.0, y - self.origin.1);
+        if x < 0 || y < 0 || x >= self.size.0 || y >= self.size.1 {
+            return &[];
+        }
+        let c = (y * self.size.0 + x) as usize;
+        &self.order[self.start[c] as usize..self.start[c + 1] as usize]
     }
 }
 

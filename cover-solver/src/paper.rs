@@ -502,4 +502,36 @@ mod tests {
         // limit 4 keeps all four: no further one, no hit
         assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4));
     }
+    #[test]
+    fn nodes_without_physical_neighbours_get_counted_singletons() {
+        // physical 0-1 only: phase 1 covers {0, 1}; nodes 2 and 3 (on the
+        // communication path, no physical neighbour) get one singleton each
+        let phys = PhysicalNetwork::from_edges(
+            4,
+            &EdgeList {
+                edges: vec![(0, 1)],
+            },
+            false,
+        )
+        .unwrap();
+        let comm = CommNetwork::from_edges(4, &path(4)).unwrap();
+        let problem = CoverProblem::new(&phys, &comm).unwrap();
+        let mut info = SolveInfo::new("t");
+        let cover = phase1(&problem, &mut info);
+        assert_eq!(info.singletons_added, 2);
+        assert_eq!(cover.sets(), &[vec![0, 1], vec![2], vec![3]]);
+    }
+
+    #[test]
+    fn a_wrapped_stamp_clears_the_old_marks() {
+        let mut m = Marks::new(4);
+        let first = m.next();
+        m.mark[3] = first;
+        // the stamp runs out: the next marking must not see node 3 marked
+        m.stamp = u32::MAX;
+        let s = m.next();
+        assert_ne!(m.mark[3], s);
+        assert_eq!(m.mark, vec![0; 4]);
+        assert_ne!(m.next(), s);
+    }
 }
