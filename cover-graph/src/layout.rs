@@ -268,6 +268,42 @@ mod tests {
     }
 
     #[test]
+    fn the_sorted_grid_pushes_as_the_map_does() {
+        // scattered points, negative coordinates and shared cells, on both
+        // sides of the threads' threshold
+        for nodes in [7usize, 600] {
+            let mut rng = 42u64;
+            let pos: Vec<(f64, f64)> = (0..nodes)
+                .map(|_| {
+                    let s = (nodes as f64).sqrt();
+                    (
+                        s * (splitmix(&mut rng) - 0.5),
+                        s * (splitmix(&mut rng) - 0.3),
+                    )
+                })
+                .collect();
+            let (mut a, mut b) = (vec![(0.0, 0.0); nodes], vec![(0.0, 0.0); nodes]);
+            repulse(&pos, 1.0, &mut a, &mut Grid::default());
+            repulse_sparse(&pos, 1.0, &mut b);
+            let bits = |v: &[(f64, f64)]| -> Vec<(u64, u64)> {
+                v.iter().map(|p| (p.0.to_bits(), p.1.to_bits())).collect()
+            };
+            assert_eq!(bits(&a), bits(&b));
+            assert!(a.iter().any(|d| d.0 != 0.0), "some pairs are close");
+        }
+        // a far outlier: the box would hold too many cells, the map is used
+        let pos = vec![(0.0, 0.0), (0.5, 0.0), (1e9, 1e9)];
+        let mut grid = Grid::default();
+        assert!(!grid.sort(&pos, |p| (
+            (p.0 / 2.0).floor() as i64,
+            (p.1 / 2.0).floor() as i64
+        )));
+        let mut d = vec![(0.0, 0.0); 3];
+        repulse(&pos, 1.0, &mut d, &mut grid);
+        assert!(d[0].0 < 0.0 && d[1].0 > 0.0 && d[2] == (0.0, 0.0));
+    }
+
+    #[test]
     fn a_layout_is_deterministic_for_a_seed_and_changes_with_it() {
         let e = ring(30);
         let s = LayoutSettings::default();
