@@ -4,8 +4,9 @@
 //!   validate, Pareto check, statistics, JSON) for N = 10^2 ... 10^5, with
 //!   the growth exponent fitted on a log-log scale;
 //! * `scaling simulate [--max N] [--scipy]`: the paper's example at
-//!   theta = 15 (10 s) for N = 47, 100, 300, 1000, 3000, 10000: states,
-//!   time per simulated second, peak memory (each case in a child process),
+//!   theta = 15 (10 s) for N = 47, 100, 300, 1000, 3000, 10000 (and
+//!   30000, 100000 with `--max 100000`): states, time per simulated
+//!   second, peak memory (each case in a child process),
 //!   the traditional observer where it fits, and with `--scipy` scipy's
 //!   Radau with the exact sparse Jacobian on the same design files, side
 //!   by side (needs python3 with numpy and scipy).
@@ -321,7 +322,7 @@ fn simulate(max: usize, with_scipy: bool) {
     let _ = std::fs::create_dir_all(&dir);
     let mut pts = Vec::new();
     let mut rows = Vec::new();
-    for &n in [47usize, 100, 300, 1000, 3000, 10000]
+    for &n in [47usize, 100, 300, 1000, 3000, 10_000, 30_000, 100_000]
         .iter()
         .filter(|&&n| n <= max)
     {
