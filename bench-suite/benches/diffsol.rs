@@ -176,8 +176,16 @@ fn loop_equations<'a>(cl: &'a ClosedLoop, z0: &[f64]) -> Loop<'a> {
     }
 }
 
-/// diffsol's BDF on the loop: the plant states at the output times.
-fn diffsol_run(cl: &ClosedLoop, z0: &[f64], times: &[f64], rtol: f64, atol: f64) -> Vec<Vec<f64>> {
+/// diffsol's BDF on the loop: the plant states at the output times, and
+/// its steps, linear-solver set-ups (Jacobian and LU) and Newton
+/// iterations.
+fn diffsol_run(
+    cl: &ClosedLoop,
+    z0: &[f64],
+    times: &[f64],
+    rtol: f64,
+    atol: f64,
+) -> (Vec<Vec<f64>>, [usize; 3]) {
     let problem = OdeBuilder::<M>::new()
         .rtol(rtol)
         .atol([atol])
@@ -206,16 +214,27 @@ fn diffsol_run(cl: &ClosedLoop, z0: &[f64], times: &[f64], rtol: f64, atol: f64)
             break;
         }
     }
-    out
+    let st = solver.get_statistics();
+    (
+        out,
+        [
+            st.number_of_steps,
+            st.number_of_linear_solver_setups,
+            st.number_of_nonlinear_solver_iterations,
+        ],
+    )
 }
 
-/// The crate's BDF: the plant states at the output times.
-fn bdf_run(cl: &ClosedLoop, z0: &[f64], bdf: &Bdf) -> Vec<Vec<f64>> {
+/// The crate's BDF: the plant states at the output times, and its steps,
+/// factorisations and Newton solves.
+fn bdf_run(cl: &ClosedLoop, z0: &[f64], bdf: &Bdf) -> (Vec<Vec<f64>>, [usize; 3]) {
     let s = SimulationSettings {
         samples: SAMPLES,
         ..Default::default()
     };
-    simulate_loop(cl, z0, &s, bdf).expect("simulates").plant
+    let r = simulate_loop(cl, z0, &s, bdf).expect("simulates");
+    let st = &r.stats;
+    (r.plant, [st.steps, st.factorizations, st.solves])
 }
 
 /// The largest difference over every sample and state, relative to the
@@ -248,15 +267,17 @@ fn bdf_vs_diffsol(c: &mut Criterion) {
             atol: 1e-14,
             ..Bdf::default()
         };
-        let reference = bdf_run(&cl, &z0, &tight);
-        let e_ours = max_rel_diff(&bdf_run(&cl, &z0, &ours), &reference);
-        let e_peer = max_rel_diff(&diffsol_run(&cl, &z0, &times, RTOL, ATOL), &reference);
+        let reference = bdf_run(&cl, &z0, &tight).0;
+        let (run, w_ours) = bdf_run(&cl, &z0, &ours);
+        let e_ours = max_rel_diff(&run, &reference);
+        let (run, w_peer) = diffsol_run(&cl, &z0, &times, RTOL, ATOL);
+        let e_peer = max_rel_diff(&run, &reference);
         // diffsol at the accuracy the crate's BDF reaches: both tolerances
         // divided by the first power of 2 that gets there
         let (scale, e_matched) = (0..8)
             .map(|k| f64::from(1u32 << k))
             .map(|f| {
-                let run = diffsol_run(&cl, &z0, &times, RTOL / f, ATOL / f);
+                let run = diffsol_run(&cl, &z0, &times, RTOL / f, ATOL / f).0;
                 (f, max_rel_diff(&run, &reference))
             })
             .find(|&(_, e)| e <= e_ours)
@@ -264,6 +285,10 @@ fn bdf_vs_diffsol(c: &mut Criterion) {
         eprintln!(
             "{nodes} nodes, {} states, error against rtol 1e-12: crate BDF {e_ours:.2e}, diffsol BDF {e_peer:.2e} (same tolerances), {e_matched:.2e} (tolerances / {scale})",
             cl.dim()
+        );
+        eprintln!(
+            "  work at rtol 1e-8: crate BDF {} steps, {} factorisations, {} Newton solves; diffsol BDF {} steps, {} Jacobian and LU set-ups, {} Newton iterations",
+            w_ours[0], w_ours[1], w_ours[2], w_peer[0], w_peer[1], w_peer[2]
         );
         assert!(
             e_ours < 1e-5 && e_peer < 1e-5,

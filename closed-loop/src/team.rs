@@ -18,6 +18,19 @@
 //! [`chunked`] is the elementwise pass built on it: vectors split into
 //! fixed chunks, each chunk's partial sum kept apart and added in chunk
 //! order, so a reduction gives the same bits for any number of threads.
+//!
+//! **Measured against rayon**, the pool it stands in for ([`scope_rayon`]
+//! hands the same pieces to rayon's `par_iter` and `broadcast`, with the
+//! same bits): `cargo run --release -p bench-suite --bin scaling --
+//! threads`, the paper's example at theta = 15 over 10 s, two threads,
+//! alternating runs, best of each. At 1,000 nodes (23,940 states) the team
+//! takes 395 ms, rayon 473 ms and one thread 654 ms; at 10,000 nodes
+//! (232,400 states) 6.22 s, 6.91 s and 10.95 s. Of the gain of two threads
+//! over one, rayon keeps about half at 1,000 nodes and three quarters at
+//! 10,000; the team's 1.20x and 1.11x over rayon are beyond the run-to-run
+//! noise of the 1,000-node case (about 10 %), at the edge of it at 10,000.
+//! At 47 nodes (1,272 states) one thread is fastest (28 ms; the team 33 ms,
+//! rayon 49 ms), which is why the loop uses a team only from 5,000 states.
 
 use std::cell::{Cell, UnsafeCell};
 use std::marker::PhantomData;
