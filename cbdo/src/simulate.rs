@@ -72,6 +72,36 @@ pub struct SimulateArgs {
 }
 
 pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
+    let design = read_design(&a)?;
+    super::warn_coupling(design.coupling);
+    let plant = design.sys.n() * design.sys.nodes();
+    let refine = plot_refinement(a.samples, plant);
+    let fine = (a.samples - 1) * refine + 1;
+    let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
+    super::check_memory(
+        super::estimated_bytes(states, plant, fine),
+        a.max_memory,
+        &format!(
+            "simulating {states} closed-loop states with {} samples",
+            a.samples
+        ),
+    )?;
+    let mut out = Staging::in_dir(&a.out)?;
+    let t0 = Instant::now();
+    let run = integrate(&a, &design, states, fine)?;
+    let el = t0.elapsed().as_secs_f64();
+    let summary = write_outputs(&mut out, &a, &design, &run, refine, el)?;
+    out.commit()?;
+    print_summary(&design, &run, &summary, &a.out, el);
+    if let Status::Diverged { t, index, value } = run.distributed.status {
+        eprintln!("error: the closed loop diverged at t = {t:.6} s: state #{index} reached {value:.3e} (blow-up level 1e6)");
+        return Ok(ExitCode::from(3));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The design file, and the options checked against it.
+fn read_design(a: &SimulateArgs) -> Result<Design, CliError> {
     let text = std::fs::read_to_string(&a.design)
         .map_err(|e| CliError::input(format!("{}: {e}", a.design.display())))?;
     let design = Design::parse(&text)
@@ -84,20 +114,17 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
             "--rtol, --atol and --rk4-step must be positive",
         ));
     }
-    super::warn_coupling(design.coupling);
-    let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
-    let plant = design.sys.n() * design.sys.nodes();
-    let refine = plot_refinement(a.samples, plant);
-    let fine = (a.samples - 1) * refine + 1;
-    super::check_memory(
-        super::estimated_bytes(states, plant, fine),
-        a.max_memory,
-        &format!(
-            "simulating {states} closed-loop states with {} samples",
-            a.samples
-        ),
-    )?;
-    let mut out = Staging::in_dir(&a.out)?;
+    Ok(design)
+}
+
+/// The distributed and the centralized run (MODEL.md §4–6) with the chosen
+/// integrator, `fine` samples, and a progress bar in simulated time.
+fn integrate(
+    a: &SimulateArgs,
+    design: &Design,
+    states: usize,
+    fine: usize,
+) -> Result<Run, CliError> {
     let bdf = Bdf {
         rtol: a.rtol,
         atol: a.atol,
@@ -109,10 +136,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     // centralized reference that follows is short and leaves the bar full
     let pb = super::time_bar(
         design.t_end,
-        format!(
-            "simulating {} closed-loop states",
-            closed_loop::assembly::state_count(&design.sys, &design.cover)
-        ),
+        format!("simulating {states} closed-loop states"),
     );
     let report = |t: f64| {
         super::report_time(&pb, t);
@@ -122,11 +146,21 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         inner: integ,
         report: &report,
     };
-    let t0 = Instant::now();
-    let run = run_design(&design, &reporting, fine);
+    let run = run_design(design, &reporting, fine);
     pb.finish_and_clear();
-    let run = run.map_err(CliError::numerical)?;
-    let el = t0.elapsed().as_secs_f64();
+    run.map_err(CliError::numerical)
+}
+
+/// Stages the CSV files, `summary.json` (returned), the plots and the
+/// report.
+fn write_outputs(
+    out: &mut Staging,
+    a: &SimulateArgs,
+    design: &Design,
+    run: &Run,
+    refine: usize,
+    el: f64,
+) -> Result<serde_json::Value, CliError> {
     let d = &run.distributed;
     let rows = Rows::every(d, refine, a.samples, design.t_end);
     let csv = a.out.join("trajectory.csv");
@@ -137,7 +171,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         &rows.plant,
     )
     .map_err(|e| Staging::failed(&csv, e))?;
-    let summary = summary_json(&run, el);
+    let summary = summary_json(run, el);
     let sp = a.out.join("summary.json");
     out.write(
         sp.clone(),
@@ -146,9 +180,14 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     let ep = a.out.join("observer_error.csv");
     write_observer_error_csv(&out.stage(ep.clone()), &rows.times, &rows.observer_error)
         .map_err(|e| Staging::failed(&ep, e))?;
-    plots(&mut out, &a.out, &run, design.sys.n(), design.t_end)?;
-    design_report(&mut out, &a.out, &design, &summary, "cbdo simulate")?;
-    out.commit()?;
+    plots(out, &a.out, run, design.sys.n(), design.t_end)?;
+    design_report(out, &a.out, design, &summary, "cbdo simulate")?;
+    Ok(summary)
+}
+
+/// What the run gave, on the terminal.
+fn print_summary(design: &Design, run: &Run, summary: &serde_json::Value, dir: &Path, el: f64) {
+    let d = &run.distributed;
     say!(
         "{} closed-loop states; {} steps ({} rejected), {} factorizations; {:.1} ms",
         run.dim,
@@ -176,15 +215,10 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     }
     say!(
         "wrote {}, {}, {} and trajectory.svg, observer_error.svg, report.html",
-        csv.display(),
-        ep.display(),
-        sp.display()
+        dir.join("trajectory.csv").display(),
+        dir.join("observer_error.csv").display(),
+        dir.join("summary.json").display()
     );
-    if let Status::Diverged { t, index, value } = d.status {
-        eprintln!("error: the closed loop diverged at t = {t:.6} s: state #{index} reached {value:.3e} (blow-up level 1e6)");
-        return Ok(ExitCode::from(3));
-    }
-    Ok(ExitCode::SUCCESS)
 }
 
 /// `DIR/report.html` of a run of `design`: the networks and the cover, the
