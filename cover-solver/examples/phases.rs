@@ -2,6 +2,7 @@
 use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 use cover_solver::{
     lower_bounds, pareto_check, validate, CoverProblem, CoverStrategy, PaperGreedy,
+    PaperGreedySettings,
 };
 use std::time::Instant;
 
@@ -38,6 +39,17 @@ fn main() {
         "solve {:.2} ms",
         best(&|| {
             PaperGreedy::default().solve(&problem).unwrap();
+        })
+    );
+    println!(
+        "  of which phase 1 {:.2} ms",
+        best(&|| {
+            PaperGreedy::new(PaperGreedySettings {
+                phase1_only: true,
+                ..Default::default()
+            })
+            .solve(&problem)
+            .unwrap();
         })
     );
     println!(

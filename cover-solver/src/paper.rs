@@ -502,6 +502,7 @@ mod tests {
         // limit 4 keeps all four: no further one, no hit
         assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4));
     }
+
     #[test]
     fn nodes_without_physical_neighbours_get_counted_singletons() {
         // physical 0-1 only: phase 1 covers {0, 1}; nodes 2 and 3 (on the
@@ -533,5 +534,23 @@ mod tests {
         assert_ne!(m.mark[3], s);
         assert_eq!(m.mark, vec![0; 4]);
         assert_ne!(m.next(), s);
+    }
+
+    #[test]
+    fn the_enumeration_reaches_the_whole_subset_at_any_size() {
+        // every set shares {0, 1}: the deepest subset is all of `s`, on a
+        // fresh enumerator and on one grown by a smaller call before
+        let c = Cover::from_sets(
+            6,
+            vec![vec![0, 1, 2], vec![0, 1, 3], vec![0, 1, 4], vec![0, 1, 5]],
+        )
+        .unwrap();
+        let mut e = SubsetEnumerator::default();
+        assert!(!e.enumerate(&c, &[0, 1, 2], 4096));
+        assert_eq!(e.found().len(), 4); // 3 pairs and the triple
+        assert!(e.found().contains(&vec![0, 1, 2]));
+        assert!(!e.enumerate(&c, &[0, 1, 2, 3], 4096));
+        assert_eq!(e.found().len(), 11); // 6 pairs, 4 triples, 1 quadruple
+        assert!(e.found().contains(&vec![0, 1, 2, 3]));
     }
 }
