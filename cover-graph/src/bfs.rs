@@ -11,24 +11,36 @@ use crate::CommNetwork;
 
 /// Reusable work space for the searches of this module, sized for one
 /// network. Generation stamps make each search start clean in `O(1)`.
+///
+/// A node's stamps and parent sit side by side (one cache line holds four
+/// nodes'), since a search touches them together at every discovery: on
+/// the 25,000-bus grid this made the paper's phase 1 faster than four
+/// separate arrays did.
 #[derive(Debug, Clone)]
 pub struct BfsScratch {
-    parent: Vec<u32>,
-    seen: Vec<u32>,
-    target: Vec<u32>,
-    out: Vec<u32>,
+    slots: Vec<Slot>,
     generation: u32,
     queue: Vec<u32>,
+}
+
+/// One node's part of a [`BfsScratch`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Slot {
+    /// `== generation`: discovered in the current search
+    seen: u32,
+    /// `== generation`: a target of the current search
+    target: u32,
+    /// `== generation`: already written to the union
+    out: u32,
+    /// the node it was discovered from
+    parent: u32,
 }
 
 impl BfsScratch {
     /// Work space for networks of up to `nodes` nodes.
     pub fn new(nodes: usize) -> Self {
         BfsScratch {
-            parent: vec![0; nodes],
-            seen: vec![0; nodes],
-            target: vec![0; nodes],
-            out: vec![0; nodes],
+            slots: vec![Slot::default(); nodes],
             generation: 0,
             queue: Vec::new(),
         }
@@ -36,9 +48,7 @@ impl BfsScratch {
 
     fn next_generation(&mut self) -> u32 {
         if self.generation == u32::MAX {
-            self.seen.iter_mut().for_each(|s| *s = 0);
-            self.target.iter_mut().for_each(|s| *s = 0);
-            self.out.iter_mut().for_each(|s| *s = 0);
+            self.slots.fill(Slot::default());
             self.generation = 0;
         }
         self.generation += 1;
@@ -82,28 +92,31 @@ pub fn path_union(
     out.clear();
     let g = scratch.next_generation();
     let s = source as usize;
+    let slots = &mut scratch.slots;
     let mut remaining = 0usize;
     for &t in targets {
-        if t != source && scratch.target[t as usize] != g {
-            scratch.target[t as usize] = g;
+        let slot = &mut slots[t as usize];
+        if t != source && slot.target != g {
+            slot.target = g;
             remaining += 1;
         }
     }
-    scratch.seen[s] = g;
-    scratch.parent[s] = source;
-    scratch.queue.clear();
-    scratch.queue.push(source);
+    slots[s].seen = g;
+    slots[s].parent = source;
+    let queue = &mut scratch.queue;
+    queue.clear();
+    queue.push(source);
     let mut head = 0;
-    'search: while remaining > 0 && head < scratch.queue.len() {
-        let u = scratch.queue[head];
+    'search: while remaining > 0 && head < queue.len() {
+        let u = queue[head];
         head += 1;
         for &v in comm.neighbors(u as usize) {
-            let vi = v as usize;
-            if scratch.seen[vi] != g {
-                scratch.seen[vi] = g;
-                scratch.parent[vi] = u;
-                scratch.queue.push(v);
-                if scratch.target[vi] == g {
+            let slot = &mut slots[v as usize];
+            if slot.seen != g {
+                slot.seen = g;
+                slot.parent = u;
+                queue.push(v);
+                if slot.target == g {
                     remaining -= 1;
                     if remaining == 0 {
                         break 'search;
@@ -112,17 +125,17 @@ pub fn path_union(
             }
         }
     }
-    scratch.out[s] = g;
+    slots[s].out = g;
     out.push(source);
     for &t in targets {
         let mut v = t as usize;
-        if scratch.seen[v] != g {
+        if slots[v].seen != g {
             continue;
         }
-        while scratch.out[v] != g {
-            scratch.out[v] = g;
+        while slots[v].out != g {
+            slots[v].out = g;
             out.push(v as u32);
-            v = scratch.parent[v] as usize;
+            v = slots[v].parent as usize;
         }
     }
     out.sort_unstable();
@@ -183,28 +196,30 @@ pub fn induced_connected(
     let g = scratch.next_generation();
     let mut count = 0usize;
     let mut first = None;
+    let slots = &mut scratch.slots;
     for &v in nodes {
         if Some(v) != skip {
-            scratch.target[v as usize] = g;
+            slots[v as usize].target = g;
             count += 1;
             first.get_or_insert(v);
         }
     }
     let Some(first) = first else { return true };
-    scratch.queue.clear();
-    scratch.queue.push(first);
-    scratch.seen[first as usize] = g;
+    let queue = &mut scratch.queue;
+    queue.clear();
+    queue.push(first);
+    slots[first as usize].seen = g;
     let mut head = 0;
-    while head < scratch.queue.len() {
-        let u = scratch.queue[head];
+    while head < queue.len() {
+        let u = queue[head];
         head += 1;
         for &v in comm.neighbors(u as usize) {
-            let vi = v as usize;
-            if scratch.target[vi] == g && scratch.seen[vi] != g {
-                scratch.seen[vi] = g;
-                scratch.queue.push(v);
+            let slot = &mut slots[v as usize];
+            if slot.target == g && slot.seen != g {
+                slot.seen = g;
+                queue.push(v);
             }
         }
     }
-    scratch.queue.len() == count
+    queue.len() == count
 }

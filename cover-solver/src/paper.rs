@@ -97,19 +97,47 @@ impl CoverStrategy for PaperGreedy {
     }
 }
 
+/// The nodes `0..n` in ascending order of `(key(i), i)` (keys are degrees
+/// or their complements: small integers). Two stable counting sorts, by
+/// the second key and then by the first, give that order in `O(n)`; a
+/// comparison sort by a key closure computes two keys per comparison,
+/// which made these two orders a third of the solve on a 25,000-node grid.
+fn order_by_degrees(n: usize, key: impl Fn(usize) -> (usize, usize)) -> Vec<u32> {
+    let keys: Vec<(usize, usize)> = (0..n).map(key).collect();
+    let by_second = counting_sort((0..n as u32).collect(), |i| keys[i].1);
+    counting_sort(by_second, |i| keys[i].0)
+}
+
+/// `items` stably sorted by `key`.
+fn counting_sort(items: Vec<u32>, key: impl Fn(usize) -> usize) -> Vec<u32> {
+    let bound = items
+        .iter()
+        .map(|&i| key(i as usize))
+        .max()
+        .map_or(0, |m| m + 1);
+    let mut start = vec![0usize; bound + 1];
+    for &i in &items {
+        start[key(i as usize) + 1] += 1;
+    }
+    for k in 0..bound {
+        start[k + 1] += start[k];
+    }
+    let mut out = vec![0u32; items.len()];
+    for &i in &items {
+        let k = key(i as usize);
+        out[start[k]] = i;
+        start[k] += 1;
+    }
+    out
+}
+
 /// Phase 1 and the singleton fill-in.
 pub(crate) fn phase1(problem: &CoverProblem<'_>, info: &mut SolveInfo) -> Cover {
     let (phys, comm) = (problem.physical(), problem.communication());
     let n = problem.nodes();
-    let mut order: Vec<u32> = (0..n as u32).collect();
-    // (the key ends with i: unique, so an unstable sort gives the same order)
-    order.sort_unstable_by_key(|&i| {
-        let i = i as usize;
-        (
-            comm.neighbors(i).len(),
-            std::cmp::Reverse(phys.neighbors(i).len()),
-            i,
-        )
+    // ascending communication degree, then descending physical degree
+    let order = order_by_degrees(n, |i| {
+        (comm.neighbors(i).len(), n - phys.neighbors(i).len().min(n))
     });
     let mut cover = Cover::empty(n);
     let mut scratch = BfsScratch::new(n);
@@ -154,14 +182,11 @@ pub(crate) fn phase2(
 ) {
     let (phys, comm) = (problem.physical(), problem.communication());
     let n = problem.nodes();
-    let mut order: Vec<u32> = (0..n as u32).collect();
-    // (the key ends with i: unique, so an unstable sort gives the same order)
-    order.sort_unstable_by_key(|&i| {
-        let i = i as usize;
+    // descending communication degree, then descending physical degree
+    let order = order_by_degrees(n, |i| {
         (
-            std::cmp::Reverse(comm.neighbors(i).len()),
-            std::cmp::Reverse(phys.neighbors(i).len()),
-            i,
+            n - comm.neighbors(i).len().min(n),
+            n - phys.neighbors(i).len().min(n),
         )
     });
     let mut enumerator = SubsetEnumerator::default();
@@ -169,12 +194,14 @@ pub(crate) fn phase2(
     let mut live = Vec::new();
     let mut mark = Marks::new(n);
     let mut by_size: Vec<usize> = Vec::new();
+    let mut s: Vec<u32> = Vec::new();
     for &i in &order {
         let iu = i as usize;
-        let s: Vec<u32> = cover.memberships(iu).to_vec();
-        if s.len() < 2 {
+        if cover.memberships(iu).len() < 2 {
             continue;
         }
+        s.clear();
+        s.extend_from_slice(cover.memberships(iu));
         let hit = enumerator.enumerate(cover, &s, limit);
         if hit {
             info.merge_limit_hit.push(i);
