@@ -12,25 +12,37 @@ const BOUND_CHUNK: usize = 256;
 
 /// One thread's scratch for the searches of [`lower_bounds`]: stamps
 /// marked with the agent `i` whose search wrote them, so nothing is reset
-/// between searches.
+/// between searches. A node's stamps and distance sit side by side (a
+/// search reads them together for every edge it relaxes).
 struct Scratch {
-    /// `in_s[u] == i`: `u ∈ N_i ∪ {i}`
-    in_s: Vec<u32>,
-    dist: Vec<u32>,
-    /// `stamp[u] == i`: `dist[u]` belongs to `i`'s search
-    stamp: Vec<u32>,
-    /// `expanded[u] == i`: `u` was popped (its distance final) in `i`'s search
-    expanded: Vec<u32>,
+    slots: Vec<Slot>,
     dq: VecDeque<u32>,
+}
+
+/// One node's part of a [`Scratch`].
+#[derive(Clone, Copy)]
+struct Slot {
+    /// `== i`: the node is in `N_i ∪ {i}`
+    in_s: u32,
+    /// `== i`: `dist` belongs to `i`'s search
+    stamp: u32,
+    dist: u32,
+    /// `== i`: popped (its distance final) in `i`'s search
+    expanded: u32,
 }
 
 impl Scratch {
     fn new(n: usize) -> Self {
         Scratch {
-            in_s: vec![u32::MAX; n],
-            dist: vec![u32::MAX; n],
-            stamp: vec![u32::MAX; n],
-            expanded: vec![u32::MAX; n],
+            slots: vec![
+                Slot {
+                    in_s: u32::MAX,
+                    stamp: u32::MAX,
+                    dist: u32::MAX,
+                    expanded: u32::MAX,
+                };
+                n
+            ],
             dq: VecDeque::new(),
         }
     }
@@ -43,9 +55,10 @@ impl Scratch {
         let (phys, comm) = (problem.physical(), problem.communication());
         let nb = phys.neighbors(i);
         let me = i as u32;
-        self.in_s[i] = me;
+        let slots = &mut self.slots;
+        slots[i].in_s = me;
         for &j in nb {
-            self.in_s[j as usize] = me;
+            slots[j as usize].in_s = me;
         }
         let mut remaining = nb.len();
         let mut extra = 0u32;
@@ -55,16 +68,17 @@ impl Scratch {
         let dq = &mut self.dq;
         dq.clear();
         dq.push_back(me);
-        self.stamp[i] = me;
-        self.dist[i] = 0;
+        slots[i].stamp = me;
+        slots[i].dist = 0;
         while let Some(u) = dq.pop_front() {
             let uu = u as usize;
-            if self.expanded[uu] == me {
+            let su = &mut slots[uu];
+            if su.expanded == me {
                 continue;
             }
-            self.expanded[uu] = me;
-            let du = self.dist[uu];
-            if self.in_s[uu] == me && uu != i {
+            su.expanded = me;
+            let du = su.dist;
+            if su.in_s == me && uu != i {
                 extra = extra.max(du);
                 remaining -= 1;
                 if remaining == 0 {
@@ -72,12 +86,12 @@ impl Scratch {
                 }
             }
             for &v in comm.neighbors(uu) {
-                let vv = v as usize;
-                let w = u32::from(self.in_s[vv] != me);
+                let sv = &mut slots[v as usize];
+                let w = u32::from(sv.in_s != me);
                 let nd = du + w;
-                if self.stamp[vv] != me || nd < self.dist[vv] {
-                    self.stamp[vv] = me;
-                    self.dist[vv] = nd;
+                if sv.stamp != me || nd < sv.dist {
+                    sv.stamp = me;
+                    sv.dist = nd;
                     if w == 0 {
                         dq.push_front(v);
                     } else {

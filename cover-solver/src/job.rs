@@ -240,18 +240,24 @@ impl CoverJob {
         progress: &(dyn Fn(usize) + Sync),
     ) -> Result<CoverReport, CoverError> {
         self.check()?;
-        // the lower bounds need no cover: computed beside the solve
-        let (solved, bounds) = rayon::join(
+        // the lower bounds and the similarity need no cover: computed
+        // beside the solve
+        let (solved, (bounds, sim)) = rayon::join(
             || {
                 let t = std::time::Instant::now();
                 let (name, mut sol, proven) = self.solve(problem, progress)?;
                 let pruned = self.prune.then(|| prune(problem, &mut sol.cover));
                 Ok::<_, CoverError>((name, sol, proven, pruned, t.elapsed()))
             },
-            || lower_bounds(problem),
+            || {
+                rayon::join(
+                    || lower_bounds(problem),
+                    || similarity(problem.physical(), problem.communication()),
+                )
+            },
         );
         let (name, sol, proven, pruned, solve_time) = solved?;
-        let mut report = self.report(problem, sol, proven, pruned, bounds);
+        let mut report = self.report(problem, sol, proven, pruned, (bounds, sim));
         report.strategy = name;
         report.solve_time = solve_time;
         Ok(report)
@@ -319,10 +325,19 @@ impl CoverJob {
         sol: CoverSolution,
         proven: Option<bool>,
         pruned: Option<crate::PruneReport>,
-        bounds: LowerBounds,
+        (bounds, similarity): (LowerBounds, f64),
     ) -> CoverReport {
         let cover = &sol.cover;
-        let violations = validate(problem, cover);
+        // the checks of the cover, side by side
+        let ((violations, pareto_moves), (stats, messages)) = rayon::join(
+            || rayon::join(|| validate(problem, cover), || pareto_check(problem, cover)),
+            || {
+                rayon::join(
+                    || CoverStats::new(problem, cover, self.n),
+                    || CoverCost::of(cover, problem.communication(), self.n).messages,
+                )
+            },
+        );
         let mut hits = sol.info.merge_limit_hit.clone();
         hits.sort_unstable();
         let with_restarts = self.restarts > 0;
@@ -336,16 +351,16 @@ impl CoverJob {
             d: cover.d_all().to_vec(),
             valid: violations.is_empty(),
             validity_errors: violations.iter().map(|v| v.to_string()).collect(),
-            pareto_moves: pareto_check(problem, cover),
-            similarity: similarity(problem.physical(), problem.communication()),
-            stats: CoverStats::new(problem, cover, self.n),
+            pareto_moves,
+            similarity,
+            stats,
             merge_limit: self.merge_limit,
             merge_limit_hit: hits,
             pruned: pruned.map(|r| PruneSummary {
                 sets_deleted: r.sets_deleted,
                 nodes_deleted: r.nodes_deleted,
             }),
-            messages: CoverCost::of(cover, problem.communication(), self.n).messages,
+            messages,
             lower_bound_improved: bounds.improved.clone(),
             violations,
             bounds,
