@@ -249,3 +249,180 @@ fn lambda_op_is_positive_for_connected_sets() {
     let (u, v) = comm.edges()[0];
     assert!((lambda_op(&comm, &[vec![u, v]]) - (3.0 - 5f64.sqrt()) / 2.0).abs() < 1e-12);
 }
+
+/// A multi-output node against MODEL.md §4 rebuilt in the test: `X` the
+/// stabilizing solution of the dual Riccati equation of the shifted pair
+/// `(A + alpha theta I, C)` (its residual checked here), `L = X C^T`,
+/// `Lam = (A - L C) / theta`, `P` solving `P Lam + Lam^T P = -2 gamma I`,
+/// `Pt^-1 = P^-1`, and the two abscissas of what was designed.
+#[test]
+fn multi_output_design_matches_model_formulas() {
+    let mut r = rng(17);
+    let (n, m) = (4, 2);
+    let a = random(n, n, &mut r);
+    let c = random(m, n, &mut r);
+    for (theta, alpha, gamma) in [(1.0, 1.0, None), (6.0, 0.5, Some(3.0)), (20.0, 2.0, None)] {
+        let s = HighGainSettings {
+            theta,
+            alpha,
+            gamma,
+            ..Default::default()
+        };
+        let d = design_node(0, &a, &c, &s).unwrap();
+        let shift = alpha * theta;
+        let mut ash = a.transpose().to_owned();
+        for i in 0..n {
+            ash[(i, i)] += shift;
+        }
+        let ct = c.transpose().to_owned();
+        let (x, _) = solve_care(
+            ash.as_ref(),
+            ct.as_ref(),
+            Mat::<f64>::identity(n, n).as_ref(),
+            Mat::<f64>::identity(m, m).as_ref(),
+            &CareSettings::default(),
+        )
+        .unwrap();
+        // (A + s I) X + X (A + s I)^T - X C^T C X + I = 0
+        let aw = ash.transpose().to_owned();
+        let res = &aw * &x + &x * aw.transpose() - &x * &ct * &c * &x + Mat::<f64>::identity(n, n);
+        assert!(
+            res.norm_l2() < 1e-9 * (1.0 + x.norm_l2() * x.norm_l2()),
+            "{}",
+            res.norm_l2()
+        );
+        let l = &x * &ct;
+        assert!(
+            (&l - &d.l).norm_l2() <= 1e-10 * l.norm_l2(),
+            "L of theta {theta}"
+        );
+        let e = &a - &d.l * &c;
+        let lam = &e * (1.0 / theta);
+        let res =
+            &d.p * &lam + lam.transpose() * &d.p + Mat::<f64>::identity(n, n) * (2.0 * s.gamma());
+        let scale = 2.0 * d.p.norm_l2() * lam.norm_l2() + 2.0 * s.gamma();
+        assert!(
+            res.norm_l2() <= 1e-11 * scale,
+            "P of theta {theta}: {:e}",
+            res.norm_l2()
+        );
+        let prod = &d.pt_inv * &d.p;
+        assert!(
+            (&prod - Mat::<f64>::identity(n, n)).norm_l2() < 1e-10,
+            "Pt^-1 P of theta {theta}"
+        );
+        let want = spectral_abscissa(e.as_ref());
+        assert!((d.error_abscissa - want).abs() <= 1e-9 * want.abs());
+        assert!((d.lam_abscissa - want / theta).abs() <= 1e-9 * want.abs() / theta);
+        // the decay rate alpha theta that the shift asks for
+        assert!(
+            want <= -shift * (1.0 - 1e-9),
+            "theta {theta}, alpha {alpha}: {want}"
+        );
+    }
+}
+
+/// Chain poles of the user's choosing: `L = diag(theta, ..., theta^n) Hbar`
+/// with `Hbar` the coefficients of their polynomial, and at high gain
+/// `Lam` tends to the nominal chain, whose abscissa is the largest pole.
+#[test]
+fn chosen_chain_poles_set_the_gain() {
+    let a = faer::mat![[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.3, -0.2, 0.1]];
+    let c = faer::mat![[1.0, 0.0, 0.0]];
+    let poles = vec![-2.0, -3.0, -4.0];
+    let hbar = chain_gain(&poles);
+    assert_eq!(hbar, vec![9.0, 26.0, 24.0]);
+    for theta in [1.0, 3.0, 400.0] {
+        let s = HighGainSettings {
+            theta,
+            chain_poles: Some(poles.clone()),
+            ..Default::default()
+        };
+        let d = design_node(0, &a, &c, &s).unwrap();
+        for k in 0..3 {
+            let want = theta.powi(k as i32 + 1) * hbar[k];
+            assert!(
+                (d.l[(k, 0)] - want).abs() <= 1e-12 * want,
+                "L[{k}] at theta {theta}"
+            );
+        }
+        if theta > 100.0 {
+            assert!((d.lam_abscissa + 2.0).abs() < 0.01, "{}", d.lam_abscissa);
+        }
+    }
+}
+
+/// Every refusal of the design's settings, each condition on its own, and
+/// a node whose `Lam(theta)` is not Hurwitz (MODEL.md §4).
+#[test]
+fn the_design_refuses_bad_settings_one_by_one() {
+    let a = faer::mat![[0.0, 1.0], [-1.0, -3.0]];
+    let c = faer::mat![[1.0, 0.0]];
+    let refused = |s: HighGainSettings| {
+        matches!(
+            design_node(0, &a, &c, &s),
+            Err(DesignError::InvalidParameter(_))
+        )
+    };
+    let with = |theta: f64, gamma: Option<f64>, poles: Option<Vec<f64>>| HighGainSettings {
+        theta,
+        gamma,
+        chain_poles: poles,
+        ..Default::default()
+    };
+    for theta in [f64::NAN, 0.99, f64::INFINITY] {
+        assert!(refused(with(theta, None, None)), "theta {theta}");
+    }
+    for gamma in [f64::NAN, 0.0, -1.0, f64::INFINITY] {
+        assert!(refused(with(2.0, Some(gamma), None)), "gamma {gamma}");
+    }
+    for poles in [
+        vec![-1.0],
+        vec![-1.0, 0.0],
+        vec![f64::NAN, -1.0],
+        vec![-1.0, -2.0, -3.0],
+    ] {
+        assert!(
+            refused(with(2.0, None, Some(poles.clone()))),
+            "poles {poles:?}"
+        );
+    }
+    // the limits themselves are accepted
+    assert!(design_node(0, &a, &c, &with(1.0, Some(1e-3), Some(vec![-1e-3, -1.0]))).is_ok());
+    // n = 1: Hbar = [1], L = theta, Lam = (a - theta) / theta, not Hurwitz
+    // for a > theta
+    let e = design_node(
+        4,
+        &faer::mat![[5.0]],
+        &faer::mat![[1.0]],
+        &with(2.0, None, None),
+    )
+    .unwrap_err();
+    match e {
+        DesignError::NotHurwitz {
+            node,
+            theta,
+            abscissa,
+        } => {
+            assert_eq!((node, theta), (4, 2.0));
+            assert!((abscissa - 1.5).abs() < 1e-12, "{abscissa}");
+        }
+        other => panic!("{other:?}"),
+    }
+    let d = design_node(
+        4,
+        &faer::mat![[5.0]],
+        &faer::mat![[1.0]],
+        &with(6.0, None, None),
+    )
+    .unwrap();
+    assert!((d.lam_abscissa + 1.0 / 6.0).abs() < 1e-12 && (d.error_abscissa + 1.0).abs() < 1e-12);
+    // a multi-output node whose Riccati solution is refused: the error
+    // passes through (an unobservable pair is caught before: Unobservable)
+    let a2 = faer::mat![[1.0, 0.0], [0.0, 2.0]];
+    let c2 = faer::mat![[1.0, 0.0], [1.0, 0.0]];
+    assert_eq!(
+        design_node(1, &a2, &c2, &with(2.0, None, None)).unwrap_err(),
+        DesignError::Unobservable { node: 1 }
+    );
+}
