@@ -44,6 +44,17 @@ pub struct SimulateArgs {
     /// Samples of the trajectory, from 0 to t_end inclusive, in [2, 10^7].
     #[arg(long, default_value_t = 201, value_parser = super::ranges::samples)]
     samples: usize,
+    /// Samples the plots are drawn from, at least (the requested ones among
+    /// them), within 64 MB of recorded plant values; in [2, 10^7].
+    ///
+    /// Each is a dense output of every closed-loop state and its observer
+    /// error, recorded during the run: on large loops they cost as much as
+    /// the integration (1,000 nodes: 3,801 samples, half the run's work).
+    /// For speed, or to time the integration alone, set it to --samples:
+    /// the CSV files and summary.json keep their meaning, the plots are
+    /// drawn from the requested samples only.
+    #[arg(long, value_name = "N", default_value_t = PLOT_POINTS, value_parser = super::ranges::samples)]
+    plot_points: usize,
     /// Refuse a run estimated to need more than this many MB (default: the
     /// memory available now).
     #[arg(long, value_name = "MB", value_parser = super::ranges::positive, allow_negative_numbers = true)]
@@ -75,7 +86,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     let design = read_design(&a)?;
     super::warn_coupling(design.coupling);
     let plant = design.sys.n() * design.sys.nodes();
-    let refine = plot_refinement(a.samples, plant);
+    let refine = plot_refinement(a.samples, a.plot_points, plant);
     let fine = (a.samples - 1) * refine + 1;
     let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
     super::check_memory(
@@ -262,19 +273,20 @@ pub(crate) fn design_report(
     )
 }
 
-/// The plots are drawn from at least this many samples (the requested
-/// ones among them), so that a transient's peak is drawn where it is and
-/// the nodes shown do not depend on `--samples`...
+/// By default the plots are drawn from at least this many samples (the
+/// requested ones among them), so that a transient's peak is drawn where
+/// it is and the nodes shown do not depend on `--samples`...
 const PLOT_POINTS: usize = 10_001;
 /// ... within this many recorded plant values (64 MB): beyond 800 plant
 /// states the refinement shrinks, down to the requested samples.
 const PLOT_VALUES: usize = 8_000_000;
 
-/// The refinement `k` of the sample grid: the run records
-/// `(samples - 1) k + 1` equally spaced samples, every `k`-th of them a
-/// requested one (the CSV files), all of them drawn.
-fn plot_refinement(samples: usize, plant: usize) -> usize {
-    let mut k = (PLOT_POINTS - 1).div_ceil(samples.max(2) - 1).max(1);
+/// The refinement `k` of the sample grid for at least `points` plotted
+/// samples: the run records `(samples - 1) k + 1` equally spaced samples,
+/// every `k`-th of them a requested one (the CSV files), all of them
+/// drawn.
+fn plot_refinement(samples: usize, points: usize, plant: usize) -> usize {
+    let mut k = (points.max(2) - 1).div_ceil(samples.max(2) - 1).max(1);
     while k > 1 && plant.saturating_mul((samples - 1) * k + 1) > PLOT_VALUES {
         k -= 1;
     }

@@ -772,3 +772,83 @@ fn adaptive_coupling_from_design_to_summary() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--plot-points` changes what the plots are drawn from and nothing
+/// else: the same integration (steps, I_xr, I_xc to the bit), the same
+/// CSV files up to the last bits of the dense output at the requested
+/// times, fewer points in the figures; out of range it is refused.
+#[test]
+fn plot_points_change_only_the_figures() {
+    let d = tmp("plotpoints");
+    let f = design(&d, "9");
+    let sim = |extra: &[&str], out: &str| {
+        let out = d.join(out);
+        let st = cbdo()
+            .arg("simulate")
+            .arg(&f)
+            .args(["--samples", "11", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        (st, out)
+    };
+    let (st, fine) = sim(&[], "fine");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let (st, coarse) = sim(&["--plot-points", "11"], "coarse");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let summary = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+    };
+    let (a, b) = (summary(&fine), summary(&coarse));
+    for key in ["I_xr", "I_xc", "t_stop"] {
+        assert_eq!(
+            a[key].as_f64().unwrap().to_bits(),
+            b[key].as_f64().unwrap().to_bits(),
+            "{key}"
+        );
+    }
+    assert_eq!(a["integrator"], b["integrator"]);
+    assert!(a["integrator"]["steps"].as_u64().unwrap() > 10);
+    for csv in ["trajectory.csv", "observer_error.csv"] {
+        let (x, y) = (
+            std::fs::read_to_string(fine.join(csv)).unwrap(),
+            std::fs::read_to_string(coarse.join(csv)).unwrap(),
+        );
+        let (x, y): (Vec<&str>, Vec<&str>) = (x.lines().collect(), y.lines().collect());
+        assert_eq!(x.len(), 12, "{csv}");
+        assert_eq!(x.len(), y.len(), "{csv}");
+        assert_eq!(x[0], y[0]);
+        for (lx, ly) in x[1..].iter().zip(&y[1..]) {
+            let vx: Vec<f64> = lx.split(',').map(|v| v.parse().unwrap()).collect();
+            let vy: Vec<f64> = ly.split(',').map(|v| v.parse().unwrap()).collect();
+            assert_eq!(vx[0].to_bits(), vy[0].to_bits(), "{csv}: the times");
+            let scale = vx.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (p, q) in vx.iter().zip(&vy) {
+                assert!((p - q).abs() <= 1e-12 * scale, "{csv}: {lx} against {ly}");
+            }
+        }
+    }
+    let size = |dir: &Path| {
+        std::fs::read_to_string(dir.join("observer_error.svg"))
+            .unwrap()
+            .len()
+    };
+    assert!(
+        size(&fine) > size(&coarse) + 1000,
+        "{} against {}",
+        size(&fine),
+        size(&coarse)
+    );
+    let (st, _) = sim(&["--plot-points", "1"], "refused");
+    assert_eq!(st.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("--plot-points"));
+}
