@@ -27,7 +27,8 @@ proptest! {
 
     /// A random observable single-output node of order 2..5, in arbitrary
     /// coordinates: A - L C is Hurwitz, its abscissa grows with theta, and
-    /// P is symmetric positive definite and solves its Lyapunov equation.
+    /// P is symmetric positive definite and solves its Lyapunov equation,
+    /// and Pt^-1 is P^-1 mapped back to the node's coordinates.
     #[test]
     fn high_gain_design_properties(seed in any::<u64>(), n in 2usize..5, theta in 1.0f64..30.0) {
         let mut r = rng(seed);
@@ -88,6 +89,14 @@ proptest! {
             let scale = 2.0 * d.p.norm_l2() * lam.norm_l2() + 2.0 * s.gamma();
             let amplification = cond_t * theta.powi(n as i32 - 1);
             prop_assert!(res.norm_l2() <= 1e-10 * amplification * scale, "residual {:e} of {:e} (cond T {:e})", res.norm_l2(), scale, cond_t);
+            // the consensus weight mapped back (MODEL.md §4):
+            // Pt^-1 = T^-1 Pt_z^-1 T with Pt_z^-1 = Gamma^-1 P^-1 Gamma
+            let pinv = faer::linalg::solvers::DenseSolveCore::inverse(&d.p.partial_piv_lu());
+            let ptz = Mat::from_fn(n, n, |i, j| pinv[(i, j)] * gam[j] / gam[i]);
+            let want = &ti * &ptz * &t;
+            let size = ti.norm_l2() * ptz.norm_l2() * t.norm_l2();
+            let err = (&d.pt_inv - &want).norm_l2();
+            prop_assert!(err <= 1e-12 * size, "Pt^-1 off by {:e} of {:e}", err, size);
         }
         // high gain: Lam tends to the nominal chain A_c - Hbar C_c (abscissa -1)
         // as theta grows (the perturbation is O(1 / theta)), so A - L C decays
