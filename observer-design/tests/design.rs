@@ -259,6 +259,44 @@ fn lambda_op_is_positive_for_connected_sets() {
     assert!((lambda_op(&comm, &[vec![u, v]]) - (3.0 - 5f64.sqrt()) / 2.0).abs() < 1e-12);
 }
 
+/// An odd cycle tells the Laplacian from the signless one (on bipartite
+/// sets, trees and even cycles, the two are similar): a triangle with a
+/// pendant node. The triangle alone gives [[3,-1,-1],[-1,2,-1],[-1,-1,2]],
+/// smallest eigenvalue 2 - sqrt 3 (the signless matrix's is 1); the whole
+/// set less, and the edge to the pendant node counts only inside a set
+/// that holds both ends.
+#[test]
+fn lambda_op_of_a_triangle() {
+    let list = cover_graph::EdgeList {
+        edges: vec![(0, 1), (1, 2), (2, 0), (2, 3)],
+    };
+    let comm = CommNetwork::from_edges(4, &list).unwrap();
+    let tri = lambda_op(&comm, &[vec![0, 1, 2]]);
+    assert!((tri - (2.0 - 3f64.sqrt())).abs() < 1e-12, "{tri}");
+    // L of the whole set plus S_i, minimized over i: computed here by
+    // nalgebra from the Laplacian written out
+    let lap = [
+        [2.0, -1.0, -1.0, 0.0],
+        [-1.0, 2.0, -1.0, 0.0],
+        [-1.0, -1.0, 3.0, -1.0],
+        [0.0, 0.0, -1.0, 1.0],
+    ];
+    let want = (0..4)
+        .map(|i| {
+            let m = nalgebra::Matrix4::from_fn(|r, c| {
+                lap[r][c] + if r == i && c == i { 1.0 } else { 0.0 }
+            });
+            m.symmetric_eigenvalues().min()
+        })
+        .fold(f64::INFINITY, f64::min);
+    let all = lambda_op(&comm, &[vec![0, 1, 2, 3]]);
+    assert!((all - want).abs() < 1e-12, "{all} against {want}");
+    assert!(all < tri);
+    // the minimum over the sets
+    let both = lambda_op(&comm, &[vec![0, 1, 2], vec![0, 1, 2, 3]]);
+    assert_eq!(both.to_bits(), all.to_bits());
+}
+
 /// A multi-output node against MODEL.md §4 rebuilt in the test: `X` the
 /// stabilizing solution of the dual Riccati equation of the shifted pair
 /// `(A + alpha theta I, C)` (its residual checked here), `L = X C^T`,
