@@ -42,7 +42,8 @@ pub struct HighGainSettings {
     /// Poles of the nominal chain `A_c - Hbar C_c` (real, negative);
     /// `None` = `-1, -2, ..., -n`.
     pub chain_poles: Option<Vec<f64>>,
-    /// Decay rate factor `alpha` for multi-output nodes (rate `alpha theta`).
+    /// Decay rate factor `alpha` for multi-output nodes (rate `alpha theta`);
+    /// positive (checked for every node).
     pub alpha: f64,
 }
 
@@ -110,8 +111,8 @@ pub fn chain_gain(poles: &[f64]) -> Vec<f64> {
 ///
 /// # Errors
 /// [`DesignError::Unobservable`], [`DesignError::NotHurwitz`] (naming the
-/// node and `theta`), [`DesignError::InvalidParameter`] for `theta < 1` or
-/// bad poles.
+/// node and `theta`), [`DesignError::InvalidParameter`] for `theta < 1`,
+/// a `gamma` or `alpha` that is not positive and finite, or bad poles.
 ///
 /// # Example
 /// ```
@@ -139,6 +140,12 @@ pub fn design_node(
     if gamma.is_nan() || gamma <= 0.0 || gamma.is_infinite() {
         return Err(DesignError::InvalidParameter(format!(
             "gamma must be positive, got {gamma}"
+        )));
+    }
+    let alpha = s.alpha;
+    if alpha.is_nan() || alpha <= 0.0 || alpha.is_infinite() {
+        return Err(DesignError::InvalidParameter(format!(
+            "alpha must be positive, got {alpha}"
         )));
     }
     if check_observable(a.as_ref(), c.as_ref()).is_err() {

@@ -417,6 +417,17 @@ fn the_design_refuses_bad_settings_one_by_one() {
         chain_poles: poles,
         ..Default::default()
     };
+    for alpha in [f64::NAN, 0.0, -1.0, f64::INFINITY] {
+        let s = HighGainSettings {
+            alpha,
+            ..Default::default()
+        };
+        assert!(refused(s), "alpha {alpha}");
+    }
+    assert!(!refused(HighGainSettings {
+        alpha: 1e-3,
+        ..Default::default()
+    }));
     for theta in [f64::NAN, 0.99, f64::INFINITY] {
         assert!(refused(with(theta, None, None)), "theta {theta}");
     }
