@@ -136,18 +136,8 @@ pub fn design_node(
             "theta must be >= 1, got {theta}"
         )));
     }
-    let gamma = s.gamma();
-    if gamma.is_nan() || gamma <= 0.0 || gamma.is_infinite() {
-        return Err(DesignError::InvalidParameter(format!(
-            "gamma must be positive, got {gamma}"
-        )));
-    }
-    let alpha = s.alpha;
-    if alpha.is_nan() || alpha <= 0.0 || alpha.is_infinite() {
-        return Err(DesignError::InvalidParameter(format!(
-            "alpha must be positive, got {alpha}"
-        )));
-    }
+    let gamma = positive("gamma", s.gamma())?;
+    positive("alpha", s.alpha)?;
     if check_observable(a.as_ref(), c.as_ref()).is_err() {
         return Err(DesignError::Unobservable { node });
     }
@@ -209,6 +199,17 @@ pub(crate) fn chain_lam(a: &Mat<f64>, c: &Mat<f64>, theta: f64, poles: &[f64]) -
         lz,
         t,
         tinv,
+    }
+}
+
+/// `v` if it is positive and finite, else an `InvalidParameter` naming it.
+fn positive(what: &str, v: f64) -> Result<f64, DesignError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(v)
+    } else {
+        Err(DesignError::InvalidParameter(format!(
+            "{what} must be positive, got {v}"
+        )))
     }
 }
 
