@@ -130,10 +130,13 @@ pub fn run(a: CoverArgs) -> Result<ExitCode, CliError> {
         (phys.edge_count(), comm.edge_count()),
         (t_read, t0),
     )?;
-    if !report.violations.is_empty() {
+    let invalid = report.violations.len();
+    // the process ends here: freeing the report and the networks (a tenth
+    // of a second's allocations on a 25,000-node grid) would only cost time
+    std::mem::forget((report, phys, comm));
+    if invalid > 0 {
         return Err(CliError::input(format!(
-            "the cover is not valid ({} violations)",
-            report.violations.len()
+            "the cover is not valid ({invalid} violations)"
         )));
     }
     Ok(ExitCode::SUCCESS)

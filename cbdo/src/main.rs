@@ -247,8 +247,9 @@ fn read_networks(
     nodes: Option<usize>,
     directed: bool,
 ) -> Result<(PhysicalNetwork, CommNetwork), CliError> {
-    let pl = EdgeList::read(physical).map_err(CliError::input)?;
-    let cl = EdgeList::read(comm).map_err(CliError::input)?;
+    // the two files are read side by side; the physical file's error first
+    let (pl, cl) = rayon::join(|| EdgeList::read(physical), || EdgeList::read(comm));
+    let (pl, cl) = (pl.map_err(CliError::input)?, cl.map_err(CliError::input)?);
     let (po, co) = (physical.display().to_string(), comm.display().to_string());
     let pair = cover_graph::network_pair(
         cover_graph::NamedList {

@@ -343,6 +343,9 @@ pub(crate) fn components(adj: &Adjacency) -> Vec<ComponentInfo> {
 /// assert!((similarity(&p, &c) - 0.5).abs() < 1e-15);
 /// ```
 pub fn similarity(phys: &PhysicalNetwork, comm: &CommNetwork) -> f64 {
+    if !phys.is_directed() {
+        return similarity_of_rows(phys, comm);
+    }
     let ep = phys.undirected_edges();
     let ec = comm.edges();
     if ep.is_empty() && ec.is_empty() {
@@ -361,6 +364,37 @@ pub fn similarity(phys: &PhysicalNetwork, comm: &CommNetwork) -> f64 {
         }
     }
     2.0 * common as f64 / (ep.len() + ec.len()) as f64
+}
+
+/// [`similarity`] of an undirected physical network: both networks' rows
+/// are sorted, distinct and symmetric, so each edge `(i, j)`, `i < j`, is
+/// row `i`'s part above `i`, and the common edges are a merge of the two
+/// rows' parts (no edge list built, nothing sorted).
+fn similarity_of_rows(phys: &PhysicalNetwork, comm: &CommNetwork) -> f64 {
+    let (mut np, mut nc, mut common) = (0usize, 0usize, 0usize);
+    for i in 0..phys.nodes() {
+        let above = |row: &[u32]| row.partition_point(|&j| j as usize <= i);
+        let (rp, rc) = (phys.neighbors(i), comm.neighbors(i));
+        let (rp, rc) = (&rp[above(rp)..], &rc[above(rc)..]);
+        np += rp.len();
+        nc += rc.len();
+        let (mut a, mut b) = (0, 0);
+        while a < rp.len() && b < rc.len() {
+            match rp[a].cmp(&rc[b]) {
+                std::cmp::Ordering::Less => a += 1,
+                std::cmp::Ordering::Greater => b += 1,
+                std::cmp::Ordering::Equal => {
+                    common += 1;
+                    a += 1;
+                    b += 1;
+                }
+            }
+        }
+    }
+    if np + nc == 0 {
+        return 1.0;
+    }
+    2.0 * common as f64 / (np + nc) as f64
 }
 
 /// The node count for a pair of edge lists: the largest id in either + 1,
@@ -446,22 +480,36 @@ pub fn network_pair(
             physical.origin
         ));
     }
-    // the communication network first: it refuses a node count that its
-    // edges cannot connect before the physical one allocates it
     let implied = node_count(&[pl, cl], None).unwrap_or(0);
-    let comm_net = CommNetwork::from_edges(n, cl).map_err(|e| {
-        let why = if n > implied {
-            format!(
-                " (--nodes {n} adds nodes {implied}..{} that no edge reaches)",
-                n - 1
-            )
-        } else {
-            String::new()
-        };
-        in_list(comm.origin, format!("{e}{why}"))
-    })?;
-    let phys = PhysicalNetwork::from_edges(n, pl, directed)
-        .map_err(|e| in_list(physical.origin, e.to_string()))?;
+    let build_comm = || {
+        CommNetwork::from_edges(n, cl).map_err(|e| {
+            let why = if n > implied {
+                format!(
+                    " (--nodes {n} adds nodes {implied}..{} that no edge reaches)",
+                    n - 1
+                )
+            } else {
+                String::new()
+            };
+            in_list(comm.origin, format!("{e}{why}"))
+        })
+    };
+    let build_phys = || {
+        PhysicalNetwork::from_edges(n, pl, directed)
+            .map_err(|e| in_list(physical.origin, e.to_string()))
+    };
+    // a connected communication network has at least `n - 1` edges: when
+    // its list is that long, both networks are built side by side. Else
+    // (a stray large id, a large --nodes) the communication network first,
+    // which refuses a count its edges cannot connect before the physical
+    // one allocates it
+    let (comm_net, phys) = if n > cl.edges.len().saturating_add(1) {
+        let c = build_comm()?;
+        (c, build_phys()?)
+    } else {
+        let (c, p) = rayon::join(build_comm, build_phys);
+        (c?, p?)
+    };
     Ok(NetworkPair {
         physical: phys,
         comm: comm_net,

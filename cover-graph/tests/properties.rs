@@ -130,4 +130,30 @@ proptest! {
         );
         prop_assert!((s11 - 1.0).abs() < 1e-15);
     }
+
+    /// `S_pc = 2 |E_p ∩ E_c| / (|E_p| + |E_c|)` over undirected pairs,
+    /// counted here from the edge lists; a directed physical network counts
+    /// each edge as its pair.
+    #[test]
+    fn similarity_is_the_share_of_common_edges(n in 2u32..40, e1 in connected(40), e2 in connected(40), directed in any::<bool>()) {
+        let keep = |e: Vec<(u32, u32)>| -> EdgeList {
+            EdgeList { edges: e.into_iter().filter(|&(a, b)| a < n && b < n).collect() }
+        };
+        let (l1, l2) = (keep(e1), keep(e2));
+        let pairs = |l: &EdgeList| -> std::collections::BTreeSet<(u32, u32)> {
+            l.edges.iter().filter(|e| e.0 != e.1).map(|&(a, b)| (a.min(b), a.max(b))).collect()
+        };
+        let (p1, p2) = (pairs(&l1), pairs(&l2));
+        let expected = if p1.is_empty() && p2.is_empty() {
+            1.0
+        } else {
+            2.0 * p1.intersection(&p2).count() as f64 / (p1.len() + p2.len()) as f64
+        };
+        let n = n as usize;
+        let s = similarity(
+            &PhysicalNetwork::from_edges(n, &l1, directed).unwrap(),
+            &CommNetwork::from_edges(n, &l2).unwrap(),
+        );
+        prop_assert!((s - expected).abs() < 1e-15, "{} vs {}", s, expected);
+    }
 }

@@ -1,7 +1,5 @@
 //! Lower bounds on the observer dimension of every valid cover.
 
-use std::collections::VecDeque;
-
 use rayon::prelude::*;
 
 use crate::CoverProblem;
@@ -12,11 +10,13 @@ const BOUND_CHUNK: usize = 256;
 
 /// One thread's scratch for the searches of [`lower_bounds`]: stamps
 /// marked with the agent `i` whose search wrote them, so nothing is reset
-/// between searches. A node's stamps and distance sit side by side (a
-/// search reads them together for every edge it relaxes).
+/// between searches.
 struct Scratch {
     slots: Vec<Slot>,
-    dq: VecDeque<u32>,
+    /// the nodes of the level being searched (a stack)
+    level: Vec<u32>,
+    /// the nodes found at the next level
+    next: Vec<u32>,
 }
 
 /// One node's part of a [`Scratch`].
@@ -24,11 +24,8 @@ struct Scratch {
 struct Slot {
     /// `== i`: the node is in `N_i ∪ {i}`
     in_s: u32,
-    /// `== i`: `dist` belongs to `i`'s search
-    stamp: u32,
-    dist: u32,
-    /// `== i`: popped (its distance final) in `i`'s search
-    expanded: u32,
+    /// `== i`: found (its distance final) in `i`'s search
+    seen: u32,
 }
 
 impl Scratch {
@@ -37,20 +34,21 @@ impl Scratch {
             slots: vec![
                 Slot {
                     in_s: u32::MAX,
-                    stamp: u32::MAX,
-                    dist: u32::MAX,
-                    expanded: u32::MAX,
+                    seen: u32::MAX,
                 };
                 n
             ],
-            dq: VecDeque::new(),
+            level: Vec::new(),
+            next: Vec::new(),
         }
     }
 
-    /// `max_{j ∈ N_i} e_ij`: a 0-1 BFS from `i` in which entering a node
-    /// outside `S = N_i ∪ {i}` costs 1, stopped once every `j` is settled
-    /// (the first pop of a node carries its final distance; later, stale
-    /// pops are skipped).
+    /// `max_{j ∈ N_i} e_ij`: a 0-1 shortest-path search from `i` in which
+    /// entering a node outside `S = N_i ∪ {i}` costs 1, level by level.
+    /// Level `d` is closed under edges into `S` (cost 0) before level
+    /// `d + 1` (the nodes outside `S` next to level `d`) is opened, so a
+    /// node's distance is final when it is first found: every node is
+    /// found once, and the search stops when the last `j` is found.
     fn extra(&mut self, problem: &CoverProblem<'_>, i: usize) -> u32 {
         let (phys, comm) = (problem.physical(), problem.communication());
         let nb = phys.neighbors(i);
@@ -61,46 +59,42 @@ impl Scratch {
             slots[j as usize].in_s = me;
         }
         let mut remaining = nb.len();
-        let mut extra = 0u32;
         if remaining == 0 {
             return 0;
         }
-        let dq = &mut self.dq;
-        dq.clear();
-        dq.push_back(me);
-        slots[i].stamp = me;
-        slots[i].dist = 0;
-        while let Some(u) = dq.pop_front() {
-            let uu = u as usize;
-            let su = &mut slots[uu];
-            if su.expanded == me {
-                continue;
-            }
-            su.expanded = me;
-            let du = su.dist;
-            if su.in_s == me && uu != i {
-                extra = extra.max(du);
-                remaining -= 1;
-                if remaining == 0 {
-                    break;
-                }
-            }
-            for &v in comm.neighbors(uu) {
-                let sv = &mut slots[v as usize];
-                let w = u32::from(sv.in_s != me);
-                let nd = du + w;
-                if sv.stamp != me || nd < sv.dist {
-                    sv.stamp = me;
-                    sv.dist = nd;
-                    if w == 0 {
-                        dq.push_front(v);
+        let (level, next) = (&mut self.level, &mut self.next);
+        level.clear();
+        next.clear();
+        level.push(me);
+        slots[i].seen = me;
+        let (mut d, mut extra) = (0u32, 0u32);
+        loop {
+            while let Some(u) = level.pop() {
+                for &v in comm.neighbors(u as usize) {
+                    let sv = &mut slots[v as usize];
+                    if sv.seen == me {
+                        continue;
+                    }
+                    sv.seen = me;
+                    if sv.in_s == me {
+                        extra = d;
+                        remaining -= 1;
+                        if remaining == 0 {
+                            return d;
+                        }
+                        level.push(v);
                     } else {
-                        dq.push_back(v);
+                        next.push(v);
                     }
                 }
             }
+            if next.is_empty() {
+                // some j cannot be reached: the bound is over those found
+                return extra;
+            }
+            std::mem::swap(level, next);
+            d += 1;
         }
-        extra
     }
 }
 

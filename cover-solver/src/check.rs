@@ -1,6 +1,7 @@
 //! Validity (MODEL.md §2), local Pareto-optimality and pruning.
 
 use cover_graph::{induced_connected, BfsScratch, CommNetwork, PhysicalNetwork};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::cover::is_subset;
@@ -183,26 +184,52 @@ fn superset_of(cover: &Cover, p: usize) -> Option<usize> {
 /// `O(sum_p |O_p| (|O_p| + degrees) log)`, i.e. about the total observer
 /// dimension.
 pub fn pareto_check(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<ParetoMove> {
-    let (phys, comm) = (problem.physical(), problem.communication());
-    let mut scratch = BfsScratch::new(problem.nodes());
-    let mut out = Vec::new();
-    for p in 0..cover.sets().len() {
-        let s = cover.set(p);
-        if s.len() >= 2 {
-            for &v in s {
-                if can_delete_node(phys, comm, cover, p, v, &mut scratch) {
-                    out.push(ParetoMove::DeleteNode { set: p, node: v });
+    // the sets are checked independently: by chunks on the thread pool,
+    // each with its own scratch, the chunks' moves joined in set order
+    let ids: Vec<usize> = (0..cover.sets().len()).collect();
+    let chunks: Vec<Vec<ParetoMove>> = ids
+        .par_chunks(PARETO_CHUNK)
+        .map_init(
+            || BfsScratch::new(problem.nodes()),
+            |scratch, sets| {
+                let mut out = Vec::new();
+                for &p in sets {
+                    moves_of_set(problem, cover, p, scratch, &mut out);
                 }
+                out
+            },
+        )
+        .collect();
+    chunks.concat()
+}
+
+/// Sets per task of [`pareto_check`].
+const PARETO_CHUNK: usize = 512;
+
+/// The improving moves on set `p`: its node deletions in the set's order,
+/// then its deletion if another set contains it.
+fn moves_of_set(
+    problem: &CoverProblem<'_>,
+    cover: &Cover,
+    p: usize,
+    scratch: &mut BfsScratch,
+    out: &mut Vec<ParetoMove>,
+) {
+    let (phys, comm) = (problem.physical(), problem.communication());
+    let s = cover.set(p);
+    if s.len() >= 2 {
+        for &v in s {
+            if can_delete_node(phys, comm, cover, p, v, scratch) {
+                out.push(ParetoMove::DeleteNode { set: p, node: v });
             }
         }
-        if let Some(q) = superset_of(cover, p) {
-            out.push(ParetoMove::DeleteSet {
-                set: p,
-                superset: q,
-            });
-        }
     }
-    out
+    if let Some(q) = superset_of(cover, p) {
+        out.push(ParetoMove::DeleteSet {
+            set: p,
+            superset: q,
+        });
+    }
 }
 
 /// What [`prune`] did.

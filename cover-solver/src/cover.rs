@@ -218,6 +218,19 @@ pub(crate) fn intersect_count(a: &[u32], b: &[u32]) -> usize {
     c
 }
 
+/// Whether two ascending lists share an element.
+pub(crate) fn intersects(a: &[u32], b: &[u32]) -> bool {
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => return true,
+        }
+    }
+    false
+}
+
 /// Intersection of two sorted slices into `out`.
 pub(crate) fn intersect_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
     out.clear();

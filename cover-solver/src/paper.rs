@@ -3,7 +3,7 @@
 use cover_graph::{path_union, BfsScratch};
 use serde::Serialize;
 
-use crate::cover::intersect_into;
+use crate::cover::{intersect_into, intersects};
 use crate::{Cover, CoverError, CoverProblem, CoverSolution, CoverStrategy, SolveInfo};
 
 /// Settings of [`PaperGreedy`].
@@ -141,22 +141,19 @@ pub(crate) fn phase1(problem: &CoverProblem<'_>, info: &mut SolveInfo) -> Cover 
     });
     let mut cover = Cover::empty(n);
     let mut scratch = BfsScratch::new(n);
-    let mut mark = vec![u32::MAX; n];
     let mut missing = Vec::new();
     let mut path = Vec::new();
     for &i in &order {
         let iu = i as usize;
-        for &p in cover.memberships(iu) {
-            for &v in cover.set(p as usize) {
-                mark[v as usize] = i;
-            }
-        }
+        // `j` is missing when no set holds both: `P_i ∩ P_j = ∅` (a few
+        // set ids each, rather than marking every node of `i`'s sets)
+        let mine = cover.memberships(iu);
         missing.clear();
         missing.extend(
             phys.neighbors(iu)
                 .iter()
                 .copied()
-                .filter(|&j| mark[j as usize] != i),
+                .filter(|&j| !intersects(mine, cover.memberships(j as usize))),
         );
         if missing.is_empty() {
             continue;

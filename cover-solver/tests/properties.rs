@@ -87,6 +87,57 @@ proptest! {
 
 }
 
+/// `max_{j ∈ N_i} e_ij` by plain relaxation (Bellman-Ford over the
+/// communication edges, entering a node outside `N_i ∪ {i}` costing 1).
+fn extra_by_relaxation(p: &PhysicalNetwork, c: &CommNetwork, i: usize) -> usize {
+    let n = p.nodes();
+    let mut in_s = vec![false; n];
+    in_s[i] = true;
+    for &j in p.neighbors(i) {
+        in_s[j as usize] = true;
+    }
+    let mut dist = vec![usize::MAX; n];
+    dist[i] = 0;
+    let mut changed = true;
+    while changed {
+        changed = false;
+        for u in 0..n {
+            if dist[u] == usize::MAX {
+                continue;
+            }
+            for &v in c.neighbors(u) {
+                let nd = dist[u] + usize::from(!in_s[v as usize]);
+                if nd < dist[v as usize] {
+                    dist[v as usize] = nd;
+                    changed = true;
+                }
+            }
+        }
+    }
+    p.neighbors(i)
+        .iter()
+        .map(|&j| dist[j as usize])
+        .max()
+        .unwrap_or(0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_improved_bound_is_the_zero_one_shortest_path((n, comm, phys, directed) in networks(120)) {
+        let p = PhysicalNetwork::from_edges(n, &phys, directed).unwrap();
+        let c = CommNetwork::from_edges(n, &comm).unwrap();
+        let lb = lower_bounds(&CoverProblem::new(&p, &c).unwrap());
+        for i in 0..n {
+            prop_assert_eq!(lb.basic[i], p.neighbors(i).len() + 1);
+            prop_assert_eq!(lb.improved[i], lb.basic[i] + extra_by_relaxation(&p, &c, i), "node {}", i);
+        }
+        prop_assert_eq!(lb.improved_sum, lb.improved.iter().sum::<usize>());
+        prop_assert_eq!(lb.improved_max, lb.improved.iter().copied().max().unwrap_or(0));
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
