@@ -163,8 +163,27 @@ fn integrate(
 }
 
 /// Stages the CSV files, `summary.json` (returned), the plots and the
-/// report.
+/// report. The network drawing needs only the design: it is laid out
+/// beside the rest.
 fn write_outputs(
+    out: &mut Staging,
+    a: &SimulateArgs,
+    design: &Design,
+    run: &Run,
+    refine: usize,
+    el: f64,
+) -> Result<serde_json::Value, CliError> {
+    let (network, written) = rayon::join(
+        || network_figure(design),
+        || write_data(out, a, design, run, refine, el),
+    );
+    let summary = written?;
+    report_with(out, &a.out, design, &summary, "cbdo simulate", network)?;
+    Ok(summary)
+}
+
+/// The CSV files, `summary.json` (returned) and the plots.
+fn write_data(
     out: &mut Staging,
     a: &SimulateArgs,
     design: &Design,
@@ -192,7 +211,6 @@ fn write_outputs(
     write_observer_error_csv(&out.stage(ep.clone()), &rows.times, &rows.observer_error)
         .map_err(|e| Staging::failed(&ep, e))?;
     plots(out, &a.out, run, design.sys.n(), design.t_end)?;
-    design_report(out, &a.out, design, &summary, "cbdo simulate")?;
     Ok(summary)
 }
 
@@ -241,7 +259,12 @@ pub(crate) fn design_report(
     summary: &serde_json::Value,
     what: &str,
 ) -> Result<(), CliError> {
-    let nodes = design.sys.nodes();
+    report_with(out, dir, design, summary, what, network_figure(design))
+}
+
+/// The drawing of the design's networks and cover sets (none beyond the
+/// nodes a whole drawing shows).
+fn network_figure(design: &Design) -> Option<closed_loop::report::Figure> {
     let mut physical: Vec<(u32, u32)> = design
         .sys
         .a_blocks()
@@ -251,8 +274,24 @@ pub(crate) fn design_report(
         .collect();
     physical.sort_unstable();
     physical.dedup();
-    let network =
-        super::report::network_figure(nodes, &physical, &design.comm.edges(), design.cover.sets());
+    super::report::network_figure(
+        design.sys.nodes(),
+        &physical,
+        &design.comm.edges(),
+        design.cover.sets(),
+    )
+}
+
+/// [`design_report`] with the network drawing made.
+fn report_with(
+    out: &mut Staging,
+    dir: &Path,
+    design: &Design,
+    summary: &serde_json::Value,
+    what: &str,
+    network: Option<closed_loop::report::Figure>,
+) -> Result<(), CliError> {
+    let nodes = design.sys.nodes();
     let (tp, ep) = (dir.join("trajectory.svg"), dir.join("observer_error.svg"));
     super::report::write(
         out,

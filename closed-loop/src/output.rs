@@ -2,6 +2,8 @@
 //! (MODEL.md §8).
 
 use std::io::Write;
+
+use rayon::prelude::*;
 use std::path::Path;
 
 use serde_json::{json, Value};
@@ -27,15 +29,32 @@ pub fn write_trajectory_csv(
         write!(w, ",x{}_{}", k / n, k % n)?;
     }
     writeln!(w)?;
-    for (t, x) in times.iter().zip(plant) {
-        write!(w, "{t}")?;
-        for v in x {
-            write!(w, ",{v:e}")?;
-        }
-        writeln!(w)?;
+    // the rows are formatted side by side (most of the writing's time, at
+    // a few thousand values a row), then written in order: the same bytes
+    let rows: Vec<(f64, &Vec<f64>)> = times.iter().copied().zip(plant).collect();
+    let text: Vec<Vec<u8>> = rows
+        .par_chunks(CSV_ROWS_PER_TASK)
+        .map(|chunk| {
+            let mut b = Vec::new();
+            for &(t, x) in chunk {
+                // writing to a Vec cannot fail
+                let _ = write!(b, "{t}");
+                for v in x {
+                    let _ = write!(b, ",{v:e}");
+                }
+                b.push(b'\n');
+            }
+            b
+        })
+        .collect();
+    for b in &text {
+        w.write_all(b)?;
     }
     w.flush()
 }
+
+/// Rows per task of [`write_trajectory_csv`]'s formatting.
+const CSV_ROWS_PER_TASK: usize = 8;
 
 /// Writes `t,observer_error`: the 2-norm of all estimate errors
 /// `x^_li^(p) - x_i` together at each sample.

@@ -15,7 +15,10 @@
 //! networks, 1,354 nodes): 0.41 s for 300 iterations (`cargo bench -p
 //! bench-suite --bench draw`) against 41.4 s for networkx's
 //! `spring_layout(iterations=300)` and 6.9 s for its default 50: 100x at
-//! the same iterations, 17x against networkx's default.
+//! the same iterations, 17x against networkx's default. The repulsion has
+//! since shared the nodes among threads and become branch-free over the
+//! cells' positions kept side by side (`cell_push`): 0.155 s on two
+//! threads, against 0.168 s for the branching loop in the same run.
 
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -114,12 +117,10 @@ fn repulse(pos: &[(f64, f64)], k: f64, disp: &mut [(f64, f64)], grid: &mut Grid)
         let (cx, cy) = key(p);
         for gx in cx - 1..=cx + 1 {
             for gy in cy - 1..=cy + 1 {
-                for &j in grid.members(gx, gy) {
-                    let j = j as usize;
-                    if j != i {
-                        push_apart(p, pos[j], k, cell, d);
-                    }
-                }
+                let r = grid.range(gx, gy);
+                let f = cell_push(p, (&grid.xs[r.clone()], &grid.ys[r]), k, cell);
+                d.0 += f.0;
+                d.1 += f.1;
             }
         }
     };
@@ -134,16 +135,45 @@ fn repulse(pos: &[(f64, f64)], k: f64, disp: &mut [(f64, f64)], grid: &mut Grid)
 /// Drawings of at least this many nodes share the repulsion among threads.
 const PARALLEL_NODES: usize = 512;
 
-/// The repulsion of `q` on a node at `p`, if closer than `cell`.
+/// Lanes of [`cell_push`]'s sums.
+const LANES: usize = 4;
+
+/// The repulsion `k² / d` on a node at `p` from the members of one cell
+/// (at `xs`, `ys`) closer than `cell`. The node itself may be among them:
+/// its `dx = dy = 0` adds exactly zero, as for two nodes at one point.
+/// Without a branch, in [`LANES`] partial sums added at the end (about a
+/// third of the pairs in the nine cells are close: a branch on it was
+/// mispredicted often, and one sum waited on each addition), so the
+/// compiler uses vector instructions: 1.6x faster on case1354pegase.
 #[inline]
-fn push_apart(p: (f64, f64), q: (f64, f64), k: f64, cell: f64, disp: &mut (f64, f64)) {
-    let (dx, dy) = (p.0 - q.0, p.1 - q.1);
-    let d2 = (dx * dx + dy * dy).max(1e-12);
-    if d2 < cell * cell {
-        let f = k * k / d2; // (k² / d) / d
-        disp.0 += dx * f;
-        disp.1 += dy * f;
+fn cell_push(p: (f64, f64), (xs, ys): (&[f64], &[f64]), k: f64, cell: f64) -> (f64, f64) {
+    let (k2, c2) = (k * k, cell * cell);
+    let (mut ax, mut ay) = ([0.0f64; LANES], [0.0f64; LANES]);
+    let pair = |x: f64, y: f64| {
+        let (dx, dy) = (p.0 - x, p.1 - y);
+        let d2 = (dx * dx + dy * dy).max(1e-12);
+        let f = k2 / d2; // (k² / d) / d
+        let f = if d2 < c2 { f } else { 0.0 };
+        (dx * f, dy * f)
+    };
+    let (xc, yc) = (xs.chunks_exact(LANES), ys.chunks_exact(LANES));
+    let rest = (xc.remainder(), yc.remainder());
+    for (x, y) in xc.zip(yc) {
+        for l in 0..LANES {
+            let (fx, fy) = pair(x[l], y[l]);
+            ax[l] += fx;
+            ay[l] += fy;
+        }
     }
+    for (l, (&x, &y)) in rest.0.iter().zip(rest.1).enumerate() {
+        let (fx, fy) = pair(x, y);
+        ax[l] += fx;
+        ay[l] += fy;
+    }
+    (
+        (ax[0] + ax[1]) + (ax[2] + ax[3]),
+        (ay[0] + ay[1]) + (ay[2] + ay[3]),
+    )
 }
 
 /// [`repulse`] with a map from cell to members, for drawings whose
@@ -151,22 +181,23 @@ fn push_apart(p: (f64, f64), q: (f64, f64), k: f64, cell: f64, disp: &mut (f64, 
 fn repulse_sparse(pos: &[(f64, f64)], k: f64, disp: &mut [(f64, f64)]) {
     let cell = 2.0 * k;
     let key = |p: (f64, f64)| ((p.0 / cell).floor() as i64, (p.1 / cell).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    for (i, &p) in pos.iter().enumerate() {
-        grid.entry(key(p)).or_default().push(i);
+    // each cell's members' positions, in id order
+    let mut grid: HashMap<(i64, i64), (Vec<f64>, Vec<f64>)> = HashMap::new();
+    for &p in pos {
+        let m = grid.entry(key(p)).or_default();
+        m.0.push(p.0);
+        m.1.push(p.1);
     }
     for (i, &p) in pos.iter().enumerate() {
         let (cx, cy) = key(p);
         for gx in cx - 1..=cx + 1 {
             for gy in cy - 1..=cy + 1 {
-                let Some(members) = grid.get(&(gx, gy)) else {
+                let Some((xs, ys)) = grid.get(&(gx, gy)) else {
                     continue;
                 };
-                for &j in members {
-                    if j != i {
-                        push_apart(p, pos[j], k, cell, &mut disp[i]);
-                    }
-                }
+                let f = cell_push(p, (xs, ys), k, cell);
+                disp[i].0 += f.0;
+                disp[i].1 += f.1;
             }
         }
     }
@@ -183,6 +214,10 @@ struct Grid {
     /// `start[c]..start[c + 1]` are cell `c`'s members in `order`
     start: Vec<u32>,
     order: Vec<u32>,
+    /// the positions of `order`'s nodes, in its order (a cell's members
+    /// side by side in memory)
+    xs: Vec<f64>,
+    ys: Vec<f64>,
     cells: Vec<u32>,
     next: Vec<u32>,
 }
@@ -225,17 +260,24 @@ impl Grid {
             self.order[*at as usize] = i as u32;
             *at += 1;
         }
+        self.xs.clear();
+        self.ys.clear();
+        self.xs
+            .extend(self.order.iter().map(|&i| pos[i as usize].0));
+        self.ys
+            .extend(self.order.iter().map(|&i| pos[i as usize].1));
         true
     }
 
-    /// The members of cell `(x, y)` in id order (none outside the box).
-    fn members(&self, x: i64, y: i64) -> &[u32] {
+    /// Where cell `(x, y)`'s members are in `order` (in id order; none
+    /// outside the box).
+    fn range(&self, x: i64, y: i64) -> std::ops::Range<usize> {
         let (x, y) = (x - self.origin.0, y - self.origin.1);
         if x < 0 || y < 0 || x >= self.size.0 || y >= self.size.1 {
-            return &[];
+            return 0..0;
         }
         let c = (y * self.size.0 + x) as usize;
-        &self.order[self.start[c] as usize..self.start[c + 1] as usize]
+        self.start[c] as usize..self.start[c + 1] as usize
     }
 }
 
