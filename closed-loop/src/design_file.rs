@@ -101,31 +101,57 @@ fn err(key: impl Into<String>, message: impl Into<String>) -> DesignFileError {
     }
 }
 
+/// Where a value sits in the file, for an error message: a key path, or
+/// a closure that writes one (called only for an error: a design file
+/// has hundreds of thousands of entries, and formatting each one's path
+/// took more time than reading the file).
+trait At {
+    fn at(&self) -> String;
+}
+
+impl At for &str {
+    fn at(&self) -> String {
+        (*self).to_string()
+    }
+}
+
+impl At for &String {
+    fn at(&self) -> String {
+        (*self).clone()
+    }
+}
+
+impl<F: Fn() -> String> At for F {
+    fn at(&self) -> String {
+        self()
+    }
+}
+
 fn get<'a>(o: &'a Value, key: &str) -> Result<&'a Value, DesignFileError> {
     o.get(key)
         .ok_or_else(|| err(format!("\"{key}\""), "missing"))
 }
 
-fn num(v: &Value, path: &str) -> Result<f64, DesignFileError> {
+fn num(v: &Value, path: impl At) -> Result<f64, DesignFileError> {
     let x = v
         .as_f64()
-        .ok_or_else(|| err(path, format!("expected a number, got {}", short(v))))?;
+        .ok_or_else(|| err(path.at(), format!("expected a number, got {}", short(v))))?;
     if !x.is_finite() {
-        return Err(err(path, "not a finite number"));
+        return Err(err(path.at(), "not a finite number"));
     }
     if x.abs() > MAX_ENTRY {
         return Err(err(
-            path,
+            path.at(),
             format!("{x:e} is beyond {MAX_ENTRY:e} in magnitude (its products overflow)"),
         ));
     }
     Ok(x)
 }
 
-fn uint(v: &Value, path: &str) -> Result<usize, DesignFileError> {
+fn uint(v: &Value, path: impl At) -> Result<usize, DesignFileError> {
     v.as_u64().map(|x| x as usize).ok_or_else(|| {
         err(
-            path,
+            path.at(),
             format!("expected a non-negative integer, got {}", short(v)),
         )
     })
@@ -140,26 +166,26 @@ fn short(v: &Value) -> String {
     }
 }
 
-fn arr<'a>(v: &'a Value, path: &str) -> Result<&'a Vec<Value>, DesignFileError> {
+fn arr<'a>(v: &'a Value, path: impl At) -> Result<&'a Vec<Value>, DesignFileError> {
     v.as_array()
-        .ok_or_else(|| err(path, format!("expected an array, got {}", short(v))))
+        .ok_or_else(|| err(path.at(), format!("expected an array, got {}", short(v))))
 }
 
-fn matrix(v: &Value, rows: usize, cols: usize, path: &str) -> Result<Mat<f64>, DesignFileError> {
-    let r = arr(v, path)?;
+fn matrix(v: &Value, rows: usize, cols: usize, path: impl At) -> Result<Mat<f64>, DesignFileError> {
+    let r = arr(v, || path.at())?;
     if r.len() != rows {
         return Err(err(
-            path,
+            path.at(),
             format!("expected a {rows}x{cols} matrix, got {} rows", r.len()),
         ));
     }
     // every row's length before the matrix is allocated
     let mut rows_v = Vec::with_capacity(r.len());
     for (i, row) in r.iter().enumerate() {
-        let c = arr(row, &format!("{path}[{i}]"))?;
+        let c = arr(row, || format!("{}[{i}]", path.at()))?;
         if c.len() != cols {
             return Err(err(
-                format!("{path}[{i}]"),
+                format!("{}[{i}]", path.at()),
                 format!("expected {cols} columns, got {}", c.len()),
             ));
         }
@@ -168,7 +194,7 @@ fn matrix(v: &Value, rows: usize, cols: usize, path: &str) -> Result<Mat<f64>, D
     let mut m = Mat::zeros(rows, cols);
     for (i, c) in rows_v.into_iter().enumerate() {
         for (j, x) in c.iter().enumerate() {
-            m[(i, j)] = num(x, &format!("{path}[{i}][{j}]"))?;
+            m[(i, j)] = num(x, || format!("{}[{i}][{j}]", path.at()))?;
         }
     }
     Ok(m)
@@ -181,33 +207,32 @@ fn blocks(
     cols: usize,
     nodes: usize,
 ) -> Result<Vec<Block>, DesignFileError> {
-    let a = arr(get(o, key)?, &format!("\"{key}\""))?;
+    let a = arr(get(o, key)?, || format!("\"{key}\""))?;
     a.iter()
         .enumerate()
         .map(|(k, b)| {
-            let path = format!("\"{key}\"[{k}]");
+            let path = || format!("\"{key}\"[{k}]");
+            let field = |f: &'static str| move || format!("{}.{f}", path());
             let i = uint(
-                b.get("i")
-                    .ok_or_else(|| err(format!("{path}.i"), "missing"))?,
-                &format!("{path}.i"),
+                b.get("i").ok_or_else(|| err(field("i")(), "missing"))?,
+                field("i"),
             )?;
             let j = uint(
-                b.get("j")
-                    .ok_or_else(|| err(format!("{path}.j"), "missing"))?,
-                &format!("{path}.j"),
+                b.get("j").ok_or_else(|| err(field("j")(), "missing"))?,
+                field("j"),
             )?;
             if i >= nodes || j >= nodes {
                 return Err(err(
-                    path,
+                    path(),
                     format!("block index ({i}, {j}) out of range for {nodes} nodes"),
                 ));
             }
             let value = matrix(
                 b.get("value")
-                    .ok_or_else(|| err(format!("{path}.value"), "missing"))?,
+                    .ok_or_else(|| err(field("value")(), "missing"))?,
                 rows,
                 cols,
-                &format!("{path}.value"),
+                field("value"),
             )?;
             Ok(Block { i, j, value })
         })
@@ -221,7 +246,7 @@ fn per_node(
     rows: usize,
     cols: usize,
 ) -> Result<Vec<Mat<f64>>, DesignFileError> {
-    let a = arr(get(o, key)?, &format!("\"{key}\""))?;
+    let a = arr(get(o, key)?, || format!("\"{key}\""))?;
     if a.len() != nodes {
         return Err(err(
             format!("\"{key}\""),
@@ -230,7 +255,7 @@ fn per_node(
     }
     a.iter()
         .enumerate()
-        .map(|(i, v)| matrix(v, rows, cols, &format!("\"{key}\"[{i}]")))
+        .map(|(i, v)| matrix(v, rows, cols, || format!("\"{key}\"[{i}]")))
         .collect()
 }
 
@@ -253,9 +278,9 @@ fn adaptive(v: &Value) -> Result<AdaptiveCoupling, DesignFileError> {
     let kappa = o
         .get("kappa")
         .ok_or_else(|| err(format!("{KEY}.kappa"), "missing"))?;
-    let kappa = num(kappa, &format!("{KEY}.kappa"))?;
+    let kappa = num(kappa, || format!("{KEY}.kappa"))?;
     let g0 = match o.get("g0") {
-        Some(g) => num(g, &format!("{KEY}.g0"))?,
+        Some(g) => num(g, || format!("{KEY}.g0"))?,
         None => 0.0,
     };
     let a = AdaptiveCoupling { kappa, g0 };
@@ -277,66 +302,77 @@ fn vector(v: &Value, len: usize, path: &str) -> Result<Vec<f64>, DesignFileError
     }
     a.iter()
         .enumerate()
-        .map(|(k, x)| num(x, &format!("{path}[{k}]")))
+        .map(|(k, x)| num(x, || format!("{path}[{k}]")))
         .collect()
 }
 
-/// A JSON value read only to refuse an object with a repeated key (at any
-/// depth), which `serde_json::Value` would keep the last of.
-struct NoDuplicateKeys;
+/// A JSON value that refuses an object with a repeated key (at any
+/// depth), which `serde_json::Value` would keep the last of: the file is
+/// read once, checked as it is read.
+struct StrictValue(Value);
 
-impl<'de> serde::Deserialize<'de> for NoDuplicateKeys {
+impl<'de> serde::Deserialize<'de> for StrictValue {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        d.deserialize_any(NoDuplicateKeysVisitor)
+        d.deserialize_any(StrictVisitor).map(StrictValue)
     }
 }
 
-struct NoDuplicateKeysVisitor;
+struct StrictVisitor;
 
-impl<'de> serde::de::Visitor<'de> for NoDuplicateKeysVisitor {
-    type Value = NoDuplicateKeys;
+impl<'de> serde::de::Visitor<'de> for StrictVisitor {
+    type Value = Value;
 
     fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str("a JSON value")
     }
 
-    fn visit_map<M: serde::de::MapAccess<'de>>(self, mut map: M) -> Result<Self::Value, M::Error> {
-        let mut seen = std::collections::HashSet::new();
+    fn visit_map<M: serde::de::MapAccess<'de>>(self, mut map: M) -> Result<Value, M::Error> {
+        let mut out = serde_json::Map::new();
         while let Some(key) = map.next_key::<String>()? {
-            if seen.contains(&key) {
+            if out.contains_key(&key) {
                 let shown = short(&Value::String(key));
                 return Err(serde::de::Error::custom(format!(
                     "the key {shown} appears twice"
                 )));
             }
-            map.next_value::<NoDuplicateKeys>()?;
-            seen.insert(key);
+            let StrictValue(v) = map.next_value()?;
+            out.insert(key, v);
         }
-        Ok(NoDuplicateKeys)
+        Ok(Value::Object(out))
     }
 
-    fn visit_seq<S: serde::de::SeqAccess<'de>>(self, mut seq: S) -> Result<Self::Value, S::Error> {
-        while seq.next_element::<NoDuplicateKeys>()?.is_some() {}
-        Ok(NoDuplicateKeys)
+    fn visit_seq<S: serde::de::SeqAccess<'de>>(self, mut seq: S) -> Result<Value, S::Error> {
+        let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+        while let Some(StrictValue(v)) = seq.next_element()? {
+            out.push(v);
+        }
+        Ok(Value::Array(out))
     }
 
-    fn visit_bool<E>(self, _: bool) -> Result<Self::Value, E> {
-        Ok(NoDuplicateKeys)
+    // the scalars as `serde_json::Value` holds them
+    fn visit_bool<E>(self, b: bool) -> Result<Value, E> {
+        Ok(Value::Bool(b))
     }
-    fn visit_i64<E>(self, _: i64) -> Result<Self::Value, E> {
-        Ok(NoDuplicateKeys)
+    fn visit_i64<E>(self, x: i64) -> Result<Value, E> {
+        Ok(Value::from(x))
     }
-    fn visit_u64<E>(self, _: u64) -> Result<Self::Value, E> {
-        Ok(NoDuplicateKeys)
+    fn visit_u64<E>(self, x: u64) -> Result<Value, E> {
+        Ok(Value::from(x))
     }
-    fn visit_f64<E>(self, _: f64) -> Result<Self::Value, E> {
-        Ok(NoDuplicateKeys)
+    fn visit_f64<E>(self, x: f64) -> Result<Value, E> {
+        Ok(serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number))
     }
-    fn visit_str<E>(self, _: &str) -> Result<Self::Value, E> {
-        Ok(NoDuplicateKeys)
+    fn visit_str<E>(self, s: &str) -> Result<Value, E> {
+        Ok(Value::String(s.to_string()))
     }
-    fn visit_unit<E>(self) -> Result<Self::Value, E> {
-        Ok(NoDuplicateKeys)
+    fn visit_string<E>(self, s: String) -> Result<Value, E> {
+        Ok(Value::String(s))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
     }
 }
 
@@ -346,10 +382,8 @@ impl Design {
     /// # Errors
     /// [`DesignFileError`] naming the key of the first problem.
     pub fn parse(text: &str) -> Result<Self, DesignFileError> {
-        // a repeated key would silently keep its last value
-        serde_json::from_str::<NoDuplicateKeys>(text)
-            .map_err(|e| err("(file)", format!("not valid JSON: {e}")))?;
-        let o: Value = serde_json::from_str(text)
+        // a repeated key would silently keep its last value: refused
+        let StrictValue(o) = serde_json::from_str(text)
             .map_err(|e| err("(file)", format!("not valid JSON: {e}")))?;
         if !o.is_object() {
             return Err(err("(file)", "expected a JSON object"));
@@ -383,7 +417,7 @@ impl Design {
             }
         }
         for key in ["B", "C", "L", "Pt_inv"] {
-            let len = arr(get(&o, key)?, &format!("\"{key}\""))?.len();
+            let len = arr(get(&o, key)?, || format!("\"{key}\""))?.len();
             if len != nodes {
                 return Err(err(
                     format!("\"{key}\""),

@@ -208,6 +208,32 @@ fn bad_design_files_name_the_key() {
     );
     let e = broken(&text, |v| v["x0"] = serde_json::json!([1.0]));
     assert!(e.starts_with("key \"x0\": expected 12 values"), "{e}");
+    // the paths of single entries and of a block's fields
+    let e = broken(&text, |v| {
+        v["A"][1]["value"][1][0] = serde_json::json!(null)
+    });
+    assert!(
+        e.starts_with("key \"A\"[1].value[1][0]: expected a number"),
+        "{e}"
+    );
+    let e = broken(&text, |v| {
+        v["A"][2].as_object_mut().unwrap().remove("j");
+    });
+    assert_eq!(e, "key \"A\"[2].j: missing");
+    let e = broken(&text, |v| v["K"][0]["i"] = serde_json::json!(-1));
+    assert!(
+        e.starts_with("key \"K\"[0].i: expected a non-negative integer"),
+        "{e}"
+    );
+    let e = broken(&text, |v| v["x0"][3] = serde_json::json!("x"));
+    assert!(e.starts_with("key \"x0\"[3]: expected a number"), "{e}");
+    let e = broken(&text, |v| v["B"][4] = serde_json::json!(7));
+    assert!(e.starts_with("key \"B\"[4]: expected an array"), "{e}");
+    // a repeated key inside a block, not only at the top
+    let dup = text.replacen("\"i\":", "\"i\":0,\"i\":", 1);
+    assert_ne!(dup, text);
+    let e = Design::parse(&dup).unwrap_err().to_string();
+    assert!(e.contains("the key \"i\" appears twice"), "{e}");
     let e = broken(&text, |v| v["L"][2][1][0] = serde_json::json!("big"));
     assert!(
         e.starts_with("key \"L\"[2][1][0]: expected a number"),
