@@ -166,7 +166,7 @@ fn short(v: &Value) -> String {
     }
 }
 
-fn arr<'a>(v: &'a Value, path: impl At) -> Result<&'a Vec<Value>, DesignFileError> {
+fn arr(v: &Value, path: impl At) -> Result<&Vec<Value>, DesignFileError> {
     v.as_array()
         .ok_or_else(|| err(path.at(), format!("expected an array, got {}", short(v))))
 }
