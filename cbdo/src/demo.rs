@@ -784,7 +784,7 @@ fn write_report(
     summary: &serde_json::Value,
 ) -> Result<(), CliError> {
     let network =
-        super::report::network_figure(a.nodes, &net.pe.edges, &net.ce.edges, sc.cover.sets());
+        super::report::network_figure(a.nodes, &net.pe.edges, &net.ce.edges, sc.cover.sets(), None);
     let fig = |name: &str| a.out.join(format!("{name}.svg"));
     let (cv, dv) = (fig("convergence"), fig("deviation"));
     let (pt, ds) = (fig("paper_trajectories"), fig("dimension_summary"));

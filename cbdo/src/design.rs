@@ -146,6 +146,8 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
         .design_file(a.theta, a.gamma)
         .map_err(super::scenario_error)?;
     design.adaptive = a.adaptive;
+    // the report's drawing, laid out once here for every run of the design
+    design.layout = super::simulate::design_positions(&design);
     extra.push((
         "provenance",
         serde_json::json!({

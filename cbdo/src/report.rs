@@ -28,32 +28,54 @@ pub fn command_line() -> String {
         .join(" ")
 }
 
+/// Each undirected pair once, as `(low, high)`, sorted: how the drawing
+/// tells shared edges.
+fn pairs(e: &[(u32, u32)]) -> Vec<(u32, u32)> {
+    let mut v: Vec<(u32, u32)> = e
+        .iter()
+        .filter(|(a, b)| a != b)
+        .map(|&(a, b)| (a.min(b), a.max(b)))
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// The positions [`network_figure`] draws the nodes at (a force-directed
+/// layout of both networks together; none beyond
+/// [`super::draw::DRAW_WHOLE_MAX`] nodes). `cbdo design` keeps them in
+/// the design file, so that every report of the design reuses them.
+pub fn network_positions(
+    nodes: usize,
+    physical: &[(u32, u32)],
+    comm: &[(u32, u32)],
+) -> Option<Vec<(f64, f64)>> {
+    if nodes > super::draw::DRAW_WHOLE_MAX {
+        return None;
+    }
+    let both: Vec<(u32, u32)> = pairs(physical).into_iter().chain(pairs(comm)).collect();
+    Some(super::draw::positions(&vec![true; nodes], &both, 1))
+}
+
 /// The networks and the cover sets as a report figure (none beyond
-/// [`super::draw::DRAW_WHOLE_MAX`] nodes: unreadable, and slow to lay out).
+/// [`super::draw::DRAW_WHOLE_MAX`] nodes: unreadable, and slow to lay out),
+/// the nodes at `positions` if given (one per node), else laid out here.
 pub fn network_figure(
     nodes: usize,
     physical: &[(u32, u32)],
     comm: &[(u32, u32)],
     sets: &[Vec<u32>],
+    positions: Option<&[(f64, f64)]>,
 ) -> Option<Figure> {
     if nodes > super::draw::DRAW_WHOLE_MAX {
         return None;
     }
-    // each pair once, as (low, high): how the drawing tells shared edges
-    let pairs = |e: &[(u32, u32)]| {
-        let mut v: Vec<(u32, u32)> = e
-            .iter()
-            .filter(|(a, b)| a != b)
-            .map(|&(a, b)| (a.min(b), a.max(b)))
-            .collect();
-        v.sort_unstable();
-        v.dedup();
-        v
+    let pos = match positions.filter(|p| p.len() == nodes) {
+        Some(p) => p.to_vec(),
+        None => network_positions(nodes, physical, comm)?,
     };
     let (physical, comm) = (&pairs(physical)[..], &pairs(comm)[..]);
     let shown = vec![true; nodes];
-    let both: Vec<(u32, u32)> = physical.iter().chain(comm).copied().collect();
-    let pos = super::draw::positions(&shown, &both, 1);
     let all: Vec<(usize, &[u32])> = sets.iter().enumerate().map(|(k, s)| (k, &s[..])).collect();
     let view = NetworkView {
         positions: &pos,

@@ -852,3 +852,55 @@ fn plot_points_change_only_the_figures() {
     assert_eq!(st.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&st.stderr).contains("--plot-points"));
 }
+
+/// `cbdo design` keeps the report drawing's layout in the design file;
+/// `cbdo simulate` draws the networks there, the same picture as when it
+/// lays them out itself (the key removed).
+#[test]
+fn the_design_files_layout_is_the_drawings() {
+    let d = tmp("layout");
+    let f = design(&d, "9");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+    let layout = v["layout"].as_array().expect("a layout key").clone();
+    assert_eq!(layout.len(), 14);
+    assert!(layout.iter().all(|p| {
+        let p = p.as_array().unwrap();
+        p.len() == 2 && p.iter().all(|x| (0.0..=1.0).contains(&x.as_f64().unwrap()))
+    }));
+    v.as_object_mut().unwrap().remove("layout");
+    let bare = d.join("bare.json");
+    std::fs::write(&bare, v.to_string()).unwrap();
+    // a layout that is not the drawing's: the report must change
+    let moved = d.join("moved.json");
+    v["layout"] = serde_json::json!(vec![[0.5, 0.5]; 14]);
+    std::fs::write(&moved, v.to_string()).unwrap();
+    let figure = |file: &Path, out: &str| -> String {
+        let out = d.join(out);
+        let st = cbdo()
+            .arg("simulate")
+            .arg(file)
+            .args(["--samples", "11", "--plot-points", "11", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+        // the network drawing, an image in the page
+        let tag = "<img alt=\"The physical and communication networks";
+        let start = html.find(tag).expect("a drawing");
+        let end = start + html[start..].find('>').unwrap();
+        html[start..end].to_string()
+    };
+    let (kept, laid_out, wrong) = (
+        figure(&f, "kept"),
+        figure(&bare, "bare"),
+        figure(&moved, "moved"),
+    );
+    assert_eq!(kept, laid_out);
+    assert_ne!(kept, wrong);
+}

@@ -82,6 +82,10 @@ pub struct Design {
     /// when present, the gains `g_l^(p)` replace `coupling` in the
     /// simulation.
     pub adaptive: Option<AdaptiveCoupling>,
+    /// Where drawings put the nodes (optional key `layout`: one `[x, y]`
+    /// in `[0, 1]²` per node, written by `cbdo design`): a report of the
+    /// design draws the networks there instead of laying them out again.
+    pub layout: Option<Vec<(f64, f64)>>,
 }
 
 /// A problem in a design file, with the key path where it is.
@@ -293,6 +297,41 @@ fn adaptive(v: &Value) -> Result<AdaptiveCoupling, DesignFileError> {
         err(format!("{KEY}.{key}"), m)
     })?;
     Ok(a)
+}
+
+/// The optional key `layout`: one `[x, y]` in `[0, 1]²` per node.
+fn layout(v: &Value, nodes: usize) -> Result<Vec<(f64, f64)>, DesignFileError> {
+    const KEY: &str = "\"layout\"";
+    let a = arr(v, KEY)?;
+    if a.len() != nodes {
+        return Err(err(
+            KEY,
+            format!("expected {nodes} positions (one per node), got {}", a.len()),
+        ));
+    }
+    let unit = |x: &Value, k: usize, c: usize| {
+        let x = num(x, || format!("{KEY}[{k}][{c}]"))?;
+        if (0.0..=1.0).contains(&x) {
+            Ok(x)
+        } else {
+            Err(err(
+                format!("{KEY}[{k}][{c}]"),
+                format!("{x} is outside [0, 1]"),
+            ))
+        }
+    };
+    a.iter()
+        .enumerate()
+        .map(
+            |(k, p)| match arr(p, || format!("{KEY}[{k}]"))?.as_slice() {
+                [x, y] => Ok((unit(x, k, 0)?, unit(y, k, 1)?)),
+                other => Err(err(
+                    format!("{KEY}[{k}]"),
+                    format!("expected [x, y], got {} values", other.len()),
+                )),
+            },
+        )
+        .collect()
 }
 
 fn vector(v: &Value, len: usize, path: &str) -> Result<Vec<f64>, DesignFileError> {
@@ -547,6 +586,10 @@ impl Design {
             None => None,
             Some(v) => Some(adaptive(v)?),
         };
+        let layout = match o.get("layout") {
+            None => None,
+            Some(v) => Some(layout(v, nodes)?),
+        };
         Ok(Design {
             sys,
             k,
@@ -559,6 +602,7 @@ impl Design {
             xhat0,
             t_end,
             adaptive,
+            layout,
         })
     }
 
@@ -598,6 +642,10 @@ impl Design {
         });
         if let (Some(a), Some(map)) = (&self.adaptive, o.as_object_mut()) {
             map.insert("adaptive".into(), json!({"kappa": a.kappa, "g0": a.g0}));
+        }
+        if let (Some(l), Some(map)) = (&self.layout, o.as_object_mut()) {
+            let pts: Vec<Value> = l.iter().map(|&(x, y)| json!([x, y])).collect();
+            map.insert("layout".into(), Value::Array(pts));
         }
         if let Some(map) = o.as_object_mut() {
             for (k, v) in extra {

@@ -350,6 +350,7 @@ impl Scenario {
             xhat0: self.xhat0.clone(),
             t_end: self.t_end,
             adaptive: None,
+            layout: None,
         })
     }
 

@@ -229,6 +229,38 @@ fn bad_design_files_name_the_key() {
     assert!(e.starts_with("key \"x0\"[3]: expected a number"), "{e}");
     let e = broken(&text, |v| v["B"][4] = serde_json::json!(7));
     assert!(e.starts_with("key \"B\"[4]: expected an array"), "{e}");
+    // the optional drawing layout: one [x, y] in [0, 1]² per node
+    let e = broken(&text, |v| v["layout"] = serde_json::json!([[0.5, 0.5]]));
+    assert!(e.starts_with("key \"layout\": expected 6 positions"), "{e}");
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let pts: Vec<[f64; 2]> = (0..6)
+        .map(|k| [k as f64 / 5.0, 1.0 - k as f64 / 5.0])
+        .collect();
+    v["layout"] = serde_json::json!(pts);
+    let with = Design::parse(&v.to_string()).unwrap();
+    let want: Vec<(f64, f64)> = pts.iter().map(|p| (p[0], p[1])).collect();
+    assert_eq!(with.layout.as_deref(), Some(&want[..]));
+    let again = Design::parse(&with.to_json(&[]).to_string()).unwrap();
+    assert_eq!(again.layout, with.layout);
+    assert_eq!(Design::parse(&text).unwrap().layout, None);
+    let e = broken(&text, |v| {
+        let mut l = vec![serde_json::json!([0.5, 0.5]); 6];
+        l[4] = serde_json::json!([0.5, 1.5]);
+        v["layout"] = serde_json::json!(l);
+    });
+    assert!(
+        e.starts_with("key \"layout\"[4][1]: 1.5 is outside [0, 1]"),
+        "{e}"
+    );
+    let e = broken(&text, |v| {
+        let mut l = vec![serde_json::json!([0.5, 0.5]); 6];
+        l[2] = serde_json::json!([0.5]);
+        v["layout"] = serde_json::json!(l);
+    });
+    assert!(
+        e.starts_with("key \"layout\"[2]: expected [x, y], got 1 values"),
+        "{e}"
+    );
     // a repeated key inside a block, not only at the top
     let dup = text.replacen("\"i\":", "\"i\":0,\"i\":", 1);
     assert_ne!(dup, text);
