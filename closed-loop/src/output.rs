@@ -30,28 +30,35 @@ pub fn write_trajectory_csv(
     }
     writeln!(w)?;
     // the rows are formatted side by side (most of the writing's time, at
-    // a few thousand values a row), then written in order: the same bytes
+    // a few thousand values a row), then written in order: the same bytes.
+    // A batch of rows at a time, so that the text held is bounded
     let rows: Vec<(f64, &Vec<f64>)> = times.iter().copied().zip(plant).collect();
-    let text: Vec<Vec<u8>> = rows
-        .par_chunks(CSV_ROWS_PER_TASK)
-        .map(|chunk| {
-            let mut b = Vec::new();
-            for &(t, x) in chunk {
-                // writing to a Vec cannot fail
-                let _ = write!(b, "{t}");
-                for v in x {
-                    let _ = write!(b, ",{v:e}");
+    let batch = (CSV_BATCH_VALUES / dim.max(1)).max(CSV_ROWS_PER_TASK);
+    for rows in rows.chunks(batch) {
+        let text: Vec<Vec<u8>> = rows
+            .par_chunks(CSV_ROWS_PER_TASK)
+            .map(|chunk| {
+                let mut b = Vec::new();
+                for &(t, x) in chunk {
+                    // writing to a Vec cannot fail
+                    let _ = write!(b, "{t}");
+                    for v in x {
+                        let _ = write!(b, ",{v:e}");
+                    }
+                    b.push(b'\n');
                 }
-                b.push(b'\n');
-            }
-            b
-        })
-        .collect();
-    for b in &text {
-        w.write_all(b)?;
+                b
+            })
+            .collect();
+        for b in &text {
+            w.write_all(b)?;
+        }
     }
     w.flush()
 }
+
+/// Values formatted before they are written (about 50 MB of text at most).
+const CSV_BATCH_VALUES: usize = 2_000_000;
 
 /// Rows per task of [`write_trajectory_csv`]'s formatting.
 const CSV_ROWS_PER_TASK: usize = 8;
