@@ -147,7 +147,7 @@ pub fn run(a: DesignArgs) -> Result<ExitCode, CliError> {
         .map_err(super::scenario_error)?;
     design.adaptive = a.adaptive;
     // the report's drawing, laid out once here for every run of the design
-    design.layout = super::simulate::design_positions(&design);
+    design.layout = design.drawing_layout();
     extra.push((
         "provenance",
         serde_json::json!({

@@ -16,7 +16,7 @@ use super::CliError;
 type Edge = (u32, u32);
 
 /// Whole-network drawings stay readable up to this many nodes.
-pub const DRAW_WHOLE_MAX: usize = 2000;
+pub const DRAW_WHOLE_MAX: usize = closed_loop::design_file::DRAWING_NODES_MAX;
 
 /// Draw the physical and communication networks and the cover sets.
 ///

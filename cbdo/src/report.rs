@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use closed_loop::design_file::{edge_pairs as pairs, network_layout};
 use closed_loop::netplot::{network_svg, NetworkView};
 use closed_loop::report::{summary_rows, Figure, Report};
 
@@ -28,35 +29,6 @@ pub fn command_line() -> String {
         .join(" ")
 }
 
-/// Each undirected pair once, as `(low, high)`, sorted: how the drawing
-/// tells shared edges.
-fn pairs(e: &[(u32, u32)]) -> Vec<(u32, u32)> {
-    let mut v: Vec<(u32, u32)> = e
-        .iter()
-        .filter(|(a, b)| a != b)
-        .map(|&(a, b)| (a.min(b), a.max(b)))
-        .collect();
-    v.sort_unstable();
-    v.dedup();
-    v
-}
-
-/// The positions [`network_figure`] draws the nodes at (a force-directed
-/// layout of both networks together; none beyond
-/// [`super::draw::DRAW_WHOLE_MAX`] nodes). `cbdo design` keeps them in
-/// the design file, so that every report of the design reuses them.
-pub fn network_positions(
-    nodes: usize,
-    physical: &[(u32, u32)],
-    comm: &[(u32, u32)],
-) -> Option<Vec<(f64, f64)>> {
-    if nodes > super::draw::DRAW_WHOLE_MAX {
-        return None;
-    }
-    let both: Vec<(u32, u32)> = pairs(physical).into_iter().chain(pairs(comm)).collect();
-    Some(super::draw::positions(&vec![true; nodes], &both, 1))
-}
-
 /// The networks and the cover sets as a report figure (none beyond
 /// [`super::draw::DRAW_WHOLE_MAX`] nodes: unreadable, and slow to lay out),
 /// the nodes at `positions` if given (one per node), else laid out here.
@@ -72,7 +44,7 @@ pub fn network_figure(
     }
     let pos = match positions.filter(|p| p.len() == nodes) {
         Some(p) => p.to_vec(),
-        None => network_positions(nodes, physical, comm)?,
+        None => network_layout(nodes, physical, comm)?,
     };
     let (physical, comm) = (&pairs(physical)[..], &pairs(comm)[..]);
     let shown = vec![true; nodes];

@@ -262,36 +262,11 @@ pub(crate) fn design_report(
     report_with(out, dir, design, summary, what, network_figure(design))
 }
 
-/// Edges as node pairs.
-type Edges = Vec<(u32, u32)>;
-
-/// The design's physical edges (its off-diagonal `A_ij`) and
-/// communication edges, as the drawings take them.
-fn design_edges(design: &Design) -> (Edges, Edges) {
-    let mut physical: Vec<(u32, u32)> = design
-        .sys
-        .a_blocks()
-        .iter()
-        .filter(|b| b.i != b.j)
-        .map(|b| (b.i.min(b.j) as u32, b.i.max(b.j) as u32))
-        .collect();
-    physical.sort_unstable();
-    physical.dedup();
-    (physical, design.comm.edges())
-}
-
-/// Where the report's drawing puts the design's nodes (none beyond the
-/// nodes a whole drawing shows): `cbdo design` keeps them in the file.
-pub(crate) fn design_positions(design: &Design) -> Option<Vec<(f64, f64)>> {
-    let (physical, comm) = design_edges(design);
-    super::report::network_positions(design.sys.nodes(), &physical, &comm)
-}
-
 /// The drawing of the design's networks and cover sets (none beyond the
 /// nodes a whole drawing shows), at the design file's `layout` if it has
 /// one.
 fn network_figure(design: &Design) -> Option<closed_loop::report::Figure> {
-    let (physical, comm) = design_edges(design);
+    let (physical, comm) = design.edges();
     super::report::network_figure(
         design.sys.nodes(),
         &physical,

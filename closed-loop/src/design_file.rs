@@ -415,7 +415,69 @@ impl<'de> serde::de::Visitor<'de> for StrictVisitor {
     }
 }
 
+/// Whole drawings of the networks are made up to this many nodes (beyond,
+/// they are unreadable and slow to lay out).
+pub const DRAWING_NODES_MAX: usize = 2000;
+
+/// Where a drawing of both networks puts the nodes: a force-directed
+/// layout (`cover_graph::layout`, seed 1) of the physical and the
+/// communication edges together, each pair once; `None` beyond
+/// [`DRAWING_NODES_MAX`] nodes. What the reports draw, and what a design
+/// file's `layout` key keeps.
+pub fn network_layout(
+    nodes: usize,
+    physical: &[(u32, u32)],
+    comm: &[(u32, u32)],
+) -> Option<Vec<(f64, f64)>> {
+    if nodes > DRAWING_NODES_MAX {
+        return None;
+    }
+    let both: Vec<(u32, u32)> = edge_pairs(physical)
+        .into_iter()
+        .chain(edge_pairs(comm))
+        .collect();
+    let settings = cover_graph::layout::LayoutSettings {
+        seed: 1,
+        ..Default::default()
+    };
+    Some(cover_graph::layout::layout(nodes, &both, &settings))
+}
+
+/// Undirected edges as node pairs `(low, high)`.
+pub type EdgePairs = Vec<(u32, u32)>;
+
+/// Each undirected pair once, as `(low, high)`, sorted.
+pub fn edge_pairs(e: &[(u32, u32)]) -> EdgePairs {
+    let mut v: Vec<(u32, u32)> = e
+        .iter()
+        .filter(|(a, b)| a != b)
+        .map(|&(a, b)| (a.min(b), a.max(b)))
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
 impl Design {
+    /// The design's physical edges (its off-diagonal `A_ij` blocks, each
+    /// pair once) and its communication edges.
+    pub fn edges(&self) -> (EdgePairs, EdgePairs) {
+        let physical: Vec<(u32, u32)> = self
+            .sys
+            .a_blocks()
+            .iter()
+            .map(|b| (b.i as u32, b.j as u32))
+            .collect();
+        (edge_pairs(&physical), self.comm.edges())
+    }
+
+    /// [`network_layout`] of the design's networks: what `cbdo design` and
+    /// the Python package's `design` keep as the key `layout`.
+    pub fn drawing_layout(&self) -> Option<Vec<(f64, f64)>> {
+        let (physical, comm) = self.edges();
+        network_layout(self.sys.nodes(), &physical, &comm)
+    }
+
     /// Parses and checks a design file's JSON text.
     ///
     /// # Errors

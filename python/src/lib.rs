@@ -387,6 +387,8 @@ fn design_json(
         let truncation = sc.use_controller(ctl).map_err(value_error)?;
         let (mut design, mut extra) = sc.design_file(theta, gamma).map_err(value_error)?;
         design.adaptive = adaptive;
+        // the reports' drawing, as `cbdo design` keeps it
+        design.layout = design.drawing_layout();
         extra.push((
             "provenance",
             serde_json::json!({
