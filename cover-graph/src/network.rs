@@ -346,24 +346,33 @@ pub fn similarity(phys: &PhysicalNetwork, comm: &CommNetwork) -> f64 {
     if !phys.is_directed() {
         return similarity_of_rows(phys, comm);
     }
-    let ep = phys.undirected_edges();
-    let ec = comm.edges();
-    if ep.is_empty() && ec.is_empty() {
-        return 1.0;
-    }
-    let (mut a, mut b, mut common) = (0, 0, 0usize);
-    while a < ep.len() && b < ec.len() {
-        match ep[a].cmp(&ec[b]) {
-            std::cmp::Ordering::Less => a += 1,
-            std::cmp::Ordering::Greater => b += 1,
+    let (ep, ec) = (phys.undirected_edges(), comm.edges());
+    share_of_common(common_sorted(&ep, &ec), ep.len() + ec.len())
+}
+
+/// How many elements two ascending, distinct lists share.
+fn common_sorted<T: Ord>(a: &[T], b: &[T]) -> usize {
+    let (mut i, mut j, mut common) = (0, 0, 0usize);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
             std::cmp::Ordering::Equal => {
                 common += 1;
-                a += 1;
-                b += 1;
+                i += 1;
+                j += 1;
             }
         }
     }
-    2.0 * common as f64 / (ep.len() + ec.len()) as f64
+    common
+}
+
+/// `2 common / total`, 1 for two empty edge sets.
+fn share_of_common(common: usize, total: usize) -> f64 {
+    if total == 0 {
+        return 1.0;
+    }
+    2.0 * common as f64 / total as f64
 }
 
 /// [`similarity`] of an undirected physical network: both networks' rows
@@ -378,23 +387,9 @@ fn similarity_of_rows(phys: &PhysicalNetwork, comm: &CommNetwork) -> f64 {
         let (rp, rc) = (&rp[above(rp)..], &rc[above(rc)..]);
         np += rp.len();
         nc += rc.len();
-        let (mut a, mut b) = (0, 0);
-        while a < rp.len() && b < rc.len() {
-            match rp[a].cmp(&rc[b]) {
-                std::cmp::Ordering::Less => a += 1,
-                std::cmp::Ordering::Greater => b += 1,
-                std::cmp::Ordering::Equal => {
-                    common += 1;
-                    a += 1;
-                    b += 1;
-                }
-            }
-        }
+        common += common_sorted(rp, rc);
     }
-    if np + nc == 0 {
-        return 1.0;
-    }
-    2.0 * common as f64 / (np + nc) as f64
+    share_of_common(common, np + nc)
 }
 
 /// The node count for a pair of edge lists: the largest id in either + 1,
