@@ -1,12 +1,12 @@
 //! `cbdo cover` and `cbdo generate` as a user runs them.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod common;
 
 use common::{cbdo, grids};
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::Scratch {
     common::tmp("test", name)
 }
 
@@ -14,7 +14,8 @@ fn tmp(name: &str) -> PathBuf {
 /// (standard output, then standard error) and its JSON (written under a
 /// scratch folder named `tag`).
 fn cover_on(grid: &str, args: &[&str], tag: &str) -> (String, serde_json::Value) {
-    let out = tmp(tag).join("cover.json");
+    let dir = tmp(tag);
+    let out = dir.join("cover.json");
     let st = cbdo()
         .arg("cover")
         .args(args)

@@ -9,7 +9,7 @@ mod common;
 
 use common::{cbdo, grids};
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::Scratch {
     common::tmp("draw", name)
 }
 

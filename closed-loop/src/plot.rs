@@ -895,6 +895,7 @@ mod tests {
             assert!(svg.contains(text), "{text} missing");
         }
         assert!(lines(&dir.join("e.svg"), &[], "t", "x", "y").is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -927,5 +928,6 @@ mod tests {
             assert!(svg.contains(&format!("\n1e{e}\n")), "1e{e} missing");
         }
         assert!(log_lines(&dir.join("e.svg"), &[], "t", "x", "y").is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -3,6 +3,13 @@
 //! * `scaling cover [--max N]`: the whole cover pipeline (parse, solve,
 //!   validate, Pareto check, statistics, JSON) for N = 10^2 ... 10^5, with
 //!   the growth exponent fitted on a log-log scale;
+//! * `scaling cover-python [--rounds R] [--pair P.csv C.csv]...`: `cbdo
+//!   cover` (whole process, `target/release/cbdo`) against the plain-Python
+//!   reference of MODEL.md §3 (`python/cover_reference.py`) on the shipped
+//!   case1354pegase and ACTIVSg25k and on any further pairs, alternating
+//!   runs, best and median, and the solve alone on both sides; the two
+//!   covers are asserted equal (and the reference's equal to the shipped
+//!   expected cover);
 //! * `scaling simulate [--max N] [--scipy]`: the paper's example at
 //!   theta = 15 (10 s) for N = 47, 100, 300, 1000, 3000, 10000 (and
 //!   30000, 100000 with `--max 100000`): states, time per simulated
@@ -114,6 +121,148 @@ fn cover(max: usize) {
     }
     let tail: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 >= 1000.0).collect();
     println!("growth exponent (N >= 1000): {:.2}", fit_exponent(&tail));
+}
+
+/// The wall time of one process run, or `None` if it failed.
+fn wall(cmd: &mut Command) -> Option<(f64, Vec<u8>)> {
+    let t = Instant::now();
+    let out = cmd.output().ok()?;
+    let s = t.elapsed().as_secs_f64();
+    if !out.status.success() {
+        eprintln!("{cmd:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+        return None;
+    }
+    Some((s, out.stdout))
+}
+
+/// `cbdo cover` against the plain-Python reference of MODEL.md §3
+/// (`python/cover_reference.py`) on the same pairs, alternating runs of
+/// the two whole processes, and the solve alone (in-process on both
+/// sides). The cover sets of the two must be equal, and the reference's
+/// must equal the shipped expected cover where there is one.
+fn cover_python(args: &[String]) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let exe = root.join("target/release/cbdo");
+    if !exe.exists() {
+        eprintln!("error: build `cargo build --release -p cbdo` first");
+        std::process::exit(2);
+    }
+    let script = root.join("bench-suite/python/cover_reference.py");
+    let rounds: usize = args
+        .iter()
+        .position(|a| a == "--rounds")
+        .and_then(|k| args.get(k + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10);
+    let grids = root.join("data/grids");
+    let mut pairs: Vec<(String, String, String)> = ["case1354pegase", "ACTIVSg25k"]
+        .iter()
+        .map(|g| {
+            let f = |e: &str| grids.join(format!("{g}{e}")).display().to_string();
+            (g.to_string(), f(".csv"), f(".comm.csv"))
+        })
+        .collect();
+    for (k, a) in args.iter().enumerate() {
+        if a == "--pair" {
+            if let (Some(p), Some(c)) = (args.get(k + 1), args.get(k + 2)) {
+                pairs.push((p.clone(), p.clone(), c.clone()));
+            }
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("cbdo-cover-python-{}", std::process::id()));
+    let _ = std::fs::create_dir_all(&dir);
+    let (ours, theirs) = (dir.join("cbdo.json"), dir.join("python.json"));
+    println!("cbdo cover against the plain-Python reference (bench-suite/python/cover_reference.py), {rounds} alternating rounds");
+    println!(
+        "{:>16} {:>8} {:>22} {:>22} {:>14} {:>20} {:>9}",
+        "grid",
+        "nodes",
+        "cbdo best/med [ms]",
+        "python best/med [ms]",
+        "ratio b/m",
+        "solve cbdo/py [ms]",
+        "ratio"
+    );
+    for (name, p, c) in &pairs {
+        let (mut tc, mut tp, mut sp) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..rounds {
+            let Some((t, _)) = wall(
+                Command::new(&exe)
+                    .args(["cover", "--physical", p, "--comm", c, "--json"])
+                    .arg(&ours),
+            ) else {
+                break;
+            };
+            tc.push(t);
+            let Some((t, out)) = wall(python().arg(&script).args([p, c, "--out"]).arg(&theirs))
+            else {
+                break;
+            };
+            tp.push(t);
+            let v: serde_json::Value = serde_json::from_slice(&out).unwrap_or_default();
+            sp.push(v["solve_s"].as_f64().unwrap_or(f64::NAN));
+        }
+        if tc.len() < rounds || tp.len() < rounds {
+            continue;
+        }
+        let read = |f: &std::path::Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(f).unwrap_or_default())
+                .unwrap_or_default()
+        };
+        let (a, b) = (read(&ours), read(&theirs));
+        assert_eq!(
+            a["sets"], b["sets"],
+            "{name}: cbdo and the reference differ"
+        );
+        let expected = std::path::Path::new(c).with_file_name(format!("{name}.cover.json"));
+        if expected.exists() {
+            let e = read(&expected);
+            for key in ["sets", "phase1_sets", "merge_log", "pareto_moves", "d"] {
+                assert_eq!(
+                    b[key], e[key],
+                    "{name}: the reference's {key} is not the shipped one"
+                );
+            }
+        }
+        // the solve alone, in-process: parse once, then the paper's strategy
+        let text = |f: &str| std::fs::read_to_string(f).expect("readable");
+        let (pt, ct) = (text(p), text(c));
+        let pl = cover_graph::EdgeList::parse(&pt, "physical").expect("valid");
+        let cl = cover_graph::EdgeList::parse(&ct, "comm").expect("valid");
+        let n = cover_graph::node_count(&[&pl, &cl], None).expect("valid");
+        let pn = cover_graph::PhysicalNetwork::from_edges(n, &pl, false).expect("valid");
+        let cn = cover_graph::CommNetwork::from_edges(n, &cl).expect("valid");
+        let problem = cover_solver::CoverProblem::new(&pn, &cn).expect("valid");
+        use cover_solver::CoverStrategy;
+        let solve = time_best(rounds, || {
+            std::hint::black_box(
+                cover_solver::PaperGreedy::default()
+                    .solve(&problem)
+                    .expect("solves"),
+            );
+        });
+        let (bc, bp, bs) = (
+            tc.iter().copied().fold(f64::INFINITY, f64::min),
+            tp.iter().copied().fold(f64::INFINITY, f64::min),
+            sp.iter().copied().fold(f64::INFINITY, f64::min),
+        );
+        let (mc, mp) = (median(&tc), median(&tp));
+        println!(
+            "{:>16} {:>8} {:>10.1} / {:>9.1} {:>10.0} / {:>9.0} {:>6.0}x/{:>5.0}x {:>9.2} / {:>8.1} {:>8.0}x",
+            name,
+            n,
+            bc * 1e3,
+            mc * 1e3,
+            bp * 1e3,
+            mp * 1e3,
+            bp / bc,
+            mp / mc,
+            solve * 1e3,
+            bs * 1e3,
+            bs / solve
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Peak resident memory of this process in MiB (Linux `VmHWM`).
@@ -1044,6 +1193,7 @@ fn main() {
         .and_then(|v| v.parse().ok());
     match args.first().map(String::as_str) {
         Some("cover") | None => cover(max.unwrap_or(100_000)),
+        Some("cover-python") => cover_python(&args),
         Some("simulate") => simulate(max.unwrap_or(10_000), flag("--scipy").is_some()),
         Some("dense") => dense(max.unwrap_or(1000), flag("--scipy").is_some()),
         Some("design") => design(max.unwrap_or(10_000)),
@@ -1072,7 +1222,7 @@ fn main() {
         }
         Some(other) => {
             eprintln!(
-                "error: unknown harness '{other}' (known: cover, simulate, precision, dense, design, quality, runtime, threads)"
+                "error: unknown harness '{other}' (known: cover, cover-python, simulate, precision, dense, design, quality, runtime, threads)"
             );
             std::process::exit(2);
         }
