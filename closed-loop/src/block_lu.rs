@@ -9,6 +9,13 @@
 //! proportional to the fill. No pivoting: the elimination order is fixed
 //! by the pattern. A pivot that is not finite or is tiny next to its
 //! column is reported, and the caller falls back to a pivoting sparse LU.
+//!
+//! The triangular solves run four blocks at a time, their updates
+//! interleaved ([`Group`]): a block's substitution is a chain of dependent
+//! updates, and interleaving independent chains lets the processor overlap
+//! them. On the paper's example this took the whole integration from
+//! 28.2–29.3 to 24.9–26.3 ms at 47 nodes and from 6.31–6.44 to 5.55–5.73 s
+//! at 10,000 nodes, with the same bits.
 
 /// Larger blocks are not handled here: the ordering costs about `b^2`
 /// plus `fill b / 64` word operations per block and the dense scratch
@@ -26,21 +33,56 @@ struct Block {
     /// the positions `> k` in the filled pattern of row and column `k`
     /// (the pattern is symmetric) are `adj[adj_ptr[k] - base..adj_ptr[k +
     /// 1] - base]`, `base = adj_ptr[0]`; `adj_ptr` counts over the part's
-    /// blocks (it indexes the part's `lower` and `upper`)
+    /// blocks
     adj_ptr: Vec<usize>,
     adj: Vec<u16>,
-    /// the column `k` of every position (`adj[p]` is the row of `L` there):
-    /// the forward substitution is the flat list `y[adj[p]] -= L * y[src[p]]`
-    src: Vec<u16>,
-    /// the backward substitution's flat list, by column descending:
-    /// `y[back_row[e]] -= N * y[back_col[e]]` with `N = U / U_rr` (the
-    /// diagonal applied before); `back_at[p]` is the place `e` of position
-    /// `p`'s entry of `U`
-    back_row: Vec<u16>,
-    back_col: Vec<u16>,
+    /// where the entry of `L` at position `p` (row `adj[p]` of column `k`)
+    /// and the entry of `U / U_kk` at its transpose are stored in the
+    /// part's `lower` and `back`: the places of their updates in the
+    /// group's interleaved substitutions
+    lower_at: Vec<u32>,
     back_at: Vec<u32>,
     /// this block's entries of `Part::load`
     load: std::ops::Range<usize>,
+}
+
+/// Blocks per group of interleaved substitutions (see [`Group`]).
+const GROUP: usize = 4;
+
+/// Consecutive blocks whose triangular solves run interleaved.
+///
+/// A substitution is a chain of dependent updates `y_i -= l y_k` (each
+/// waits for the one that produced `y_k`), so one block's solve is bound
+/// by the latency of that chain, not by the processor's throughput. The
+/// blocks are independent: the forward substitutions of a group's blocks
+/// are merged into one flat list, one update of each block in turn
+/// (`y[fwd_row[e]] -= lower[e] * y[fwd_src[e]]` over the group's
+/// concatenated entries), and the backward ones alike, so the processor
+/// overlaps the chains. Each block's updates keep their order, so the
+/// result has the same bits as block by block.
+struct Group {
+    /// the part's blocks in the group
+    blocks: std::ops::Range<usize>,
+    /// the updates (both substitutions have one per filled position)
+    ops: std::ops::Range<usize>,
+    /// the group's first position in `inv_diag`, and its size
+    diag: usize,
+    dim: usize,
+}
+
+/// The order of a round-robin merge of lists of the given lengths: `(list,
+/// position in it)`, one from each unfinished list in turn.
+fn round_robin(lens: &[usize]) -> Vec<(usize, usize)> {
+    let longest = lens.iter().copied().max().unwrap_or(0);
+    let mut out = Vec::with_capacity(lens.iter().sum());
+    for q in 0..longest {
+        for (b, &len) in lens.iter().enumerate() {
+            if q < len {
+                out.push((b, q));
+            }
+        }
+    }
+    out
 }
 
 /// A block's structure before it is placed in a part.
@@ -56,14 +98,22 @@ struct Built {
 /// solved independently, on different threads when there are several).
 struct Part {
     blocks: Vec<Block>,
+    groups: Vec<Group>,
+    /// the groups' interleaved substitutions, in group-local positions
+    /// (the forward one reads `lower`, the backward one `back`, in this
+    /// order)
+    fwd_row: Vec<u16>,
+    fwd_src: Vec<u16>,
+    bwd_row: Vec<u16>,
+    bwd_col: Vec<u16>,
     /// `(position in the Jacobian's values, row-major position in the
     /// block's scratch)` of every Jacobian entry inside a block
     load: Vec<(usize, u32)>,
     /// `1 / U_kk`, blocks one after the other in elimination order
     inv_diag: Vec<f64>,
-    /// the factors along the filled pattern: `lower[p] = L_ik` for `i =
-    /// adj[p]`, `p` in column `k`'s range; `back[base + back_at[p]] = U_ki
-    /// / U_kk` (in the backward substitution's order)
+    /// the factors along the filled pattern: `lower[lower_at[p]] = L_ik`
+    /// for `i = adj[p]`, `p` in column `k`'s range; `back[back_at[p]] =
+    /// U_ki / U_kk` (each in its substitution's order)
     lower: Vec<f64>,
     back: Vec<f64>,
     /// the Jacobian values (in `load` order) and the `c` the current
@@ -108,6 +158,17 @@ impl BlockLu {
         ri: &[usize],
         blocks: &[Vec<usize>],
         block_of: &[u32],
+    ) -> Option<Self> {
+        Self::with_group(cp, ri, blocks, block_of, GROUP)
+    }
+
+    /// [`BlockLu::new`] with `group` blocks per interleaved solve.
+    fn with_group(
+        cp: &[usize],
+        ri: &[usize],
+        blocks: &[Vec<usize>],
+        block_of: &[u32],
+        group: usize,
     ) -> Option<Self> {
         if blocks.iter().any(|b| b.len() > MAX_BLOCK) {
             return None;
@@ -209,7 +270,7 @@ impl BlockLu {
                 done += b.adj.len();
                 mine.push(rest.next().expect("peeked"));
             }
-            parts.push(Part::new(mine));
+            parts.push(Part::new(mine, group));
         }
         Some(BlockLu { parts })
     }
@@ -279,16 +340,17 @@ impl BlockLu {
 }
 
 impl Part {
-    fn new(built: Vec<Built>) -> Self {
+    fn new(built: Vec<Built>, group: usize) -> Self {
         let mut blocks = Vec::with_capacity(built.len());
         let mut load = Vec::new();
         let mut fill = 0;
         let mut dim = 0;
-        let mut largest = 0;
+        // each block's substitutions in block-local positions
+        let mut fwd: Vec<Vec<(u16, u16)>> = Vec::with_capacity(built.len());
+        let mut bwd: Vec<Vec<(u16, u16)>> = Vec::with_capacity(built.len());
         for b in built {
             let first = load.len();
             load.extend(b.load);
-            largest = largest.max(b.idx.len());
             dim += b.idx.len();
             let m = b.adj.len();
             let mut src = vec![0u16; m];
@@ -317,35 +379,94 @@ impl Part {
             for (e, &p) in by_col.iter().enumerate() {
                 back_at[p] = e as u32;
             }
-            let back_row = by_col.iter().map(|&p| src[p]).collect();
-            let back_col = by_col.iter().map(|&p| b.adj[p]).collect();
+            fwd.push(b.adj.iter().zip(&src).map(|(&i, &k)| (i, k)).collect());
+            bwd.push(by_col.iter().map(|&p| (src[p], b.adj[p])).collect());
             let adj_ptr = b.adj_ptr.iter().map(|p| p + fill).collect();
             fill += m;
             blocks.push(Block {
                 idx: b.idx,
                 adj_ptr,
                 adj: b.adj,
-                src,
-                back_row,
-                back_col,
+                lower_at: Vec::new(),
                 back_at,
                 load: first..load.len(),
             });
         }
-        let n_load = load.len();
-        let n_blocks = blocks.len();
-        Part {
-            blocks,
-            load,
+        let mut part = Part {
+            groups: Vec::new(),
+            fwd_row: Vec::with_capacity(fill),
+            fwd_src: Vec::with_capacity(fill),
+            bwd_row: Vec::with_capacity(fill),
+            bwd_col: Vec::with_capacity(fill),
             inv_diag: vec![0.0; dim],
             lower: vec![0.0; fill],
             back: vec![0.0; fill],
-            loaded: vec![f64::NAN; n_load],
+            loaded: vec![f64::NAN; load.len()],
             loaded_c: f64::NAN,
-            scratch: vec![0.0; largest * largest],
-            sums: vec![0.0; n_blocks],
-            work: vec![0.0; largest],
+            scratch: Vec::new(),
+            sums: vec![0.0; blocks.len()],
+            work: Vec::new(),
+            load,
+            blocks,
+        };
+        part.interleave(&fwd, &bwd, group.max(1));
+        part
+    }
+
+    /// Groups the blocks by `group` and merges each group's
+    /// substitutions round-robin ([`Group`]), placing every factor entry
+    /// where its update reads it.
+    fn interleave(&mut self, fwd: &[Vec<(u16, u16)>], bwd: &[Vec<(u16, u16)>], group: usize) {
+        let (mut diag, mut largest, mut widest) = (0, 0, 0);
+        for first in (0..self.blocks.len()).step_by(group) {
+            let range = first..(first + group).min(self.blocks.len());
+            let start = self.fwd_row.len();
+            // each block's offset in the group's concatenated entries
+            let mut offset = Vec::with_capacity(range.len());
+            let mut dim = 0;
+            for blk in &self.blocks[range.clone()] {
+                offset.push(dim as u16);
+                largest = largest.max(blk.idx.len());
+                dim += blk.idx.len();
+            }
+            let lens: Vec<usize> = fwd[range.clone()].iter().map(Vec::len).collect();
+            for blk in &mut self.blocks[range.clone()] {
+                blk.lower_at = vec![0; blk.adj.len()];
+            }
+            let order = round_robin(&lens);
+            for (e, &(b, q)) in order.iter().enumerate() {
+                let (o, at) = (offset[b], (start + e) as u32);
+                let (i, k) = fwd[first + b][q];
+                self.fwd_row.push(o + i);
+                self.fwd_src.push(o + k);
+                self.blocks[first + b].lower_at[q] = at;
+            }
+            // the backward lists: `back_at` held each entry's place in its
+            // block's list
+            let mut place = vec![Vec::new(); range.len()];
+            for (e, &(b, q)) in order.iter().enumerate() {
+                let (o, at) = (offset[b], (start + e) as u32);
+                let (i, k) = bwd[first + b][q];
+                self.bwd_row.push(o + i);
+                self.bwd_col.push(o + k);
+                place[b].push(at);
+            }
+            for (b, blk) in self.blocks[range.clone()].iter_mut().enumerate() {
+                for a in &mut blk.back_at {
+                    *a = place[b][*a as usize];
+                }
+            }
+            self.groups.push(Group {
+                blocks: range,
+                ops: start..self.fwd_row.len(),
+                diag,
+                dim,
+            });
+            diag += dim;
+            widest = widest.max(dim);
         }
+        self.scratch = vec![0.0; largest * largest];
+        self.work = vec![0.0; widest];
     }
 
     fn factor(&mut self, c: f64, jac: &[f64]) -> bool {
@@ -404,8 +525,8 @@ impl Part {
                 self.inv_diag[d + k] = inv;
                 for (q, &i) in nb.iter().enumerate() {
                     let i = i as usize;
-                    self.lower[base + s + q] = a[i * b + k];
-                    self.back[base + blk.back_at[s + q] as usize] = a[k * b + i] * inv;
+                    self.lower[blk.lower_at[s + q] as usize] = a[i * b + k];
+                    self.back[blk.back_at[s + q] as usize] = a[k * b + i] * inv;
                 }
             }
             // back to zero: only the filled pattern was written
@@ -426,23 +547,24 @@ impl Part {
         true
     }
 
-    /// `y <- (L U)^-1 y` for one block (`y` its entries in elimination
-    /// order, `d` the block's first position in `inv_diag`).
+    /// `y <- (L U)^-1 y` for one group (`y` its blocks' entries in
+    /// elimination order, one block after the other).
     ///
-    /// Both substitutions are flat lists of updates in column order: no
-    /// loop per column, whose short and varying lengths would make the
-    /// processor mispredict a branch at nearly every column.
-    fn solve_block(&self, blk: &Block, d: usize, y: &mut [f64]) {
-        let (base, m) = (blk.adj_ptr[0], blk.adj.len());
-        let lower = &self.lower[base..base + m];
-        for ((&i, &k), &l) in blk.adj.iter().zip(&blk.src).zip(lower) {
+    /// Both substitutions are flat lists of updates (no loop per column,
+    /// whose short and varying lengths would make the processor mispredict
+    /// a branch at nearly every column), with the group's blocks
+    /// interleaved ([`Group`]).
+    fn solve_group(&self, g: &Group, y: &mut [f64]) {
+        let ops = g.ops.clone();
+        let (rows, srcs) = (&self.fwd_row[ops.clone()], &self.fwd_src[ops.clone()]);
+        for ((&i, &k), &l) in rows.iter().zip(srcs).zip(&self.lower[ops.clone()]) {
             y[i as usize] -= l * y[k as usize];
         }
-        for (yk, &inv) in y.iter_mut().zip(&self.inv_diag[d..]) {
+        for (yk, &inv) in y[..g.dim].iter_mut().zip(&self.inv_diag[g.diag..]) {
             *yk *= inv;
         }
-        let back = &self.back[base..base + m];
-        for ((&i, &k), &u) in blk.back_row.iter().zip(&blk.back_col).zip(back) {
+        let (rows, cols) = (&self.bwd_row[ops.clone()], &self.bwd_col[ops.clone()]);
+        for ((&i, &k), &u) in rows.iter().zip(cols).zip(&self.back[ops]) {
             y[i as usize] -= u * y[k as usize];
         }
     }
@@ -458,30 +580,38 @@ impl Part {
         let mut work = std::mem::take(&mut self.work);
         let mut sums = std::mem::take(&mut self.sums);
         let mut finite = true;
-        let mut d = 0;
-        for (blk, sum) in self.blocks.iter().zip(sums.iter_mut()) {
-            let b = blk.idx.len();
-            let w = &mut work[..b];
-            for (wk, &g) in w.iter_mut().zip(&blk.idx) {
-                let f = x.f[g];
-                finite &= f.is_finite();
-                // SAFETY: index `g` belongs to this block alone, and the
-                // block to this part alone.
-                *wk = x.c * f - x.psi[g] - unsafe { *dcorr.at(g) };
-            }
-            self.solve_block(blk, d, w);
-            let mut s = 0.0;
-            for (&v, &g) in w.iter().zip(&blk.idx) {
-                let e = v * x.inv_scale[g];
-                s += e * e;
-                // SAFETY: as above.
-                unsafe {
-                    *y.at(g) += v;
-                    *dcorr.at(g) += v;
+        for g in &self.groups {
+            let w = &mut work[..g.dim];
+            let mut at = 0;
+            for blk in &self.blocks[g.blocks.clone()] {
+                for (wk, &i) in w[at..].iter_mut().zip(&blk.idx) {
+                    let f = x.f[i];
+                    finite &= f.is_finite();
+                    // SAFETY: index `i` belongs to this block alone, and
+                    // the block to this part alone.
+                    *wk = x.c * f - x.psi[i] - unsafe { *dcorr.at(i) };
                 }
+                at += blk.idx.len();
             }
-            *sum = s;
-            d += b;
+            self.solve_group(g, w);
+            let mut at = 0;
+            for (blk, sum) in self.blocks[g.blocks.clone()]
+                .iter()
+                .zip(&mut sums[g.blocks.clone()])
+            {
+                let mut s = 0.0;
+                for (&v, &i) in w[at..].iter().zip(&blk.idx) {
+                    let e = v * x.inv_scale[i];
+                    s += e * e;
+                    // SAFETY: as above.
+                    unsafe {
+                        *y.at(i) += v;
+                        *dcorr.at(i) += v;
+                    }
+                }
+                *sum = s;
+                at += blk.idx.len();
+            }
         }
         self.work = work;
         self.sums = sums;
@@ -494,21 +624,19 @@ impl Part {
     /// [`BlockLu::new`]).
     fn solve_shared(&mut self, rhs: &crate::team::Disjoint<'_>) {
         let mut work = std::mem::take(&mut self.work);
-        let mut d = 0;
-        for blk in &self.blocks {
-            let b = blk.idx.len();
-            let y = &mut work[..b];
-            for (yk, &g) in y.iter_mut().zip(&blk.idx) {
-                // SAFETY: index `g` belongs to this block alone, and the
+        for g in &self.groups {
+            let y = &mut work[..g.dim];
+            let idx = self.blocks[g.blocks.clone()].iter().flat_map(|b| &b.idx);
+            for (yk, &i) in y.iter_mut().zip(idx.clone()) {
+                // SAFETY: index `i` belongs to this block alone, and the
                 // block to this part alone.
-                *yk = unsafe { *rhs.at(g) };
+                *yk = unsafe { *rhs.at(i) };
             }
-            self.solve_block(blk, d, y);
-            for (&yk, &g) in y.iter().zip(&blk.idx) {
+            self.solve_group(g, y);
+            for (&yk, &i) in y.iter().zip(idx) {
                 // SAFETY: as above.
-                unsafe { *rhs.at(g) = yk };
+                unsafe { *rhs.at(i) = yk };
             }
-            d += b;
         }
         self.work = work;
     }
@@ -675,6 +803,66 @@ mod tests {
         }
         assert!(!lu.factor(1.0, &sing));
         assert!(!lu.factor(f64::NAN, &p.vals));
+    }
+
+    /// Blocks of different sizes, in groups that do not divide their
+    /// count: the interleaved solves give the solution, with the same bits
+    /// as one block at a time, in `solve` and in the fused correction.
+    #[test]
+    fn interleaved_groups_have_the_bits_of_single_blocks() {
+        // 8 blocks of 5 to 17 states: `problem`'s 11 strided blocks with
+        // some merged
+        let p = problem(61, 11, 3);
+        let mut blocks = p.blocks.clone();
+        for (into, from) in [(0, 1), (5, 6), (5, 9)] {
+            let moved = blocks[from].clone();
+            blocks[into].extend(moved);
+        }
+        for k in [9, 6, 1] {
+            blocks.remove(k);
+        }
+        for b in &mut blocks {
+            b.sort_unstable();
+        }
+        let mut block_of = vec![0u32; 61];
+        for (k, b) in blocks.iter().enumerate() {
+            for &g in b {
+                block_of[g] = k as u32;
+            }
+        }
+        let p = Problem {
+            blocks,
+            block_of,
+            ..p
+        };
+        let x: Vec<f64> = (0..61).map(|i| (i as f64 * 0.61).cos()).collect();
+        let c = 0.45;
+        let mut results = Vec::new();
+        for group in [1, 2, 4, 5, 16] {
+            let mut lu = BlockLu::with_group(&p.cp, &p.ri, &p.blocks, &p.block_of, group).unwrap();
+            assert!(lu.factor(c, &p.vals));
+            let mut b = apply(&p, c, &x);
+            lu.solve(&mut b);
+            for (u, v) in b.iter().zip(&x) {
+                assert!((u - v).abs() < 1e-12, "group {group}: {u} vs {v}");
+            }
+            let f: Vec<f64> = x.iter().map(|v| v * 1.5).collect();
+            let psi: Vec<f64> = x.iter().map(|v| v * 0.25).collect();
+            let w = vec![2.0; 61];
+            let (mut y, mut dcorr) = (x.clone(), vec![0.1; 61]);
+            let corr = Correction {
+                c,
+                f: &f,
+                psi: &psi,
+                inv_scale: &w,
+            };
+            let sum = lu.correct(&corr, &mut y, &mut dcorr).unwrap();
+            let bits = |v: &[f64]| v.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+            results.push((bits(&b), bits(&y), bits(&dcorr), sum.to_bits()));
+        }
+        for r in &results[1..] {
+            assert_eq!(r, &results[0]);
+        }
     }
 
     /// With two threads a large matrix is split in parts, factorised and
