@@ -28,8 +28,9 @@ pub(crate) const MAX_BLOCK: usize = 400;
 const PIVOT_TOLERANCE: f64 = 1e-10;
 
 struct Block {
-    /// global indices in elimination order
-    idx: Vec<usize>,
+    /// global indices in elimination order (32 bits: the gathers and
+    /// scatters of a solve read them for every state)
+    idx: Vec<u32>,
     /// the positions `> k` in the filled pattern of row and column `k`
     /// (the pattern is symmetric) are `adj[adj_ptr[k] - base..adj_ptr[k +
     /// 1] - base]`, `base = adj_ptr[0]`; `adj_ptr` counts over the part's
@@ -170,7 +171,7 @@ impl BlockLu {
         block_of: &[u32],
         group: usize,
     ) -> Option<Self> {
-        if blocks.iter().any(|b| b.len() > MAX_BLOCK) {
+        if blocks.iter().any(|b| b.len() > MAX_BLOCK) || block_of.len() > u32::MAX as usize {
             return None;
         }
         let n = block_of.len();
@@ -384,7 +385,7 @@ impl Part {
             let adj_ptr = b.adj_ptr.iter().map(|p| p + fill).collect();
             fill += m;
             blocks.push(Block {
-                idx: b.idx,
+                idx: b.idx.iter().map(|&g| g as u32).collect(),
                 adj_ptr,
                 adj: b.adj,
                 lower_at: Vec::new(),
@@ -585,6 +586,7 @@ impl Part {
             let mut at = 0;
             for blk in &self.blocks[g.blocks.clone()] {
                 for (wk, &i) in w[at..].iter_mut().zip(&blk.idx) {
+                    let i = i as usize;
                     let f = x.f[i];
                     finite &= f.is_finite();
                     // SAFETY: index `i` belongs to this block alone, and
@@ -601,6 +603,7 @@ impl Part {
             {
                 let mut s = 0.0;
                 for (&v, &i) in w[at..].iter().zip(&blk.idx) {
+                    let i = i as usize;
                     let e = v * x.inv_scale[i];
                     s += e * e;
                     // SAFETY: as above.
@@ -630,12 +633,12 @@ impl Part {
             for (yk, &i) in y.iter_mut().zip(idx.clone()) {
                 // SAFETY: index `i` belongs to this block alone, and the
                 // block to this part alone.
-                *yk = unsafe { *rhs.at(i) };
+                *yk = unsafe { *rhs.at(i as usize) };
             }
             self.solve_group(g, y);
             for (&yk, &i) in y.iter().zip(idx) {
                 // SAFETY: as above.
-                unsafe { *rhs.at(i) = yk };
+                unsafe { *rhs.at(i as usize) = yk };
             }
         }
         self.work = work;

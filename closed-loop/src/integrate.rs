@@ -1155,6 +1155,10 @@ struct BdfRun<'a> {
     jac_piecewise: bool,
     psi: Vec<f64>,
     y_new: Vec<f64>,
+    /// `Some(order)` when `y_new` and `psi` already hold the next step's
+    /// prediction at that order, made by [`BdfRun::update_differences`]
+    /// (cleared whenever the differences are rescaled)
+    predicted: Option<usize>,
     dcorr: Vec<f64>,
     f: Vec<f64>,
     dy: Vec<f64>,
@@ -1232,6 +1236,7 @@ impl<'a> BdfRun<'a> {
             jac_piecewise,
             psi: vec![0.0; n],
             y_new: vec![0.0; n],
+            predicted: None,
             dcorr: vec![0.0; n],
             f: vec![0.0; n],
             dy: vec![0.0; n],
@@ -1253,6 +1258,16 @@ impl<'a> BdfRun<'a> {
     fn rescale(&mut self, factor: f64) {
         change_d(&mut self.d, self.order, factor);
         self.n_equal = 0;
+        self.predicted = None;
+    }
+
+    /// `gamma_k / alpha_order` for `k = 1..=order` (psi's coefficients).
+    fn psi_coefficients(&self) -> [f64; MAX_ORDER + 1] {
+        let mut gk = [0.0; MAX_ORDER + 1];
+        for k in 1..=self.order {
+            gk[k] = self.co.gamma[k] / self.co.alpha[self.order];
+        }
+        gk
     }
 
     /// Keeps the step within `[min_step, max_step]`.
@@ -1291,10 +1306,7 @@ impl<'a> BdfRun<'a> {
             }
             let h = t_new - self.t;
             self.h_abs = h;
-            let mut gk = [0.0; MAX_ORDER + 1];
-            for k in 1..=self.order {
-                gk[k] = self.co.gamma[k] / self.co.alpha[self.order];
-            }
+            let gk = self.psi_coefficients();
             self.predict(&gk);
             let c = h / self.co.alpha[self.order];
             let (converged, iters) = self.solve_newton(c, t_new, &mut current_jac)?;
@@ -1331,8 +1343,27 @@ impl<'a> BdfRun<'a> {
     /// Newton iteration's start, with `dcorr = 0`),
     /// `psi = sum_k gamma_k / alpha_order D_k` and the inverse weights
     /// `1 / (atol + rtol |y_pred|)`, in one pass.
+    ///
+    /// When the last accepted step made the prediction already (the step
+    /// and the order unchanged since), only `dcorr` and the weights are
+    /// set here.
     fn predict(&mut self, gk: &[f64; MAX_ORDER + 1]) {
         let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
+        if self.predicted.take() == Some(self.order) {
+            let y_pred = &self.y_new;
+            team::chunked(
+                [&mut self.dcorr, &mut self.inv_scale],
+                &mut self.sums,
+                &|r, [dcorr, inv_scale]| {
+                    dcorr.fill(0.0);
+                    for (w, yp) in inv_scale.iter_mut().zip(&y_pred[r]) {
+                        *w = 1.0 / (atol + rtol * yp.abs());
+                    }
+                    0.0
+                },
+            );
+            return;
+        }
         let dd = &self.d[..=self.order];
         team::chunked(
             [
@@ -1592,11 +1623,25 @@ impl<'a> BdfRun<'a> {
     }
 
     /// After an accepted step: `D_{k+2} = dcorr - D_{k+1}`,
-    /// `D_{k+1} = dcorr`, then `D_j += D_{j+1}` for `j = k..0`.
+    /// `D_{k+1} = dcorr`, then `D_j += D_{j+1}` for `j = k..0`; and, in
+    /// the same pass while the chunk is in cache, the next step's
+    /// prediction at this order and step ([`BdfRun::predict`]'s sums, in
+    /// its order, so the same bits), into `y_new` and `psi`: most steps
+    /// keep both, and the prediction then costs no pass of its own over
+    /// the differences.
     fn update_differences(&mut self, t_new: f64) {
         let order = self.order;
+        let gk = self.psi_coefficients();
         let dv = &self.dcorr;
-        team::chunked(d_slices(&mut self.d), &mut self.sums, &|r, mut v| {
+        let mut all = self
+            .d
+            .iter_mut()
+            .map(Vec::as_mut_slice)
+            .chain([self.y_new.as_mut_slice(), self.psi.as_mut_slice()]);
+        let vectors: [&mut [f64]; MAX_ORDER + 5] =
+            std::array::from_fn(|_| all.next().expect("the differences, y_new and psi"));
+        team::chunked(vectors, &mut self.sums, &|r, mut v| {
+            let (v, next) = v.split_at_mut(MAX_ORDER + 3);
             // one pass per difference over the chunk (in cache)
             let (lo, hi) = v.split_at_mut(order + 2);
             for ((a, b), &x) in hi[0].iter_mut().zip(lo[order + 1].iter_mut()).zip(&dv[r]) {
@@ -1609,8 +1654,19 @@ impl<'a> BdfRun<'a> {
                     *a += b;
                 }
             }
+            let (y_pred, psi) = next.split_at_mut(1);
+            let (y_pred, psi) = (&mut *y_pred[0], &mut *psi[0]);
+            y_pred.copy_from_slice(v[0]);
+            psi.fill(0.0);
+            for (dk, &g) in v[1..=order].iter().zip(&gk[1..]) {
+                for ((yp, ps), &x) in y_pred.iter_mut().zip(psi.iter_mut()).zip(dk.iter()) {
+                    *yp += x;
+                    *ps += g * x;
+                }
+            }
             0.0
         });
+        self.predicted = Some(order);
         self.st.steps += 1;
         self.n_equal += 1;
         self.t = t_new;
