@@ -48,6 +48,21 @@ pub fn shipped_grid_texts(name: &str) -> (String, String) {
     (r(format!("{name}.csv")), r(format!("{name}.comm.csv")))
 }
 
+/// An undirected network pair from its edge-list texts (the node count
+/// from the largest id).
+///
+/// # Panics
+/// On invalid input (benchmark inputs are valid).
+pub fn parse_networks(phys: &str, comm: &str) -> (PhysicalNetwork, CommNetwork) {
+    let pl = EdgeList::parse(phys, "physical").expect("valid");
+    let cl = EdgeList::parse(comm, "comm").expect("valid");
+    let n = node_count(&[&pl, &cl], None).expect("valid");
+    (
+        PhysicalNetwork::from_edges(n, &pl, false).expect("valid"),
+        CommNetwork::from_edges(n, &cl).expect("valid"),
+    )
+}
+
 /// The whole `cbdo cover` pipeline on edge-list texts: parse, solve with
 /// the paper's strategy, validate, Pareto check, statistics, serialise to
 /// JSON. Returns the JSON length (so nothing is optimised away).
@@ -55,11 +70,8 @@ pub fn shipped_grid_texts(name: &str) -> (String, String) {
 /// # Panics
 /// On invalid input or an invalid cover (benchmark inputs are valid).
 pub fn cover_pipeline(phys: &str, comm: &str) -> usize {
-    let pl = EdgeList::parse(phys, "physical").expect("valid");
-    let cl = EdgeList::parse(comm, "comm").expect("valid");
-    let n = node_count(&[&pl, &cl], None).expect("valid");
-    let p = PhysicalNetwork::from_edges(n, &pl, false).expect("valid");
-    let c = CommNetwork::from_edges(n, &cl).expect("valid");
+    let (p, c) = parse_networks(phys, comm);
+    let n = p.nodes();
     let problem = CoverProblem::new(&p, &c).expect("valid");
     let sol = PaperGreedy::default().solve(&problem).expect("solves");
     assert!(validate(&problem, &sol.cover).is_empty());

@@ -419,6 +419,35 @@ fn predict(d: &[Vec<f64>], y: &mut [f64], dcorr: &mut [f64], sums: &mut Vec<f64>
     });
 }
 
+/// One chunk of the prediction: `y_pred = D_0 + D_1 + ... + D_k` and
+/// `psi = sum_{j >= 1} gk_j D_j` (`d0` and `rest` the chunks of `D_0` and
+/// `D_1..=D_k`), one pass per difference over the chunk (in cache). Every
+/// prediction is made here, so it has the same bits whichever pass makes
+/// it.
+fn prediction_sums<'d>(
+    d0: &[f64],
+    rest: impl Iterator<Item = &'d [f64]>,
+    gk: &[f64; MAX_ORDER + 1],
+    y_pred: &mut [f64],
+    psi: &mut [f64],
+) {
+    y_pred.copy_from_slice(d0);
+    psi.fill(0.0);
+    for (dk, &g) in rest.zip(&gk[1..]) {
+        for ((yp, ps), &v) in y_pred.iter_mut().zip(psi.iter_mut()).zip(dk) {
+            *yp += v;
+            *ps += g * v;
+        }
+    }
+}
+
+/// The inverse error weights `1 / (atol + rtol |y|)` of one chunk.
+fn inverse_weights(w: &mut [f64], y: &[f64], rtol: f64, atol: f64) {
+    for (w, yv) in w.iter_mut().zip(y) {
+        *w = 1.0 / (atol + rtol * yv.abs());
+    }
+}
+
 /// The difference vectors as one array of slices (for [`team::chunked`]).
 fn d_slices(d: &mut [Vec<f64>]) -> [&mut [f64]; MAX_ORDER + 3] {
     let mut it = d.iter_mut();
@@ -1356,9 +1385,7 @@ impl<'a> BdfRun<'a> {
                 &mut self.sums,
                 &|r, [dcorr, inv_scale]| {
                     dcorr.fill(0.0);
-                    for (w, yp) in inv_scale.iter_mut().zip(&y_pred[r]) {
-                        *w = 1.0 / (atol + rtol * yp.abs());
-                    }
+                    inverse_weights(inv_scale, &y_pred[r], rtol, atol);
                     0.0
                 },
             );
@@ -1374,20 +1401,10 @@ impl<'a> BdfRun<'a> {
             ],
             &mut self.sums,
             &|r, [y_pred, dcorr, psi, inv_scale]| {
-                // one pass per difference over the chunk (in cache)
-                y_pred.copy_from_slice(&dd[0][r.clone()]);
+                let rest = dd[1..].iter().map(|dk| &dk[r.clone()]);
+                prediction_sums(&dd[0][r.clone()], rest, gk, y_pred, psi);
                 dcorr.fill(0.0);
-                psi.fill(0.0);
-                for (dk, &g) in dd[1..].iter().zip(&gk[1..]) {
-                    for ((yp, ps), &v) in y_pred.iter_mut().zip(psi.iter_mut()).zip(&dk[r.clone()])
-                    {
-                        *yp += v;
-                        *ps += g * v;
-                    }
-                }
-                for (w, yp) in inv_scale.iter_mut().zip(y_pred.iter()) {
-                    *w = 1.0 / (atol + rtol * yp.abs());
-                }
+                inverse_weights(inv_scale, y_pred, rtol, atol);
                 0.0
             },
         );
@@ -1655,15 +1672,8 @@ impl<'a> BdfRun<'a> {
                 }
             }
             let (y_pred, psi) = next.split_at_mut(1);
-            let (y_pred, psi) = (&mut *y_pred[0], &mut *psi[0]);
-            y_pred.copy_from_slice(v[0]);
-            psi.fill(0.0);
-            for (dk, &g) in v[1..=order].iter().zip(&gk[1..]) {
-                for ((yp, ps), &x) in y_pred.iter_mut().zip(psi.iter_mut()).zip(dk.iter()) {
-                    *yp += x;
-                    *ps += g * x;
-                }
-            }
+            let rest = v[1..=order].iter().map(|dk| &**dk);
+            prediction_sums(v[0], rest, &gk, y_pred[0], psi[0]);
             0.0
         });
         self.predicted = Some(order);

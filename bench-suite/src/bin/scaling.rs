@@ -226,12 +226,8 @@ fn cover_python(args: &[String]) {
         }
         // the solve alone, in-process: parse once, then the paper's strategy
         let text = |f: &str| std::fs::read_to_string(f).expect("readable");
-        let (pt, ct) = (text(p), text(c));
-        let pl = cover_graph::EdgeList::parse(&pt, "physical").expect("valid");
-        let cl = cover_graph::EdgeList::parse(&ct, "comm").expect("valid");
-        let n = cover_graph::node_count(&[&pl, &cl], None).expect("valid");
-        let pn = cover_graph::PhysicalNetwork::from_edges(n, &pl, false).expect("valid");
-        let cn = cover_graph::CommNetwork::from_edges(n, &cl).expect("valid");
+        let (pn, cn) = bench_suite::parse_networks(&text(p), &text(c));
+        let n = pn.nodes();
         let problem = cover_solver::CoverProblem::new(&pn, &cn).expect("valid");
         use cover_solver::CoverStrategy;
         let solve = time_best(rounds, || {
