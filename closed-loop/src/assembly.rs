@@ -933,6 +933,27 @@ impl<'a> LoopOde<'a> {
             g_t: transpose(&cl.g),
         }
     }
+
+    /// MODEL.md §4–6 assembled: `dz = M z + G sat_M(F z)`; `args` sees the clamp
+    /// arguments `F z` before they are clamped.
+    fn rhs_clamped(&self, z: &[f64], dz: &mut [f64], args: &mut dyn FnMut(&[f64])) {
+        let mut s = self.scratch.borrow_mut();
+        let w = &mut *s;
+        self.cl.f.apply_par(z, w, false);
+        args(w);
+        let mlev = self.cl.saturation;
+        for v in w.iter_mut() {
+            *v = v.clamp(-mlev, mlev);
+        }
+        let w: &[f64] = w;
+        let m = &self.m_rows;
+        crate::team::ranges(dz, &m.bounds, &|rows, piece| {
+            m.apply(rows.clone(), z, piece);
+            self.cl
+                .g
+                .add_listed_rows(&self.cl.g_rows, rows.start, w, piece);
+        });
+    }
 }
 
 /// `a` transposed.
@@ -1013,21 +1034,18 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
     }
 
     fn rhs(&self, _t: f64, y: &[f64], dy: &mut [f64]) {
-        let mut s = self.scratch.borrow_mut();
-        let w = &mut *s;
-        self.cl.f.apply_par(y, w, false);
-        let mlev = self.cl.saturation;
-        for v in w.iter_mut() {
-            *v = v.clamp(-mlev, mlev);
-        }
-        let w: &[f64] = w;
-        let m = &self.m_rows;
-        crate::team::ranges(dy, &m.bounds, &|rows, piece| {
-            m.apply(rows.clone(), y, piece);
-            self.cl
-                .g
-                .add_listed_rows(&self.cl.g_rows, rows.start, w, piece);
+        self.rhs_clamped(y, dy, &mut |_| {});
+    }
+
+    /// The right-hand side, with the piece taken from the clamp arguments
+    /// it computes anyway.
+    fn rhs_and_piece(&self, _t: f64, y: &[f64], dy: &mut [f64], piece: &mut Vec<i8>) -> bool {
+        let m = self.cl.saturation;
+        self.rhs_clamped(y, dy, &mut |w| {
+            piece.clear();
+            piece.extend(w.iter().map(|&a| crate::integrate::clamp_state(a, m)));
         });
+        true
     }
 
     fn jacobian_pattern(&self) -> (&[usize], &[usize]) {
@@ -1098,6 +1116,11 @@ impl crate::integrate::Clamps for LoopOde<'_> {
         out.clear();
         let (cols, vals) = self.g_t.row(k);
         out.extend(cols.iter().zip(vals).map(|(&c, &v)| (c as usize, v)));
+    }
+
+    /// [`LoopOde`]'s piece is `clamp_state` of `F z`.
+    fn pieces_are_clamp_states(&self) -> bool {
+        true
     }
 }
 

@@ -64,6 +64,14 @@ pub trait OdeSystem {
     fn linear_piece(&self, _y: &[f64], _piece: &mut Vec<i8>) -> bool {
         false
     }
+    /// `dy = f(t, y)` and [`OdeSystem::linear_piece`] of `y` in one call.
+    /// A system whose right-hand side computes what identifies its piece
+    /// on the way (a saturated loop's clamp arguments) overrides it to
+    /// share that work; the default calls the two.
+    fn rhs_and_piece(&self, t: f64, y: &[f64], dy: &mut [f64], piece: &mut Vec<i8>) -> bool {
+        self.rhs(t, y, dy);
+        self.linear_piece(y, piece)
+    }
     /// A partition of the state into blocks that carry the stiff couplings
     /// (the couplings between blocks being mild), for the block-Jacobi
     /// Newton solver; `None` if there is none.
@@ -99,6 +107,14 @@ pub trait Clamps {
     /// The entries `(row, value)` of the column `b_k` through which clamp
     /// `k` enters `f`, into `out` (cleared first).
     fn column(&self, k: usize, out: &mut Vec<(usize, f64)>);
+    /// Whether the system's linear piece ([`OdeSystem::linear_piece`]) is
+    /// the clamps' states, [`clamp_state`]`(w_k, level)` for every `k` in
+    /// order. [`Bdf`] then takes the piece of a Newton iterate from the
+    /// clamp arguments it needs there anyway (one product `S y` instead of
+    /// two). Default `false`.
+    fn pieces_are_clamp_states(&self) -> bool {
+        false
+    }
 }
 
 /// How [`Bdf`] solves its Newton systems.
@@ -530,6 +546,11 @@ struct Switches<'c> {
     w_start: Vec<f64>,
     /// `S y` at the step's end
     w_end: Vec<f64>,
+    /// `w_end` is already `S y` of the step's solution: the Newton
+    /// iteration ended on the first correction's check of its piece, which
+    /// [`Switches::end_piece`] took from these values (set there, taken by
+    /// [`Switches::locate`])
+    end_known: bool,
     kinks: Vec<Kink>,
     /// the differences `d[0..=2]` before they were moved
     saved: Vec<Vec<f64>>,
@@ -551,6 +572,7 @@ impl<'c> Switches<'c> {
             clamps,
             level: clamps.map_or(f64::INFINITY, |c| c.level()),
             w_end: vec![0.0; count],
+            end_known: false,
             w_start,
             kinks: Vec::new(),
             saved: Vec::new(),
@@ -577,7 +599,9 @@ impl<'c> Switches<'c> {
         let Some(sys) = self.clamps else {
             return false;
         };
-        sys.values(y_new, &mut self.w_end);
+        if !std::mem::take(&mut self.end_known) {
+            sys.values(y_new, &mut self.w_end);
+        }
         let changed = self
             .w_start
             .iter()
@@ -720,6 +744,25 @@ impl<'c> Switches<'c> {
             }
             self.moved = false;
         }
+    }
+
+    /// The linear piece of the Newton iterate `y` from its clamp
+    /// arguments, written to `w_end`; `false` (and nothing written) unless
+    /// the system's pieces are its clamps' states.
+    fn end_piece(&mut self, y: &[f64], piece: &mut Vec<i8>) -> bool {
+        let Some(c) = self.clamps.filter(|c| c.pieces_are_clamp_states()) else {
+            return false;
+        };
+        c.values(y, &mut self.w_end);
+        let level = self.level;
+        piece.clear();
+        piece.extend(self.w_end.iter().map(|&w| clamp_state(w, level)));
+        true
+    }
+
+    /// Whether [`Switches::end_piece`] takes pieces from the clamps.
+    fn shares_pieces(&self) -> bool {
+        self.clamps.is_some_and(|c| c.pieces_are_clamp_states())
     }
 
     /// After an accepted step ending at `y`: the clamp arguments there
@@ -1487,10 +1530,17 @@ impl<'a> BdfRun<'a> {
         // the matrix is that of this c up to the rounding of `t + h - t`,
         // which moves `c` by ulps of `t / h`
         let c_exact = (c / self.lu_c - 1.0).abs() <= C_ROUNDING;
-        let pred_piecewise = c_exact
-            && self.jac_piecewise
-            && (newton.exact() || newton.cheap())
-            && self.sys.linear_piece(&self.y_new, &mut self.piece_pred);
+        // the first correction's right-hand side at the prediction, with
+        // its piece where that is asked (one evaluation of the clamps)
+        let ask_piece = c_exact && self.jac_piecewise && (newton.exact() || newton.cheap());
+        let pred_piecewise = if ask_piece {
+            self.sys
+                .rhs_and_piece(t_new, &self.y_new, &mut self.f, &mut self.piece_pred)
+        } else {
+            self.sys.rhs(t_new, &self.y_new, &mut self.f);
+            false
+        };
+        self.st.rhs_evaluations += 1;
         if pred_piecewise && newton.cheap() && self.piece_pred != self.piece_jac {
             // a block matrix is cheap to remake: keep its blocks exact on
             // the prediction's piece
@@ -1527,10 +1577,15 @@ impl<'a> BdfRun<'a> {
         let newton_tol = self.co.newton_tol;
         let mut old_norm: Option<f64> = None;
         let mut k_done = 0;
+        self.switches.end_known = false;
         for k in 0..NEWTON_MAXITER {
             k_done = k + 1;
-            self.sys.rhs(t_new, &self.y_new, &mut self.f);
-            self.st.rhs_evaluations += 1;
+            // the first right-hand side, at the prediction, is
+            // `newton_start`'s
+            if k > 0 {
+                self.sys.rhs(t_new, &self.y_new, &mut self.f);
+                self.st.rhs_evaluations += 1;
+            }
             let x = Correction {
                 c,
                 f: &self.f,
@@ -1561,10 +1616,12 @@ impl<'a> BdfRun<'a> {
                     break;
                 }
             }
-            if dy_norm == 0.0
-                || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol)
-                || (k == 0 && self.affine_after_first(start, dy_norm))
-            {
+            if dy_norm == 0.0 || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol) {
+                return (true, k_done);
+            }
+            if k == 0 && self.affine_after_first(start, dy_norm) {
+                // its last check took the solution's piece from `S y`
+                self.switches.end_known = self.switches.shares_pieces();
                 return (true, k_done);
             }
             old_norm = Some(dy_norm);
@@ -1587,7 +1644,9 @@ impl<'a> BdfRun<'a> {
 
     /// Whether `y_new` lies on the Jacobian's linear piece.
     fn stays_on_jac_piece(&mut self) -> bool {
-        self.sys.linear_piece(&self.y_new, &mut self.piece_new) && self.piece_new == self.piece_jac
+        let piecewise = self.switches.end_piece(&self.y_new, &mut self.piece_new)
+            || self.sys.linear_piece(&self.y_new, &mut self.piece_new);
+        piecewise && self.piece_new == self.piece_jac
     }
 
     /// Moves the differences to the new piece after a located clamp

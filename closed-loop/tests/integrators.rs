@@ -423,3 +423,121 @@ fn bdf_follows_a_clamp_switch_to_the_tolerance() {
         );
     }
 }
+
+/// The loop's right-hand side as a system that shares nothing: the
+/// default `rhs_and_piece`, and clamps whose states the integrator may not
+/// take for the pieces.
+struct Unshared<'a>(closed_loop::assembly::LoopOde<'a>);
+
+impl closed_loop::integrate::OdeSystem for Unshared<'_> {
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        self.0.rhs(t, y, dy);
+    }
+    fn jacobian_pattern(&self) -> (&[usize], &[usize]) {
+        self.0.jacobian_pattern()
+    }
+    fn jacobian(&self, t: f64, y: &[f64], values: &mut [f64]) {
+        self.0.jacobian(t, y, values);
+    }
+    fn linear_piece(&self, y: &[f64], piece: &mut Vec<i8>) -> bool {
+        self.0.linear_piece(y, piece)
+    }
+    fn coupling_blocks(&self) -> Option<Vec<Vec<usize>>> {
+        self.0.coupling_blocks()
+    }
+    fn clamps(&self) -> Option<&dyn closed_loop::integrate::Clamps> {
+        Some(self)
+    }
+}
+
+impl closed_loop::integrate::Clamps for Unshared<'_> {
+    fn count(&self) -> usize {
+        self.0.count()
+    }
+    fn value(&self, k: usize, y: &[f64]) -> f64 {
+        self.0.value(k, y)
+    }
+    fn values(&self, y: &[f64], w: &mut [f64]) {
+        self.0.values(y, w);
+    }
+    fn level(&self) -> f64 {
+        self.0.level()
+    }
+    fn column(&self, k: usize, out: &mut Vec<(usize, f64)>) {
+        self.0.column(k, out);
+    }
+}
+
+/// The last state of an integration.
+struct Last(Vec<f64>);
+
+impl closed_loop::integrate::StepObserver for Last {
+    fn step(
+        &mut self,
+        _t_old: f64,
+        _t_new: f64,
+        y: &[f64],
+        _dense: &dyn closed_loop::integrate::DenseOutput,
+    ) -> closed_loop::integrate::Flow {
+        self.0.clear();
+        self.0.extend_from_slice(y);
+        closed_loop::integrate::Flow::Continue
+    }
+}
+
+/// The loop evaluates its clamp arguments once for the right-hand side
+/// and the piece, and the integrator takes a Newton iterate's piece from
+/// the clamp arguments it keeps for the switch location: the pieces and
+/// right-hand sides are those of the separate calls, and a whole run
+/// through a saturation window has the bits and the counts of a run
+/// without any sharing.
+#[test]
+fn shared_clamp_evaluations_change_no_bit() {
+    use closed_loop::assembly::LoopOde;
+    use closed_loop::integrate::{clamp_state, Clamps, Integrator, OdeSystem};
+    let sc = example(12, 0.85, CoverKind::Paper, 2).unwrap();
+    let cl = sc.assemble(15.0).unwrap();
+    let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+    let ode = LoopOde::new(&cl);
+    let n = ode.dim();
+    let (mut dy, mut dy_shared) = (vec![0.0; n], vec![0.0; n]);
+    let (mut piece, mut piece_shared) = (Vec::new(), Vec::new());
+    let mut w = vec![0.0; ode.count()];
+    let (mut free, mut clamped) = (0, 0);
+    for scale in [1e-3, 0.1, 1.0, 30.0] {
+        let z: Vec<f64> = z0.iter().map(|v| v * scale).collect();
+        ode.rhs(0.0, &z, &mut dy);
+        assert!(ode.linear_piece(&z, &mut piece));
+        assert!(ode.rhs_and_piece(0.0, &z, &mut dy_shared, &mut piece_shared));
+        assert_eq!(piece_shared, piece);
+        assert!(dy
+            .iter()
+            .zip(&dy_shared)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(ode.pieces_are_clamp_states());
+        ode.values(&z, &mut w);
+        let states: Vec<i8> = w.iter().map(|&a| clamp_state(a, ode.level())).collect();
+        assert_eq!(states, piece);
+        free += piece.iter().filter(|&&p| p == 0).count();
+        clamped += piece.iter().filter(|&&p| p != 0).count();
+    }
+    assert!(free > 0 && clamped > 0, "{free} free and {clamped} clamped");
+
+    let bdf = Bdf::default();
+    let mut shared = Last(Vec::new());
+    let st = bdf.integrate(&ode, 0.0, &z0, 3.0, &mut shared).unwrap();
+    let mut plain = Last(Vec::new());
+    let unshared = Unshared(LoopOde::new(&cl));
+    let st_plain = bdf.integrate(&unshared, 0.0, &z0, 3.0, &mut plain).unwrap();
+    assert!(st.switch_steps > 0, "the run crosses clamp switches");
+    assert_eq!(st, st_plain);
+    assert_eq!(shared.0.len(), n);
+    assert!(shared
+        .0
+        .iter()
+        .zip(&plain.0)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+}
