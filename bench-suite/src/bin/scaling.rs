@@ -16,7 +16,8 @@
 //!   second, peak memory (each case in a child process),
 //!   the traditional observer where it fits, and with `--scipy` scipy's
 //!   Radau with the exact sparse Jacobian on the same design files, side
-//!   by side (needs python3 with numpy and scipy).
+//!   by side, at 47, 300 and 1000 nodes (needs python3 with numpy and
+//!   scipy).
 //!
 //! * `scaling precision [--max N]`: work against accuracy for N = 47 and
 //!   1000 — cbdo's BDF and scipy's Radau each at several tolerances, their
@@ -480,7 +481,7 @@ fn simulate(max: usize, with_scipy: bool) {
         };
         let design = dir.join(format!("design{n}.json"));
         let d = design.display().to_string();
-        let want_design = with_scipy && (n == 47 || n == 1000);
+        let want_design = with_scipy && matches!(n, 47 | 300 | 1000);
         let mut args = vec![
             "simulate-one".to_string(),
             n.to_string(),
