@@ -934,8 +934,8 @@ impl<'a> LoopOde<'a> {
         }
     }
 
-    /// MODEL.md §4–6 assembled: `dz = M z + G sat_M(F z)`; `args` sees the clamp
-    /// arguments `F z` before they are clamped.
+    /// MODEL.md §4–6 assembled: `dz = M z + G sat_M(F z)`; `args` sees
+    /// the clamp arguments `F z` before they are clamped.
     fn rhs_clamped(&self, z: &[f64], dz: &mut [f64], args: &mut dyn FnMut(&[f64])) {
         let mut s = self.scratch.borrow_mut();
         let w = &mut *s;
@@ -1041,10 +1041,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
     /// it computes anyway.
     fn rhs_and_piece(&self, _t: f64, y: &[f64], dy: &mut [f64], piece: &mut Vec<i8>) -> bool {
         let m = self.cl.saturation;
-        self.rhs_clamped(y, dy, &mut |w| {
-            piece.clear();
-            piece.extend(w.iter().map(|&a| crate::integrate::clamp_state(a, m)));
-        });
+        self.rhs_clamped(y, dy, &mut |w| crate::integrate::clamp_states(w, m, piece));
         true
     }
 
@@ -1087,8 +1084,7 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         let w = &mut *s;
         self.cl.f.apply_par(y, w, false);
         let m = self.cl.saturation;
-        piece.clear();
-        piece.extend(w.iter().map(|&a| crate::integrate::clamp_state(a, m)));
+        crate::integrate::clamp_states(w, m, piece);
         true
     }
 }

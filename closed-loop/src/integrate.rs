@@ -553,6 +553,13 @@ pub fn clamp_state(w: f64, level: f64) -> i8 {
     }
 }
 
+/// The clamp states of all the arguments `w` at `level`, into `piece`
+/// (cleared first): the linear piece of a clamped system.
+pub fn clamp_states(w: &[f64], level: f64, piece: &mut Vec<i8>) {
+    piece.clear();
+    piece.extend(w.iter().map(|&a| clamp_state(a, level)));
+}
+
 /// What [`Bdf`] tracks of a system's clamps.
 struct Switches<'c> {
     /// the system's clamps (`None`: none, or not located)
@@ -770,9 +777,7 @@ impl<'c> Switches<'c> {
             return false;
         };
         c.values(y, &mut self.w_end);
-        let level = self.level;
-        piece.clear();
-        piece.extend(self.w_end.iter().map(|&w| clamp_state(w, level)));
+        clamp_states(&self.w_end, self.level, piece);
         true
     }
 
