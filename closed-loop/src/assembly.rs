@@ -163,7 +163,7 @@ impl Csr {
     pub(crate) fn row_bounds(&self) -> Vec<usize> {
         let parts = crate::team::parts();
         let rows = self.nrows();
-        if parts < 2 || self.nnz() < PARALLEL_NNZ {
+        if parts < 2 || self.nnz() + rows < PARALLEL_WORK {
             return vec![0, rows];
         }
         // several ranges per thread, taken by whichever thread is free
@@ -212,13 +212,13 @@ impl Csr {
             "a vector shorter than the matrix has columns"
         );
         let ptr = &self.row_ptr[lo..=lo + out.len()];
-        for (o, w) in out.iter_mut().zip(ptr.windows(2)) {
-            // SAFETY: the columns are below `ncols <= x.len()`.
-            let acc = unsafe { row_dot(&self.val[w[0]..w[1]], &self.col[w[0]..w[1]], x) };
+        // SAFETY: a `Csr`'s row pointers do not decrease and end at its
+        // entry count; its columns are below `ncols <= x.len()`.
+        unsafe {
             if add {
-                *o += acc;
+                rows_dot(ptr, &self.val, &self.col, x, |k, acc| out[k] += acc);
             } else {
-                *o = acc;
+                rows_dot(ptr, &self.val, &self.col, x, |k, acc| out[k] = acc);
             }
         }
     }
@@ -256,9 +256,59 @@ unsafe fn row_dot(vals: &[f64], cols: &[u32], x: &[f64]) -> f64 {
     a0 + a1
 }
 
-/// Products with fewer non-zeros run on one thread (one takes a few
-/// microseconds, about what handing half of it to another thread costs).
-const PARALLEL_NNZ: usize = 4_000;
+/// The products of consecutive sparse rows with `x`: row `k` holds the
+/// positions `ptr[k]..ptr[k + 1]` of `vals` and `cols`, and `store(k, s)`
+/// receives its product `s`, summed as [`row_dot`] sums (the same bits).
+/// One walk over the positions, with no slice made per row: the rows of
+/// `F` have one or two entries, and the two slices per row with their
+/// checks took more instructions than the row's sum (callgrind, the
+/// 47-node example: the right-hand side 21 % fewer, all products with `F`
+/// 25 % fewer, the whole simulation 5.6 % fewer).
+///
+/// # Safety
+/// `ptr` does not decrease, its last entry is at most `vals.len()` and
+/// `cols.len()`, and the columns at all those positions are below
+/// `x.len()`.
+#[inline(always)]
+unsafe fn rows_dot(
+    ptr: &[usize],
+    vals: &[f64],
+    cols: &[u32],
+    x: &[f64],
+    mut store: impl FnMut(usize, f64),
+) {
+    let Some((&first, ends)) = ptr.split_first() else {
+        return;
+    };
+    let mut p = first;
+    // SAFETY: `p < end <= vals.len(), cols.len()` by the caller's bounds
+    // on `ptr`, and the caller bounds the columns.
+    unsafe {
+        let at =
+            |p: usize| vals.get_unchecked(p) * x.get_unchecked(*cols.get_unchecked(p) as usize);
+        for (k, &end) in ends.iter().enumerate() {
+            let (mut a0, mut a1) = (0.0, 0.0);
+            while p + 1 < end {
+                a0 += at(p);
+                a1 += at(p + 1);
+                p += 2;
+            }
+            if p < end {
+                a0 += at(p);
+                p += 1;
+            }
+            store(k, a0 + a1);
+        }
+    }
+}
+
+/// Products with fewer non-zeros and rows together run on one thread
+/// (one takes a few microseconds, about what handing half of it to
+/// another thread costs). The rows count too: a row costs about as much
+/// as an entry, and `F` has about one entry per row (at 300 nodes 3,040
+/// entries in 2,400 rows: on one thread, these products were the longest
+/// serial part of a step).
+const PARALLEL_WORK: usize = 4_000;
 
 /// Row ranges per thread of the team.
 const ROW_PIECES_PER_THREAD: usize = 4;
@@ -1018,12 +1068,20 @@ impl SortedRows {
             x.len() >= self.ncols,
             "a vector shorter than the matrix has columns"
         );
-        for (k, &r) in self.rows[rows.clone()].iter().enumerate() {
-            let p = rows.start + k;
-            let (a, b) = (self.ptr[p], self.ptr[p + 1]);
-            // SAFETY: the columns are those of a `Csr`, below `ncols <=
-            // x.len()`.
-            out[r as usize - rows.start] = unsafe { row_dot(&self.val[a..b], &self.col[a..b], x) };
+        let order = &self.rows[rows.clone()];
+        // SAFETY: `ptr` counts up the lengths of a `Csr`'s rows to
+        // `val.len() == col.len()`, and the columns are those of the
+        // `Csr`, below `ncols <= x.len()`.
+        unsafe {
+            rows_dot(
+                &self.ptr[rows.start..=rows.end],
+                &self.val,
+                &self.col,
+                x,
+                |k, acc| {
+                    out[order[k] as usize - rows.start] = acc;
+                },
+            );
         }
     }
 }
@@ -1053,7 +1111,13 @@ impl crate::integrate::OdeSystem for LoopOde<'_> {
         let mut s = self.scratch.borrow_mut();
         let w = &mut *s;
         self.cl.f.apply_par(y, w, false);
-        values.copy_from_slice(&self.cl.jac_base);
+        // the copy by chunks on the team's threads (at 1,000 nodes it was
+        // a tenth of the serial instructions of the whole run)
+        let base = &self.cl.jac_base;
+        crate::team::chunked([&mut *values], &mut Vec::new(), &|r, [v]| {
+            v.copy_from_slice(&base[r]);
+            0.0
+        });
         let mlev = self.cl.saturation;
         for &(pos, k, v) in &self.cl.jac_terms {
             // derivative of the clamp: 1 inside (-M, M), 0 outside
@@ -1349,6 +1413,39 @@ mod tests {
             );
         }
         assert_eq!(Csr::default().nrows(), 0);
+    }
+
+    /// The products over many rows at once (`apply`, `apply_rows` on any
+    /// range, overwriting and adding, and the rows sorted by length) give
+    /// row by row the bits of the one-row product, which `row_product`
+    /// (a clamp's value in the switch location) uses: rows of 0 to 9
+    /// entries, odd and even, and empty ranges.
+    #[test]
+    fn products_of_many_rows_give_the_one_row_products_bits() {
+        let m = matrix(211);
+        let x: Vec<f64> = (0..211).map(|i| (i as f64 * 1.3).sin() * 1e3).collect();
+        let want: Vec<u64> = (0..211).map(|r| m.row_product(r, &x).to_bits()).collect();
+        let mut all = vec![f64::NAN; 211];
+        m.apply(&x, &mut all, false);
+        assert!(all.iter().zip(&want).all(|(a, &b)| a.to_bits() == b));
+        for (lo, hi) in [(0, 0), (0, 1), (5, 6), (17, 80), (80, 211), (210, 211)] {
+            let mut out = vec![f64::NAN; hi - lo];
+            m.apply_rows(lo, &x, &mut out, false);
+            let mut added = vec![0.0; hi - lo];
+            m.apply_rows(lo, &x, &mut added, true);
+            for (k, (a, b)) in out.iter().zip(&added).enumerate() {
+                assert_eq!(a.to_bits(), want[lo + k], "row {}", lo + k);
+                assert_eq!(b.to_bits(), want[lo + k], "row {} (added to 0)", lo + k);
+            }
+        }
+        let s = SortedRows::new(&m, vec![0, 3, 3, 100, 211]);
+        let mut sorted = vec![f64::NAN; 211];
+        for (lo, hi) in [(0, 3), (3, 3), (3, 100), (100, 211)] {
+            s.apply(lo..hi, &x, &mut sorted[lo..hi]);
+        }
+        assert!(sorted.iter().zip(&want).all(|(a, &b)| a.to_bits() == b));
+        // the rows hold sums of several terms, where the order shows
+        assert!((0..211).any(|r| m.row(r).0.len() >= 5));
     }
 
     #[test]

@@ -543,14 +543,13 @@ impl Kink {
 
 /// The clamp of argument `w` at `level`: -1, 0 (free) or 1 (the piece
 /// identifier of [`OdeSystem::linear_piece`] for a clamped system).
+///
+/// Written without branches (for a positive `level` at most one of the
+/// two comparisons holds; a NaN argument gives 0, as free), so that the
+/// passes over all the clamps vectorise.
+#[inline]
 pub fn clamp_state(w: f64, level: f64) -> i8 {
-    if w >= level {
-        1
-    } else if w <= -level {
-        -1
-    } else {
-        0
-    }
+    i8::from(w >= level) - i8::from(w <= -level)
 }
 
 /// The clamp states of all the arguments `w` at `level`, into `piece`

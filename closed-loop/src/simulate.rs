@@ -70,6 +70,13 @@ pub struct SimulationResult {
     pub adaptive_gains: Vec<f64>,
 }
 
+/// The plant's states are evaluated at the quadrature points in pieces of
+/// this many on the team's threads (the plant has a tenth or less of the
+/// loop's states: at 1,000 nodes 2,000, which in chunks of
+/// [`crate::team::CHUNK`] was one piece, the longest serial part of a
+/// step after the products with `F`).
+const GL_PIECE: usize = 512;
+
 const GL_X: [f64; 5] = [
     0.0,
     -0.538_469_310_105_683_1,
@@ -123,16 +130,17 @@ impl StepObserver for Recorder<'_> {
         // performance index on the plant, 5-point Gauss–Legendre per step
         let (mid, half) = (0.5 * (t_old + t_new), 0.5 * (t_new - t_old));
         let pd = self.plant_dim;
-        // the five points in one pass (by chunks on the team's threads),
+        // the five points in one pass (by pieces on the team's threads),
         // then the sums here, point by point (the same bits either way)
         let mut parts = self.gl.chunks_exact_mut(pd.max(1));
-        let points: [&mut [f64]; GL_X.len()] =
-            std::array::from_fn(|_| parts.next().unwrap_or_default());
-        crate::team::chunked(points, &mut self.scan, &|r, points| {
-            for (out, x) in points.into_iter().zip(GL_X) {
-                dense.eval(mid + half * x, r.clone(), out);
+        let points: [crate::team::Disjoint<'_>; GL_X.len()] =
+            std::array::from_fn(|_| crate::team::Disjoint::new(parts.next().unwrap_or_default()));
+        crate::team::pieces(pd.div_ceil(GL_PIECE), &|c| {
+            let r = c * GL_PIECE..((c + 1) * GL_PIECE).min(pd);
+            for (out, x) in points.iter().zip(GL_X) {
+                // SAFETY: the pieces' ranges are disjoint, each run once.
+                dense.eval(mid + half * x, r.clone(), unsafe { out.range(r.clone()) });
             }
-            0.0
         });
         let mut acc = 0.0;
         for (point, w) in self.gl.chunks_exact(pd.max(1)).zip(GL_W) {
