@@ -544,12 +544,13 @@ impl Kink {
 /// The clamp of argument `w` at `level`: -1, 0 (free) or 1 (the piece
 /// identifier of [`OdeSystem::linear_piece`] for a clamped system).
 ///
-/// Written without branches (for a positive `level` at most one of the
-/// two comparisons holds; a NaN argument gives 0, as free), so that the
-/// passes over all the clamps vectorise.
+/// Written without branches, so that the passes over all the clamps
+/// vectorise; the upper clamp wins when both comparisons hold (a level of
+/// zero or below), and a NaN argument is free.
 #[inline]
 pub fn clamp_state(w: f64, level: f64) -> i8 {
-    i8::from(w >= level) - i8::from(w <= -level)
+    let up = w >= level;
+    i8::from(up) - i8::from(!up & (w <= -level))
 }
 
 /// The clamp states of all the arguments `w` at `level`, into `piece`
@@ -2012,6 +2013,52 @@ impl Integrator for Rk4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The branch-free clamp state is the plain definition (upper clamp
+    /// first, then lower, else free) at and around the levels, at zeros of
+    /// both signs, infinities and NaN, for positive, zero, negative,
+    /// infinite and NaN levels.
+    #[test]
+    fn the_clamp_state_is_the_plain_definition() {
+        let plain = |w: f64, level: f64| -> i8 {
+            if w >= level {
+                1
+            } else if w <= -level {
+                -1
+            } else {
+                0
+            }
+        };
+        let levels = [2.5, 1e-300, 0.0, -0.0, -1.0, f64::INFINITY, f64::NAN];
+        let mut values = vec![
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for l in [2.5f64, 1e-300, 1.0] {
+            values.extend([
+                l,
+                -l,
+                l.next_up(),
+                l.next_down(),
+                -l.next_up(),
+                -l.next_down(),
+            ]);
+        }
+        let mut states = [0usize; 3];
+        for &level in &levels {
+            for &w in &values {
+                let s = clamp_state(w, level);
+                assert_eq!(s, plain(w, level), "w = {w:e}, level = {level:e}");
+                states[(s + 1) as usize] += 1;
+            }
+        }
+        assert!(states.iter().all(|&c| c > 5), "{states:?}");
+    }
 
     /// The backward differences `nabla^j p(t)`, `j = 0..=order`, of step
     /// `h` of the polynomial with coefficients `c` (lowest first).
