@@ -95,6 +95,116 @@ struct Built {
     load: Vec<(usize, u32)>,
 }
 
+/// Blocks per piece of the symbolic analysis on the team's threads.
+const BUILD_PIECE: usize = 64;
+
+/// Every block's symbolic analysis ([`build_block`]), in pieces of
+/// consecutive blocks on the team's threads (each block's result depends
+/// on its own entries alone, so the same for any number of threads); at
+/// 10,000 nodes it was about a seventh of what the leading thread of a
+/// run executed alone.
+fn build_blocks(
+    cp: &[usize],
+    ri: &[usize],
+    blocks: &[Vec<usize>],
+    block_of: &[u32],
+    local: &[usize],
+) -> Vec<Built> {
+    let pieces: Vec<std::sync::Mutex<Vec<Built>>> = (0..blocks.len().div_ceil(BUILD_PIECE))
+        .map(|_| std::sync::Mutex::new(Vec::new()))
+        .collect();
+    crate::team::pieces(pieces.len(), &|c| {
+        let mut scratch = BuildScratch::default();
+        let range = c * BUILD_PIECE..((c + 1) * BUILD_PIECE).min(blocks.len());
+        let mine: Vec<Built> = range
+            .map(|bl| build_block(cp, ri, bl, &blocks[bl], block_of, local, &mut scratch))
+            .collect();
+        *pieces[c].lock().expect("a piece is built by one thread") = mine;
+    });
+    pieces
+        .into_iter()
+        .flat_map(|p| p.into_inner().expect("no thread panicked"))
+        .collect()
+}
+
+/// Scratch of one block's symbolic analysis: its symmetrised pattern as
+/// bit-set rows (then the filled one), its entries, the elimination order
+/// and the inverse of that order.
+#[derive(Default)]
+struct BuildScratch {
+    rows: Vec<u64>,
+    entries: Vec<(usize, usize, usize)>,
+    order: Vec<usize>,
+    pos: Vec<usize>,
+}
+
+/// Block `bl` (global indices `b`, `local[g]` the position of `g` in
+/// `b`): its elimination order by minimum degree, the filled pattern in
+/// that order, and where each of its Jacobian entries goes.
+fn build_block(
+    cp: &[usize],
+    ri: &[usize],
+    bl: usize,
+    b: &[usize],
+    block_of: &[u32],
+    local: &[usize],
+    s: &mut BuildScratch,
+) -> Built {
+    let size = b.len();
+    let w = size.div_ceil(64).max(1);
+    let BuildScratch {
+        rows,
+        entries,
+        order,
+        pos,
+    } = s;
+    rows.clear();
+    rows.resize(size * w, 0);
+    entries.clear();
+    for &col in b {
+        for (k, &row) in ri[cp[col]..cp[col + 1]].iter().enumerate() {
+            if block_of[row] as usize == bl {
+                entries.push((cp[col] + k, row, col));
+                if row != col {
+                    let (u, v) = (local[row], local[col]);
+                    rows[u * w + v / 64] |= 1 << (v % 64);
+                    rows[v * w + u / 64] |= 1 << (u % 64);
+                }
+            }
+        }
+    }
+    minimum_degree(rows, size, order);
+    let idx: Vec<usize> = order.iter().map(|&k| b[k]).collect();
+    // position in elimination order of every local index
+    pos.clear();
+    pos.resize(size, 0);
+    for (k, &o) in order.iter().enumerate() {
+        pos[o] = k;
+    }
+    let mut adj_ptr = Vec::with_capacity(size + 1);
+    adj_ptr.push(0);
+    let mut list = Vec::new();
+    for k in 0..size {
+        let r = &rows[order[k] * w..order[k] * w + w];
+        for (j, &v) in order.iter().enumerate().skip(k + 1) {
+            if r[v / 64] >> (v % 64) & 1 == 1 {
+                list.push(j as u16);
+            }
+        }
+        adj_ptr.push(list.len());
+    }
+    let load = entries
+        .iter()
+        .map(|&(j, row, col)| (j, (pos[local[row]] * size + pos[local[col]]) as u32))
+        .collect();
+    Built {
+        idx,
+        adj_ptr,
+        adj: list,
+        load,
+    }
+}
+
 /// Consecutive blocks with their own storage (parts are factorised and
 /// solved independently, on different threads when there are several).
 struct Part {
@@ -195,60 +305,7 @@ impl BlockLu {
                 local[g] = k;
             }
         }
-        let mut built = Vec::with_capacity(blocks.len());
-        // position of every global index in elimination order
-        let mut pos = vec![0usize; n];
-        // scratch of a block: its symmetrised pattern as bit-set rows (then
-        // the filled one), its entries, the elimination order
-        let mut rows: Vec<u64> = Vec::new();
-        let mut entries: Vec<(usize, usize, usize)> = Vec::new();
-        let mut order = Vec::new();
-        for (bl, b) in blocks.iter().enumerate() {
-            let size = b.len();
-            let w = size.div_ceil(64).max(1);
-            rows.clear();
-            rows.resize(size * w, 0);
-            entries.clear();
-            for &col in b {
-                for (k, &row) in ri[cp[col]..cp[col + 1]].iter().enumerate() {
-                    if block_of[row] as usize == bl {
-                        entries.push((cp[col] + k, row, col));
-                        if row != col {
-                            let (u, v) = (local[row], local[col]);
-                            rows[u * w + v / 64] |= 1 << (v % 64);
-                            rows[v * w + u / 64] |= 1 << (u % 64);
-                        }
-                    }
-                }
-            }
-            minimum_degree(&mut rows, size, &mut order);
-            let idx: Vec<usize> = order.iter().map(|&k| b[k]).collect();
-            for (k, &g) in idx.iter().enumerate() {
-                pos[g] = k;
-            }
-            let mut adj_ptr = Vec::with_capacity(size + 1);
-            adj_ptr.push(0);
-            let mut list = Vec::new();
-            for k in 0..size {
-                let r = &rows[order[k] * w..order[k] * w + w];
-                for (j, &v) in order.iter().enumerate().skip(k + 1) {
-                    if r[v / 64] >> (v % 64) & 1 == 1 {
-                        list.push(j as u16);
-                    }
-                }
-                adj_ptr.push(list.len());
-            }
-            let load = entries
-                .iter()
-                .map(|&(j, row, col)| (j, (pos[row] * size + pos[col]) as u32))
-                .collect();
-            built.push(Built {
-                idx,
-                adj_ptr,
-                adj: list,
-                load,
-            });
-        }
+        let built = build_blocks(cp, ri, blocks, block_of, &local);
         // parts of about equal fill when a split pays
         let fill: usize = built.iter().map(|b| b.adj.len()).sum();
         // several parts per thread, taken by whichever thread is free

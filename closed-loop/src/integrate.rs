@@ -556,8 +556,13 @@ pub fn clamp_state(w: f64, level: f64) -> i8 {
 /// The clamp states of all the arguments `w` at `level`, into `piece`
 /// (cleared first): the linear piece of a clamped system.
 pub fn clamp_states(w: &[f64], level: f64, piece: &mut Vec<i8>) {
-    piece.clear();
-    piece.extend(w.iter().map(|&a| clamp_state(a, level)));
+    // written in place (an `extend` of the states did not vectorise: about
+    // nine instructions a clamp, at 10,000 nodes a fifth of what the
+    // leading thread runs alone)
+    piece.resize(w.len(), 0);
+    for (p, &a) in piece.iter_mut().zip(w) {
+        *p = clamp_state(a, level);
+    }
 }
 
 /// What [`Bdf`] tracks of a system's clamps.
@@ -575,8 +580,11 @@ struct Switches<'c> {
     /// [`Switches::locate`])
     end_known: bool,
     kinks: Vec<Kink>,
-    /// the differences `d[0..=2]` before they were moved
-    saved: Vec<Vec<f64>>,
+    /// the entries of `d[0..=2]` the move changed, `(j, i, d[j][i])`
+    /// before it, in the order changed (the kinks' columns are sparse, so
+    /// these few entries, not whole vectors, are what a rejected step
+    /// puts back)
+    saved: Vec<(usize, usize, f64)>,
     /// whether the differences were moved to a new piece in this step
     moved: bool,
     column: Vec<(usize, f64)>,
@@ -721,15 +729,13 @@ impl<'c> Switches<'c> {
     /// quadratic `J (s - t*)^2 / 2` to the past, which changes `d[0..=2]`.
     fn move_differences(&mut self, d: &mut [Vec<f64>], order: usize, t: f64, h: f64) {
         let kept = order.min(2) + 1;
-        self.saved.resize_with(kept, Vec::new);
-        for (s, dj) in self.saved.iter_mut().zip(d.iter()) {
-            s.clone_from(dj);
-        }
+        self.saved.clear();
         self.moved = true;
         for kink in &self.kinks {
             let c = kink.differences(t, h);
             for &(i, v) in &kink.jump {
-                for (dj, cj) in d[..kept].iter_mut().zip(c) {
+                for (j, (dj, cj)) in d[..kept].iter_mut().zip(c).enumerate() {
+                    self.saved.push((j, i, dj[i]));
                     dj[i] += cj * v;
                 }
             }
@@ -762,8 +768,9 @@ impl<'c> Switches<'c> {
     /// Puts back the differences of the step's start (a rejected step).
     fn restore(&mut self, d: &mut [Vec<f64>]) {
         if self.moved {
-            for (dj, s) in d.iter_mut().zip(&self.saved) {
-                dj.copy_from_slice(s);
+            // in reverse, so that an entry changed twice gets its first value
+            for &(j, i, v) in self.saved.iter().rev() {
+                d[j][i] = v;
             }
             self.moved = false;
         }
@@ -2013,6 +2020,43 @@ impl Integrator for Rk4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A rejected step puts back exactly the differences before the move:
+    /// kinks whose columns overlap (an entry moved twice), at orders 1, 2
+    /// and 5 (one, two and three differences moved).
+    #[test]
+    fn a_rejected_step_puts_back_the_moved_differences() {
+        let n = 9;
+        for order in [1usize, 2, 5] {
+            let mut d: Vec<Vec<f64>> = (0..=order)
+                .map(|j| {
+                    (0..n)
+                        .map(|i| ((i * 7 + j * 3) as f64 * 0.37).sin())
+                        .collect()
+                })
+                .collect();
+            let before = d.clone();
+            let mut sw = Switches::new(None, &[]);
+            sw.kinks = vec![
+                Kink {
+                    t: 0.25,
+                    jump: vec![(1, 2.0), (4, -1.5), (8, 0.75)],
+                },
+                Kink {
+                    t: 0.75,
+                    jump: vec![(4, 3.0), (0, 1.0)],
+                },
+            ];
+            sw.move_differences(&mut d, order, 1.0, 0.5);
+            let moved = (0..=order.min(2)).filter(|&j| d[j] != before[j]).count();
+            assert_eq!(moved, order.min(2) + 1, "order {order}");
+            sw.restore(&mut d);
+            for (a, b) in d.iter().flatten().zip(before.iter().flatten()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "order {order}");
+            }
+            assert!(!sw.moved);
+        }
+    }
 
     /// The branch-free clamp state is the plain definition (upper clamp
     /// first, then lower, else free) at and around the levels, at zeros of

@@ -166,7 +166,10 @@ impl StepObserver for Recorder<'_> {
         self.out.t_stop = t_new;
         if let Some(cl) = self.cl {
             cl.saturated_inputs(y, &mut self.w);
-            if self.w.iter().any(|v| v.abs() >= cl.saturation) {
+            // without an early exit, so that it vectorises (most steps have
+            // no saturated input, and the whole vector is read anyway)
+            let m = cl.saturation;
+            if self.w.iter().fold(false, |any, v| any | (v.abs() >= m)) {
                 let first = self.out.saturation_span.map_or(t_new, |s| s.0);
                 self.out.saturation_span = Some((first, t_new));
             }
