@@ -132,9 +132,15 @@ impl Csr {
             x.len() >= self.ncols,
             "a vector shorter than the matrix has columns"
         );
-        let (cols, vals) = self.row(r);
-        // SAFETY: the columns are below `ncols <= x.len()`.
-        unsafe { row_dot(vals, cols, x) }
+        let mut sum = 0.0;
+        // SAFETY: a `Csr`'s row pointers do not decrease and end at its
+        // entry count; its columns are below `ncols <= x.len()`.
+        unsafe {
+            rows_dot(&self.row_ptr[r..=r + 1], &self.val, &self.col, x, |_, s| {
+                sum = s
+            });
+        }
+        sum
     }
 
     /// Number of stored entries.
@@ -224,41 +230,13 @@ impl Csr {
     }
 }
 
-/// The product of one sparse row (`vals` at columns `cols`) with `x`,
-/// summed by two accumulators (even and odd positions, added at the end),
-/// which halves the chain of dependent additions. Every product with `M`
-/// goes through it, so that all of them give the same bits.
-///
-/// # Safety
-/// Every `cols[k]` is below `x.len()` (the callers check `x` against the
-/// matrix's column count, which bounds every column index of a [`Csr`]).
-/// Without the bounds checks a whole step of the 47-node example is about
-/// 7 % faster.
-#[inline]
-unsafe fn row_dot(vals: &[f64], cols: &[u32], x: &[f64]) -> f64 {
-    let n = vals.len().min(cols.len());
-    let (mut a0, mut a1) = (0.0, 0.0);
-    let mut k = 0;
-    // SAFETY: `k, k + 1 < n` bound the positions in `vals` and `cols`, and
-    // the caller bounds the columns.
-    unsafe {
-        let at =
-            |k: usize| vals.get_unchecked(k) * x.get_unchecked(*cols.get_unchecked(k) as usize);
-        while k + 1 < n {
-            a0 += at(k);
-            a1 += at(k + 1);
-            k += 2;
-        }
-        if k < n {
-            a0 += at(k);
-        }
-    }
-    a0 + a1
-}
-
 /// The products of consecutive sparse rows with `x`: row `k` holds the
 /// positions `ptr[k]..ptr[k + 1]` of `vals` and `cols`, and `store(k, s)`
-/// receives its product `s`, summed as [`row_dot`] sums (the same bits).
+/// receives its product `s`. Each row is summed by two accumulators (even
+/// and odd positions, added at the end), which halves the chain of
+/// dependent additions. Every product with `M` and `F`, of one row or of
+/// many, goes through it, so that all of them give the same bits; without
+/// bounds checks a whole step of the 47-node example is about 7 % faster.
 /// One walk over the positions, with no slice made per row: the rows of
 /// `F` have one or two entries, and the two slices per row with their
 /// checks took more instructions than the row's sum (callgrind, the
