@@ -195,6 +195,8 @@ impl Csr {
 
     /// `out[r - lo] += (self * x)[r]` for the rows `r` of `rows` (sorted)
     /// in `lo .. lo + out.len()`: for a matrix with few non-empty rows.
+    // inlined, so that the wide versions of its callers widen it too
+    #[inline(always)]
     pub fn add_listed_rows(&self, rows: &[u32], lo: usize, x: &[f64], out: &mut [f64]) {
         let first = rows.partition_point(|&r| (r as usize) < lo);
         for &r in &rows[first..] {
@@ -213,18 +215,28 @@ impl Csr {
 
     /// Rows `lo .. lo + out.len()` of `self * x` into `out`.
     pub(crate) fn apply_rows(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
-        assert!(
-            x.len() >= self.ncols,
-            "a vector shorter than the matrix has columns"
-        );
-        let ptr = &self.row_ptr[lo..=lo + out.len()];
-        // SAFETY: a `Csr`'s row pointers do not decrease and end at its
-        // entry count; its columns are below `ncols <= x.len()`.
-        unsafe {
-            if add {
-                rows_dot(ptr, &self.val, &self.col, x, |k, acc| out[k] += acc);
-            } else {
-                rows_dot(ptr, &self.val, &self.col, x, |k, acc| out[k] = acc);
+        crate::wide::pick!(
+            self.apply_rows_avx2(lo, x, out, add),
+            self.apply_rows_base(lo, x, out, add)
+        )
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::apply_rows`], compiled twice ([`crate::wide`]).
+        fn apply_rows_base / apply_rows_avx2(&self, lo: usize, x: &[f64], out: &mut [f64], add: bool) {
+            assert!(
+                x.len() >= self.ncols,
+                "a vector shorter than the matrix has columns"
+            );
+            let ptr = &self.row_ptr[lo..=lo + out.len()];
+            // SAFETY: a `Csr`'s row pointers do not decrease and end at its
+            // entry count; its columns are below `ncols <= x.len()`.
+            unsafe {
+                if add {
+                    rows_dot(ptr, &self.val, &self.col, x, |k, acc| out[k] += acc);
+                } else {
+                    rows_dot(ptr, &self.val, &self.col, x, |k, acc| out[k] = acc);
+                }
             }
         }
     }
@@ -532,12 +544,22 @@ impl ClosedLoop {
     /// chunks' sums are added in chunk order, so the bits do not depend on
     /// the number of threads.
     pub fn observer_error_sq(&self, z: &[f64]) -> f64 {
-        let pd = self.plant_dim();
-        let mut sums = Vec::new();
-        crate::team::scan(self.dim() - pd, &mut sums, &|r| {
-            estimate_error_sq(z, self.n, &self.est_groups, pd + r.start..pd + r.end)
-        });
-        sums.iter().sum()
+        crate::wide::pick!(
+            self.observer_error_sq_avx2(z),
+            self.observer_error_sq_base(z)
+        )
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::observer_error_sq`], compiled twice ([`crate::wide`]).
+        fn observer_error_sq_base / observer_error_sq_avx2(&self, z: &[f64]) -> f64 {
+            let pd = self.plant_dim();
+            let mut sums = Vec::new();
+            crate::team::scan(self.dim() - pd, &mut sums, &|r| {
+                estimate_error_sq(z, self.n, &self.est_groups, pd + r.start..pd + r.end)
+            });
+            sums.iter().sum()
+        }
     }
 }
 
@@ -545,6 +567,8 @@ impl ClosedLoop {
 /// node `i`'s estimates fill `groups[i]..groups[i + 1]` (`n` entries each,
 /// estimating `x_i = z[i n..(i + 1) n]`); `range` may start or end inside
 /// an estimate.
+// inlined, so that the wide versions of its callers widen it too
+#[inline(always)]
 fn estimate_error_sq(z: &[f64], n: usize, groups: &[usize], range: std::ops::Range<usize>) -> f64 {
     let (mut g, hi) = (range.start, range.end);
     // the node whose group holds `g`
@@ -965,22 +989,32 @@ impl<'a> LoopOde<'a> {
     /// MODEL.md §4–6 assembled: `dz = M z + G sat_M(F z)`; `args` sees
     /// the clamp arguments `F z` before they are clamped.
     fn rhs_clamped(&self, z: &[f64], dz: &mut [f64], args: &mut dyn FnMut(&[f64])) {
-        let mut s = self.scratch.borrow_mut();
-        let w = &mut *s;
-        self.cl.f.apply_par(z, w, false);
-        args(w);
-        let mlev = self.cl.saturation;
-        for v in w.iter_mut() {
-            *v = v.clamp(-mlev, mlev);
+        crate::wide::pick!(
+            self.rhs_clamped_avx2(z, dz, args),
+            self.rhs_clamped_base(z, dz, args)
+        )
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::rhs_clamped`], compiled twice ([`crate::wide`]).
+        fn rhs_clamped_base / rhs_clamped_avx2(&self, z: &[f64], dz: &mut [f64], args: &mut dyn FnMut(&[f64])) {
+            let mut s = self.scratch.borrow_mut();
+            let w = &mut *s;
+            self.cl.f.apply_par(z, w, false);
+            args(w);
+            let mlev = self.cl.saturation;
+            for v in w.iter_mut() {
+                *v = v.clamp(-mlev, mlev);
+            }
+            let w: &[f64] = w;
+            let m = &self.m_rows;
+            crate::team::ranges(dz, &m.bounds, &|rows, piece| {
+                m.apply(rows.clone(), z, piece);
+                self.cl
+                    .g
+                    .add_listed_rows(&self.cl.g_rows, rows.start, w, piece);
+            });
         }
-        let w: &[f64] = w;
-        let m = &self.m_rows;
-        crate::team::ranges(dz, &m.bounds, &|rows, piece| {
-            m.apply(rows.clone(), z, piece);
-            self.cl
-                .g
-                .add_listed_rows(&self.cl.g_rows, rows.start, w, piece);
-        });
     }
 }
 
@@ -1041,6 +1075,8 @@ impl SortedRows {
     }
 
     /// `out = (M x)[rows]` for the rows `rows` (one of the ranges).
+    // inlined, so that the wide versions of its callers widen it too
+    #[inline(always)]
     fn apply(&self, rows: std::ops::Range<usize>, x: &[f64], out: &mut [f64]) {
         assert!(
             x.len() >= self.ncols,

@@ -538,81 +538,88 @@ impl Part {
     }
 
     fn factor(&mut self, c: f64, jac: &[f64]) -> bool {
-        let same_c = c.to_bits() == self.loaded_c.to_bits();
-        self.loaded_c = c;
-        let mut d = 0;
-        for blk in &self.blocks {
-            let b = blk.idx.len();
-            // unchanged blocks keep their factors (a saturation switch
-            // changes a few blocks)
-            let mut same = same_c;
-            for (&(j, _), old) in self.load[blk.load.clone()]
-                .iter()
-                .zip(&mut self.loaded[blk.load.clone()])
-            {
-                same &= jac[j].to_bits() == old.to_bits();
-                *old = jac[j];
-            }
-            if same {
-                d += b;
-                continue;
-            }
-            let a = &mut self.scratch[..b * b];
-            for &(j, p) in &self.load[blk.load.clone()] {
-                a[p as usize] = -c * jac[j];
-            }
-            for k in 0..b {
-                a[k * b + k] += 1.0;
-            }
-            let base = blk.adj_ptr[0];
-            let mut ok = true;
-            for k in 0..b {
-                let (s, e) = (blk.adj_ptr[k] - base, blk.adj_ptr[k + 1] - base);
-                let nb = &blk.adj[s..e];
-                let pivot = a[k * b + k];
-                let col_max = nb
+        crate::wide::pick!(self.factor_avx2(c, jac), self.factor_base(c, jac))
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::factor`], compiled twice ([`crate::wide`]).
+        fn factor_base / factor_avx2(&mut self, c: f64, jac: &[f64]) -> bool {
+            let same_c = c.to_bits() == self.loaded_c.to_bits();
+            self.loaded_c = c;
+            let mut d = 0;
+            for blk in &self.blocks {
+                let b = blk.idx.len();
+                // unchanged blocks keep their factors (a saturation switch
+                // changes a few blocks)
+                let mut same = same_c;
+                for (&(j, _), old) in self.load[blk.load.clone()]
                     .iter()
-                    .map(|&i| a[i as usize * b + k].abs())
-                    .fold(pivot.abs(), f64::max);
-                if !pivot.is_finite() || pivot.abs() <= PIVOT_TOLERANCE * col_max {
-                    ok = false;
-                    break;
+                    .zip(&mut self.loaded[blk.load.clone()])
+                {
+                    same &= jac[j].to_bits() == old.to_bits();
+                    *old = jac[j];
                 }
-                let inv = 1.0 / pivot;
-                for &i in nb {
-                    let i = i as usize;
-                    let l = a[i * b + k] * inv;
-                    a[i * b + k] = l;
-                    if l != 0.0 {
-                        for &j in nb {
-                            let j = j as usize;
-                            a[i * b + j] -= l * a[k * b + j];
+                if same {
+                    d += b;
+                    continue;
+                }
+                let a = &mut self.scratch[..b * b];
+                for &(j, p) in &self.load[blk.load.clone()] {
+                    a[p as usize] = -c * jac[j];
+                }
+                for k in 0..b {
+                    a[k * b + k] += 1.0;
+                }
+                let base = blk.adj_ptr[0];
+                let mut ok = true;
+                for k in 0..b {
+                    let (s, e) = (blk.adj_ptr[k] - base, blk.adj_ptr[k + 1] - base);
+                    let nb = &blk.adj[s..e];
+                    let pivot = a[k * b + k];
+                    let col_max = nb
+                        .iter()
+                        .map(|&i| a[i as usize * b + k].abs())
+                        .fold(pivot.abs(), f64::max);
+                    if !pivot.is_finite() || pivot.abs() <= PIVOT_TOLERANCE * col_max {
+                        ok = false;
+                        break;
+                    }
+                    let inv = 1.0 / pivot;
+                    for &i in nb {
+                        let i = i as usize;
+                        let l = a[i * b + k] * inv;
+                        a[i * b + k] = l;
+                        if l != 0.0 {
+                            for &j in nb {
+                                let j = j as usize;
+                                a[i * b + j] -= l * a[k * b + j];
+                            }
                         }
                     }
+                    self.inv_diag[d + k] = inv;
+                    for (q, &i) in nb.iter().enumerate() {
+                        let i = i as usize;
+                        self.lower[blk.lower_at[s + q] as usize] = a[i * b + k];
+                        self.back[blk.back_at[s + q] as usize] = a[k * b + i] * inv;
+                    }
                 }
-                self.inv_diag[d + k] = inv;
-                for (q, &i) in nb.iter().enumerate() {
-                    let i = i as usize;
-                    self.lower[blk.lower_at[s + q] as usize] = a[i * b + k];
-                    self.back[blk.back_at[s + q] as usize] = a[k * b + i] * inv;
+                // back to zero: only the filled pattern was written
+                for k in 0..b {
+                    a[k * b + k] = 0.0;
+                    for &i in &blk.adj[blk.adj_ptr[k] - base..blk.adj_ptr[k + 1] - base] {
+                        let i = i as usize;
+                        a[i * b + k] = 0.0;
+                        a[k * b + i] = 0.0;
+                    }
                 }
-            }
-            // back to zero: only the filled pattern was written
-            for k in 0..b {
-                a[k * b + k] = 0.0;
-                for &i in &blk.adj[blk.adj_ptr[k] - base..blk.adj_ptr[k + 1] - base] {
-                    let i = i as usize;
-                    a[i * b + k] = 0.0;
-                    a[k * b + i] = 0.0;
+                if !ok {
+                    self.loaded_c = f64::NAN;
+                    return false;
                 }
+                d += b;
             }
-            if !ok {
-                self.loaded_c = f64::NAN;
-                return false;
-            }
-            d += b;
+            true
         }
-        true
     }
 
     /// `y <- (L U)^-1 y` for one group (`y` its blocks' entries in
@@ -625,24 +632,31 @@ impl Part {
     /// lists are made, not at every update: that took the 47-node run's
     /// group solves from 66.4 M instructions to 41.8 M.
     fn solve_group(&self, g: &Group, y: &mut [f64]) {
-        let y = &mut y[..g.dim];
-        let ops = g.ops.clone();
-        let (rows, srcs) = (&self.fwd_row[ops.clone()], &self.fwd_src[ops.clone()]);
-        for ((&i, &k), &l) in rows.iter().zip(srcs).zip(&self.lower[ops.clone()]) {
-            // SAFETY: `interleave` checked every index of the group's
-            // lists against its `dim`, the length of `y`.
-            unsafe {
-                *y.get_unchecked_mut(i as usize) -= l * *y.get_unchecked(k as usize);
+        crate::wide::pick!(self.solve_group_avx2(g, y), self.solve_group_base(g, y))
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::solve_group`], compiled twice ([`crate::wide`]).
+        fn solve_group_base / solve_group_avx2(&self, g: &Group, y: &mut [f64]) {
+            let y = &mut y[..g.dim];
+            let ops = g.ops.clone();
+            let (rows, srcs) = (&self.fwd_row[ops.clone()], &self.fwd_src[ops.clone()]);
+            for ((&i, &k), &l) in rows.iter().zip(srcs).zip(&self.lower[ops.clone()]) {
+                // SAFETY: `interleave` checked every index of the group's
+                // lists against its `dim`, the length of `y`.
+                unsafe {
+                    *y.get_unchecked_mut(i as usize) -= l * *y.get_unchecked(k as usize);
+                }
             }
-        }
-        for (yk, &inv) in y.iter_mut().zip(&self.inv_diag[g.diag..]) {
-            *yk *= inv;
-        }
-        let (rows, cols) = (&self.bwd_row[ops.clone()], &self.bwd_col[ops.clone()]);
-        for ((&i, &k), &u) in rows.iter().zip(cols).zip(&self.back[ops]) {
-            // SAFETY: as above.
-            unsafe {
-                *y.get_unchecked_mut(i as usize) -= u * *y.get_unchecked(k as usize);
+            for (yk, &inv) in y.iter_mut().zip(&self.inv_diag[g.diag..]) {
+                *yk *= inv;
+            }
+            let (rows, cols) = (&self.bwd_row[ops.clone()], &self.bwd_col[ops.clone()]);
+            for ((&i, &k), &u) in rows.iter().zip(cols).zip(&self.back[ops]) {
+                // SAFETY: as above.
+                unsafe {
+                    *y.get_unchecked_mut(i as usize) -= u * *y.get_unchecked(k as usize);
+                }
             }
         }
     }
@@ -655,47 +669,62 @@ impl Part {
         y: &crate::team::Disjoint<'_>,
         dcorr: &crate::team::Disjoint<'_>,
     ) -> bool {
-        let mut work = std::mem::take(&mut self.work);
-        let mut sums = std::mem::take(&mut self.sums);
-        let mut finite = true;
-        for g in &self.groups {
-            let w = &mut work[..g.dim];
-            let mut at = 0;
-            for blk in &self.blocks[g.blocks.clone()] {
-                for (wk, &i) in w[at..].iter_mut().zip(&blk.idx) {
-                    let i = i as usize;
-                    let f = x.f[i];
-                    finite &= f.is_finite();
-                    // SAFETY: index `i` belongs to this block alone, and
-                    // the block to this part alone.
-                    *wk = x.c * f - x.psi[i] - unsafe { *dcorr.at(i) };
-                }
-                at += blk.idx.len();
-            }
-            self.solve_group(g, w);
-            let mut at = 0;
-            for (blk, sum) in self.blocks[g.blocks.clone()]
-                .iter()
-                .zip(&mut sums[g.blocks.clone()])
-            {
-                let mut s = 0.0;
-                for (&v, &i) in w[at..].iter().zip(&blk.idx) {
-                    let i = i as usize;
-                    let e = v * x.inv_scale[i];
-                    s += e * e;
-                    // SAFETY: as above.
-                    unsafe {
-                        *y.at(i) += v;
-                        *dcorr.at(i) += v;
+        crate::wide::pick!(
+            self.correct_avx2(x, y, dcorr),
+            self.correct_base(x, y, dcorr)
+        )
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::correct`], compiled twice ([`crate::wide`]).
+        fn correct_base / correct_avx2(
+            &mut self,
+            x: &Correction<'_>,
+            y: &crate::team::Disjoint<'_>,
+            dcorr: &crate::team::Disjoint<'_>,
+        ) -> bool {
+            let mut work = std::mem::take(&mut self.work);
+            let mut sums = std::mem::take(&mut self.sums);
+            let mut finite = true;
+            for g in &self.groups {
+                let w = &mut work[..g.dim];
+                let mut at = 0;
+                for blk in &self.blocks[g.blocks.clone()] {
+                    for (wk, &i) in w[at..].iter_mut().zip(&blk.idx) {
+                        let i = i as usize;
+                        let f = x.f[i];
+                        finite &= f.is_finite();
+                        // SAFETY: index `i` belongs to this block alone, and
+                        // the block to this part alone.
+                        *wk = x.c * f - x.psi[i] - unsafe { *dcorr.at(i) };
                     }
+                    at += blk.idx.len();
                 }
-                *sum = s;
-                at += blk.idx.len();
+                self.solve_group(g, w);
+                let mut at = 0;
+                for (blk, sum) in self.blocks[g.blocks.clone()]
+                    .iter()
+                    .zip(&mut sums[g.blocks.clone()])
+                {
+                    let mut s = 0.0;
+                    for (&v, &i) in w[at..].iter().zip(&blk.idx) {
+                        let i = i as usize;
+                        let e = v * x.inv_scale[i];
+                        s += e * e;
+                        // SAFETY: as above.
+                        unsafe {
+                            *y.at(i) += v;
+                            *dcorr.at(i) += v;
+                        }
+                    }
+                    *sum = s;
+                    at += blk.idx.len();
+                }
             }
+            self.work = work;
+            self.sums = sums;
+            finite
         }
-        self.work = work;
-        self.sums = sums;
-        finite
     }
 
     /// Solves in place in the global vector shared with the other parts:

@@ -388,52 +388,62 @@ fn compute_r(order: usize, factor: f64) -> Vec<f64> {
 /// every chunk into a fresh allocation first: the 47-node run's rescalings
 /// took 16.2 M instructions, now 9.8 M; the same bits.)
 fn change_d(d: &mut [Vec<f64>], order: usize, factor: f64) {
-    let k = order + 1;
-    let r = compute_r(order, factor);
-    let u = compute_r(order, 1.0);
-    let mut ru = vec![0.0; k * k];
-    for i in 0..k {
-        for j in 0..k {
-            let mut s = 0.0;
-            for l in 0..k {
-                s += r[i * k + l] * u[l * k + j];
-            }
-            ru[i * k + j] = s;
-        }
-    }
-    // the non-zero coefficients of each new difference, in the order of
-    // the old ones
-    let terms: Vec<Vec<(usize, f64)>> = (0..k)
-        .map(|j| {
-            (0..k)
-                .map(|i| (i, ru[i * k + j]))
-                .filter(|&(_, c)| c != 0.0)
-                .collect()
-        })
-        .collect();
-    let mut sums = Vec::new();
-    team::chunked(d_slices(d), &mut sums, &|r, mut v| {
-        // eight entries at a time: their old differences on the stack,
-        // then the new ones, each a sum over the old in their order
-        const LANES: usize = 8;
-        for lo in (0..r.len()).step_by(LANES) {
-            let m = LANES.min(r.len() - lo);
-            let mut old = [[0.0; LANES]; MAX_ORDER + 1];
-            for (o, vi) in old[..k].iter_mut().zip(v.iter()) {
-                o[..m].copy_from_slice(&vi[lo..lo + m]);
-            }
-            for (out, tj) in v[..k].iter_mut().zip(&terms) {
-                let mut acc = [0.0; LANES];
-                for &(i, c) in tj {
-                    for (a, &x) in acc.iter_mut().zip(&old[i]) {
-                        *a += c * x;
-                    }
+    crate::wide::pick!(
+        change_d_avx2(d, order, factor),
+        change_d_base(d, order, factor)
+    )
+}
+
+crate::wide::twice! {
+    /// The body of [`change_d`], compiled twice ([`crate::wide`]).
+    fn change_d_base / change_d_avx2(d: &mut [Vec<f64>], order: usize, factor: f64) {
+        let k = order + 1;
+        let r = compute_r(order, factor);
+        let u = compute_r(order, 1.0);
+        let mut ru = vec![0.0; k * k];
+        for i in 0..k {
+            for j in 0..k {
+                let mut s = 0.0;
+                for l in 0..k {
+                    s += r[i * k + l] * u[l * k + j];
                 }
-                out[lo..lo + m].copy_from_slice(&acc[..m]);
+                ru[i * k + j] = s;
             }
         }
-        0.0
-    });
+        // the non-zero coefficients of each new difference, in the order of
+        // the old ones
+        let terms: Vec<Vec<(usize, f64)>> = (0..k)
+            .map(|j| {
+                (0..k)
+                    .map(|i| (i, ru[i * k + j]))
+                    .filter(|&(_, c)| c != 0.0)
+                    .collect()
+            })
+            .collect();
+        let mut sums = Vec::new();
+        team::chunked(d_slices(d), &mut sums, &|r, mut v| {
+            // eight entries at a time: their old differences on the stack,
+            // then the new ones, each a sum over the old in their order
+            const LANES: usize = 8;
+            for lo in (0..r.len()).step_by(LANES) {
+                let m = LANES.min(r.len() - lo);
+                let mut old = [[0.0; LANES]; MAX_ORDER + 1];
+                for (o, vi) in old[..k].iter_mut().zip(v.iter()) {
+                    o[..m].copy_from_slice(&vi[lo..lo + m]);
+                }
+                for (out, tj) in v[..k].iter_mut().zip(&terms) {
+                    let mut acc = [0.0; LANES];
+                    for &(i, c) in tj {
+                        for (a, &x) in acc.iter_mut().zip(&old[i]) {
+                            *a += c * x;
+                        }
+                    }
+                    out[lo..lo + m].copy_from_slice(&acc[..m]);
+                }
+            }
+            0.0
+        });
+    }
 }
 
 /// `y = d[0] + d[1] + ...` (the prediction, the same sums as the step's
@@ -456,6 +466,8 @@ fn predict(d: &[Vec<f64>], y: &mut [f64], dcorr: &mut [f64], sums: &mut Vec<f64>
 /// `D_1..=D_k`), one pass per difference over the chunk (in cache). Every
 /// prediction is made here, so it has the same bits whichever pass makes
 /// it.
+// inlined, so that the wide versions of its callers widen it too
+#[inline(always)]
 fn prediction_sums<'d>(
     d0: &[f64],
     rest: impl Iterator<Item = &'d [f64]>,
@@ -474,6 +486,8 @@ fn prediction_sums<'d>(
 }
 
 /// The inverse error weights `1 / (atol + rtol |y|)` of one chunk.
+// inlined, so that the wide versions of its callers widen it too
+#[inline(always)]
 fn inverse_weights(w: &mut [f64], y: &[f64], rtol: f64, atol: f64) {
     for (w, yv) in w.iter_mut().zip(y) {
         *w = 1.0 / (atol + rtol * yv.abs());
@@ -498,25 +512,34 @@ struct BdfDense<'a> {
 
 impl DenseOutput for BdfDense<'_> {
     fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
-        let mut p = [0.0; MAX_ORDER + 1];
-        let mut acc = 1.0;
-        for k in 0..self.order {
-            let shift = self.t - self.h * k as f64;
-            acc *= (t - shift) / (self.h * (k + 1) as f64);
-            p[k] = acc;
-        }
-        // one pass per difference (vectorised)
-        out.copy_from_slice(&self.d[0][range.clone()]);
-        for k in 0..self.order {
-            for (o, &x) in out.iter_mut().zip(&self.d[k + 1][range.clone()]) {
-                *o += x * p[k];
+        crate::wide::pick!(self.eval_avx2(t, range, out), self.eval_base(t, range, out))
+    }
+}
+
+impl BdfDense<'_> {
+    crate::wide::twice! {
+        /// The body of [`DenseOutput::eval`], compiled twice ([`crate::wide`]).
+        fn eval_base / eval_avx2(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
+            let mut p = [0.0; MAX_ORDER + 1];
+            let mut acc = 1.0;
+            for k in 0..self.order {
+                let shift = self.t - self.h * k as f64;
+                acc *= (t - shift) / (self.h * (k + 1) as f64);
+                p[k] = acc;
             }
-        }
-        for kink in self.kinks.iter().filter(|k| t < k.t) {
-            let q = 0.5 * (t - kink.t) * (t - kink.t);
-            for &(i, v) in &kink.jump {
-                if range.contains(&i) {
-                    out[i - range.start] -= q * v;
+            // one pass per difference (vectorised)
+            out.copy_from_slice(&self.d[0][range.clone()]);
+            for k in 0..self.order {
+                for (o, &x) in out.iter_mut().zip(&self.d[k + 1][range.clone()]) {
+                    *o += x * p[k];
+                }
+            }
+            for kink in self.kinks.iter().filter(|k| t < k.t) {
+                let q = 0.5 * (t - kink.t) * (t - kink.t);
+                for &(i, v) in &kink.jump {
+                    if range.contains(&i) {
+                        out[i - range.start] -= q * v;
+                    }
                 }
             }
         }
@@ -556,12 +579,22 @@ pub fn clamp_state(w: f64, level: f64) -> i8 {
 /// The clamp states of all the arguments `w` at `level`, into `piece`
 /// (cleared first): the linear piece of a clamped system.
 pub fn clamp_states(w: &[f64], level: f64, piece: &mut Vec<i8>) {
-    // written in place (an `extend` of the states did not vectorise: about
-    // nine instructions a clamp, at 10,000 nodes a fifth of what the
-    // leading thread runs alone)
-    piece.resize(w.len(), 0);
-    for (p, &a) in piece.iter_mut().zip(w) {
-        *p = clamp_state(a, level);
+    crate::wide::pick!(
+        clamp_states_avx2(w, level, piece),
+        clamp_states_base(w, level, piece)
+    )
+}
+
+crate::wide::twice! {
+    /// The body of [`clamp_states`], compiled twice ([`crate::wide`]).
+    fn clamp_states_base / clamp_states_avx2(w: &[f64], level: f64, piece: &mut Vec<i8>) {
+        // written in place (an `extend` of the states did not vectorise: about
+        // nine instructions a clamp, at 10,000 nodes a fifth of what the
+        // leading thread runs alone)
+        piece.resize(w.len(), 0);
+        for (p, &a) in piece.iter_mut().zip(w) {
+            *p = clamp_state(a, level);
+        }
     }
 }
 
@@ -1448,37 +1481,44 @@ impl<'a> BdfRun<'a> {
     /// and the order unchanged since), only `dcorr` and the weights are
     /// set here.
     fn predict(&mut self, gk: &[f64; MAX_ORDER + 1]) {
-        let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
-        if self.predicted.take() == Some(self.order) {
-            let y_pred = &self.y_new;
+        crate::wide::pick!(self.predict_avx2(gk), self.predict_base(gk))
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::predict`], compiled twice ([`crate::wide`]).
+        fn predict_base / predict_avx2(&mut self, gk: &[f64; MAX_ORDER + 1]) {
+            let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
+            if self.predicted.take() == Some(self.order) {
+                let y_pred = &self.y_new;
+                team::chunked(
+                    [&mut self.dcorr, &mut self.inv_scale],
+                    &mut self.sums,
+                    &|r, [dcorr, inv_scale]| {
+                        dcorr.fill(0.0);
+                        inverse_weights(inv_scale, &y_pred[r], rtol, atol);
+                        0.0
+                    },
+                );
+                return;
+            }
+            let dd = &self.d[..=self.order];
             team::chunked(
-                [&mut self.dcorr, &mut self.inv_scale],
+                [
+                    &mut self.y_new,
+                    &mut self.dcorr,
+                    &mut self.psi,
+                    &mut self.inv_scale,
+                ],
                 &mut self.sums,
-                &|r, [dcorr, inv_scale]| {
+                &|r, [y_pred, dcorr, psi, inv_scale]| {
+                    let rest = dd[1..].iter().map(|dk| &dk[r.clone()]);
+                    prediction_sums(&dd[0][r.clone()], rest, gk, y_pred, psi);
                     dcorr.fill(0.0);
-                    inverse_weights(inv_scale, &y_pred[r], rtol, atol);
+                    inverse_weights(inv_scale, y_pred, rtol, atol);
                     0.0
                 },
             );
-            return;
         }
-        let dd = &self.d[..=self.order];
-        team::chunked(
-            [
-                &mut self.y_new,
-                &mut self.dcorr,
-                &mut self.psi,
-                &mut self.inv_scale,
-            ],
-            &mut self.sums,
-            &|r, [y_pred, dcorr, psi, inv_scale]| {
-                let rest = dd[1..].iter().map(|dk| &dk[r.clone()]);
-                prediction_sums(&dd[0][r.clone()], rest, gk, y_pred, psi);
-                dcorr.fill(0.0);
-                inverse_weights(inv_scale, y_pred, rtol, atol);
-                0.0
-            },
-        );
     }
 
     /// Solves the step's equation `c f(t_new, y_pred + d) - psi - d = 0`
@@ -1712,18 +1752,25 @@ impl<'a> BdfRun<'a> {
     /// The local error estimate `C_k ||dcorr||` in the norm weighted at
     /// the new state; the inverse weights are kept for the order choice.
     fn error_norm(&mut self) -> f64 {
-        let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
-        let (yv, dv) = (&self.y_new, &self.dcorr);
-        let sum = team::chunked([&mut self.inv_scale], &mut self.sums, &|r, [w]| {
-            let mut sum = 0.0;
-            for (q, i) in r.enumerate() {
-                w[q] = 1.0 / (atol + rtol * yv[i].abs());
-                let e = dv[i] * w[q];
-                sum += e * e;
-            }
-            sum
-        });
-        self.co.error_const[self.order].abs() * (sum / self.n as f64).sqrt()
+        crate::wide::pick!(self.error_norm_avx2(), self.error_norm_base())
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::error_norm`], compiled twice ([`crate::wide`]).
+        fn error_norm_base / error_norm_avx2(&mut self) -> f64 {
+            let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
+            let (yv, dv) = (&self.y_new, &self.dcorr);
+            let sum = team::chunked([&mut self.inv_scale], &mut self.sums, &|r, [w]| {
+                let mut sum = 0.0;
+                for (q, i) in r.enumerate() {
+                    w[q] = 1.0 / (atol + rtol * yv[i].abs());
+                    let e = dv[i] * w[q];
+                    sum += e * e;
+                }
+                sum
+            });
+            self.co.error_const[self.order].abs() * (sum / self.n as f64).sqrt()
+        }
     }
 
     /// After an accepted step: `D_{k+2} = dcorr - D_{k+1}`,
@@ -1734,40 +1781,50 @@ impl<'a> BdfRun<'a> {
     /// keep both, and the prediction then costs no pass of its own over
     /// the differences.
     fn update_differences(&mut self, t_new: f64) {
-        let order = self.order;
-        let gk = self.psi_coefficients();
-        let dv = &self.dcorr;
-        let mut all = self
-            .d
-            .iter_mut()
-            .map(Vec::as_mut_slice)
-            .chain([self.y_new.as_mut_slice(), self.psi.as_mut_slice()]);
-        let vectors: [&mut [f64]; MAX_ORDER + 5] =
-            std::array::from_fn(|_| all.next().expect("the differences, y_new and psi"));
-        team::chunked(vectors, &mut self.sums, &|r, mut v| {
-            let (v, next) = v.split_at_mut(MAX_ORDER + 3);
-            // one pass per difference over the chunk (in cache)
-            let (lo, hi) = v.split_at_mut(order + 2);
-            for ((a, b), &x) in hi[0].iter_mut().zip(lo[order + 1].iter_mut()).zip(&dv[r]) {
-                *a = x - *b;
-                *b = x;
-            }
-            for k in (0..=order).rev() {
-                let (lo, hi) = v.split_at_mut(k + 1);
-                for (a, b) in lo[k].iter_mut().zip(hi[0].iter()) {
-                    *a += b;
+        crate::wide::pick!(
+            self.update_differences_avx2(t_new),
+            self.update_differences_base(t_new)
+        )
+    }
+
+    crate::wide::twice! {
+        /// The body of [`Self::update_differences`], compiled twice ([`crate::wide`]).
+        fn update_differences_base / update_differences_avx2(&mut self, t_new: f64) {
+            let order = self.order;
+            let gk = self.psi_coefficients();
+            let dv = &self.dcorr;
+            let mut all = self
+                .d
+                .iter_mut()
+                .map(Vec::as_mut_slice)
+                .chain([self.y_new.as_mut_slice(), self.psi.as_mut_slice()]);
+            let vectors: [&mut [f64]; MAX_ORDER + 5] =
+                std::array::from_fn(|_| all.next().expect("the differences, y_new and psi"));
+            team::chunked(vectors, &mut self.sums, &|r, mut v| {
+                let (v, next) = v.split_at_mut(MAX_ORDER + 3);
+                // one pass per difference over the chunk (in cache)
+                let (lo, hi) = v.split_at_mut(order + 2);
+                for ((a, b), &x) in hi[0].iter_mut().zip(lo[order + 1].iter_mut()).zip(&dv[r]) {
+                    *a = x - *b;
+                    *b = x;
                 }
-            }
-            let (y_pred, psi) = next.split_at_mut(1);
-            let rest = v[1..=order].iter().map(|dk| &**dk);
-            prediction_sums(v[0], rest, &gk, y_pred[0], psi[0]);
-            0.0
-        });
-        self.predicted = Some(order);
-        self.st.steps += 1;
-        self.n_equal += 1;
-        self.t = t_new;
-        self.st.t_final = t_new;
+                for k in (0..=order).rev() {
+                    let (lo, hi) = v.split_at_mut(k + 1);
+                    for (a, b) in lo[k].iter_mut().zip(hi[0].iter()) {
+                        *a += b;
+                    }
+                }
+                let (y_pred, psi) = next.split_at_mut(1);
+                let rest = v[1..=order].iter().map(|dk| &**dk);
+                prediction_sums(v[0], rest, &gk, y_pred[0], psi[0]);
+                0.0
+            });
+            self.predicted = Some(order);
+            self.st.steps += 1;
+            self.n_equal += 1;
+            self.t = t_new;
+            self.st.t_final = t_new;
+        }
     }
 
     /// Hands the accepted step, with its dense output, to the observer.
@@ -1852,16 +1909,26 @@ impl<'a> BdfRun<'a> {
 
 /// The weighted RMS norm of `e_k a` (`w` the inverse weights).
 fn weighted_error(e_k: f64, a: &[f64], w: &[f64], sums: &mut Vec<f64>) -> f64 {
-    let n = a.len();
-    team::scan(n, sums, &|r| {
-        let mut s = 0.0;
-        for (a, w) in a[r.clone()].iter().zip(&w[r]) {
-            let e = e_k * a * w;
-            s += e * e;
-        }
-        s
-    });
-    (sums.iter().sum::<f64>() / n as f64).sqrt()
+    crate::wide::pick!(
+        weighted_error_avx2(e_k, a, w, sums),
+        weighted_error_base(e_k, a, w, sums)
+    )
+}
+
+crate::wide::twice! {
+    /// The body of [`weighted_error`], compiled twice ([`crate::wide`]).
+    fn weighted_error_base / weighted_error_avx2(e_k: f64, a: &[f64], w: &[f64], sums: &mut Vec<f64>) -> f64 {
+        let n = a.len();
+        team::scan(n, sums, &|r| {
+            let mut s = 0.0;
+            for (a, w) in a[r.clone()].iter().zip(&w[r]) {
+                let e = e_k * a * w;
+                s += e * e;
+            }
+            s
+        });
+        (sums.iter().sum::<f64>() / n as f64).sqrt()
+    }
 }
 
 /// The step-size safety factor after `iters` Newton iterations (scipy's).

@@ -12,6 +12,8 @@
 //! * [`simulate`]: runs, sampled outputs, the performance index `I_x` and
 //!   divergence detection;
 //! * [`memory`]: transparent huge pages for a program's heap;
+//! * [`wide`]: the hot loops also compiled with AVX2, chosen at run time
+//!   (the same bits);
 //! * `plot` and `netplot` (feature `plot`): figures of runs, and drawings
 //!   of the networks with the cover sets.
 
@@ -31,6 +33,7 @@ pub mod report;
 pub mod scenario;
 pub mod simulate;
 pub mod team;
+pub mod wide;
 
 #[cfg(doctest)]
 #[doc = include_str!("../../README.md")]

@@ -214,33 +214,50 @@ impl StepObserver for Recorder<'_> {
 /// comes above every finite value, so an integer maximum (which
 /// vectorises) finds both.
 fn largest_magnitude(y: &[f64], scratch: &mut Vec<f64>) -> f64 {
-    crate::team::scan(y.len(), scratch, &|r| {
-        let m = y[r]
+    crate::wide::pick!(
+        largest_magnitude_avx2(y, scratch),
+        largest_magnitude_base(y, scratch)
+    )
+}
+
+crate::wide::twice! {
+    /// The body of [`largest_magnitude`], compiled twice ([`crate::wide`]).
+    fn largest_magnitude_base / largest_magnitude_avx2(y: &[f64], scratch: &mut Vec<f64>) -> f64 {
+        crate::team::scan(y.len(), scratch, &|r| {
+            let m = y[r]
+                .iter()
+                .map(|v| v.to_bits() & !(1u64 << 63))
+                .max()
+                .unwrap_or(0);
+            f64::from_bits(m)
+        });
+        scratch
             .iter()
-            .map(|v| v.to_bits() & !(1u64 << 63))
+            .map(|v| v.to_bits())
             .max()
-            .unwrap_or(0);
-        f64::from_bits(m)
-    });
-    scratch
-        .iter()
-        .map(|v| v.to_bits())
-        .max()
-        .map_or(0.0, f64::from_bits)
+            .map_or(0.0, f64::from_bits)
+    }
 }
 
 /// `sum v_i^2` with four accumulators (a single one is a chain of
 /// dependent additions).
 fn sum_of_squares(v: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let mut quads = v.chunks_exact(4);
-    for q in &mut quads {
-        for (a, x) in acc.iter_mut().zip(q) {
-            *a += x * x;
+    crate::wide::pick!(sum_of_squares_avx2(v), sum_of_squares_base(v))
+}
+
+crate::wide::twice! {
+    /// The body of [`sum_of_squares`], compiled twice ([`crate::wide`]).
+    fn sum_of_squares_base / sum_of_squares_avx2(v: &[f64]) -> f64 {
+        let mut acc = [0.0; 4];
+        let mut quads = v.chunks_exact(4);
+        for q in &mut quads {
+            for (a, x) in acc.iter_mut().zip(q) {
+                *a += x * x;
+            }
         }
+        let rest: f64 = quads.remainder().iter().map(|x| x * x).sum();
+        (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest
     }
-    let rest: f64 = quads.remainder().iter().map(|x| x * x).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest
 }
 
 fn run(
