@@ -494,6 +494,37 @@ fn inverse_weights(w: &mut [f64], y: &[f64], rtol: f64, atol: f64) {
     }
 }
 
+/// Accumulators of [`weighted_sum_sq`].
+const SUM_LANES: usize = 8;
+
+/// `sum_i (k a_i w_i)^2` (over the shorter of `a` and `w`), by eight
+/// accumulators, entry `i` into accumulator `i mod 8`, added pairwise at
+/// the end, then the tail. One accumulator is a chain of dependent
+/// additions, which the compiler may not reorder: the error norms were
+/// bound by its latency (four cycles an entry), about 8 % of the 47-node
+/// run.
+#[inline(always)]
+fn weighted_sum_sq(k: f64, a: &[f64], w: &[f64]) -> f64 {
+    let n = a.len().min(w.len());
+    let (a, w) = (&a[..n], &w[..n]);
+    let mut acc = [0.0; SUM_LANES];
+    let (qa, qw) = (a.chunks_exact(SUM_LANES), w.chunks_exact(SUM_LANES));
+    let (ra, rw) = (qa.remainder(), qw.remainder());
+    for (xa, xw) in qa.zip(qw) {
+        for ((s, &x), &y) in acc.iter_mut().zip(xa).zip(xw) {
+            let e = k * x * y;
+            *s += e * e;
+        }
+    }
+    let mut tail = 0.0;
+    for (&x, &y) in ra.iter().zip(rw) {
+        let e = k * x * y;
+        tail += e * e;
+    }
+    let [a0, a1, a2, a3, a4, a5, a6, a7] = acc;
+    (((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))) + tail
+}
+
 /// The difference vectors as one array of slices (for [`team::chunked`]).
 fn d_slices(d: &mut [Vec<f64>]) -> [&mut [f64]; MAX_ORDER + 3] {
     let mut it = d.iter_mut();
@@ -1761,13 +1792,8 @@ impl<'a> BdfRun<'a> {
             let (rtol, atol) = (self.cfg.rtol, self.cfg.atol);
             let (yv, dv) = (&self.y_new, &self.dcorr);
             let sum = team::chunked([&mut self.inv_scale], &mut self.sums, &|r, [w]| {
-                let mut sum = 0.0;
-                for (q, i) in r.enumerate() {
-                    w[q] = 1.0 / (atol + rtol * yv[i].abs());
-                    let e = dv[i] * w[q];
-                    sum += e * e;
-                }
-                sum
+                inverse_weights(w, &yv[r.clone()], rtol, atol);
+                weighted_sum_sq(1.0, &dv[r], w)
             });
             self.co.error_const[self.order].abs() * (sum / self.n as f64).sqrt()
         }
@@ -1919,14 +1945,7 @@ crate::wide::twice! {
     /// The body of [`weighted_error`], compiled twice ([`crate::wide`]).
     fn weighted_error_base / weighted_error_avx2(e_k: f64, a: &[f64], w: &[f64], sums: &mut Vec<f64>) -> f64 {
         let n = a.len();
-        team::scan(n, sums, &|r| {
-            let mut s = 0.0;
-            for (a, w) in a[r.clone()].iter().zip(&w[r]) {
-                let e = e_k * a * w;
-                s += e * e;
-            }
-            s
-        });
+        team::scan(n, sums, &|r| weighted_sum_sq(e_k, &a[r.clone()], &w[r]));
         (sums.iter().sum::<f64>() / n as f64).sqrt()
     }
 }
@@ -2129,6 +2148,43 @@ mod tests {
     /// first, then lower, else free) at and around the levels, at zeros of
     /// both signs, infinities and NaN, for positive, zero, negative,
     /// infinite and NaN levels.
+    /// The norms' eight-accumulator sum is the plain sum of the squares
+    /// to rounding, and has the bits of its stated order (entry `i` into
+    /// accumulator `i mod 8`, pairwise, then the tail), for every length
+    /// around the lanes and for vectors of unequal length.
+    #[test]
+    fn the_eight_lane_sum_of_squares_is_the_sum() {
+        let mut x = 0.37_f64;
+        let mut next = || {
+            x = (x * 997.0 + 0.123).fract();
+            (x - 0.5) * 10f64.powi((x * 12.0) as i32 - 6)
+        };
+        for n in 0..=41 {
+            let a: Vec<f64> = (0..n).map(|_| next()).collect();
+            let w: Vec<f64> = (0..n + n % 3).map(|_| next().abs()).collect();
+            let k = 0.25 + next().abs();
+            let got = weighted_sum_sq(k, &a, &w);
+            let plain: f64 = a.iter().zip(&w).map(|(a, w)| (k * a * w).powi(2)).sum();
+            assert!(
+                (got - plain).abs() <= 1e-14 * plain,
+                "n = {n}: {got} against {plain}"
+            );
+            let body = n - n % SUM_LANES;
+            let mut acc = [0.0; SUM_LANES];
+            for i in 0..body {
+                acc[i % SUM_LANES] += (k * a[i] * w[i]) * (k * a[i] * w[i]);
+            }
+            let mut tail = 0.0;
+            for i in body..n {
+                tail += (k * a[i] * w[i]) * (k * a[i] * w[i]);
+            }
+            let want = (((acc[0] + acc[1]) + (acc[2] + acc[3]))
+                + ((acc[4] + acc[5]) + (acc[6] + acc[7])))
+                + tail;
+            assert_eq!(got.to_bits(), want.to_bits(), "n = {n}");
+        }
+    }
+
     #[test]
     fn the_clamp_state_is_the_plain_definition() {
         let plain = |w: f64, level: f64| -> i8 {
