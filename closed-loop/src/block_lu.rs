@@ -549,22 +549,27 @@ impl Part {
             let mut d = 0;
             for blk in &self.blocks {
                 let b = blk.idx.len();
+                let (load, loaded) = (
+                    &self.load[blk.load.clone()],
+                    &mut self.loaded[blk.load.clone()],
+                );
                 // unchanged blocks keep their factors (a saturation switch
-                // changes a few blocks)
-                let mut same = same_c;
-                for (&(j, _), old) in self.load[blk.load.clone()]
-                    .iter()
-                    .zip(&mut self.loaded[blk.load.clone()])
-                {
-                    same &= jac[j].to_bits() == old.to_bits();
-                    *old = jac[j];
-                }
-                if same {
-                    d += b;
-                    continue;
+                // changes a few blocks); with a new `c` every block is new
+                if same_c {
+                    let mut same = true;
+                    for (&(j, _), old) in load.iter().zip(loaded.iter_mut()) {
+                        same &= jac[j].to_bits() == old.to_bits();
+                        *old = jac[j];
+                    }
+                    if same {
+                        d += b;
+                        continue;
+                    }
                 }
                 let a = &mut self.scratch[..b * b];
-                for &(j, p) in &self.load[blk.load.clone()] {
+                // the values kept and the matrix loaded in one pass
+                for (&(j, p), old) in load.iter().zip(loaded.iter_mut()) {
+                    *old = jac[j];
                     a[p as usize] = -c * jac[j];
                 }
                 for k in 0..b {
