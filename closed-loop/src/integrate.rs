@@ -313,9 +313,15 @@ pub struct Bdf {
     /// Largest order, 1..=5 (default 5).
     pub max_order: usize,
     /// Keep the factorised Newton matrix while `|c / c_lu - 1|` is at most
-    /// this (default 0.3, as CVODE's `dgmax`): a modified Newton iteration
-    /// with a slightly stale matrix converges at rate about that ratio and
-    /// costs solves instead of factorisations.
+    /// this (default 0.1): a modified Newton iteration with a slightly
+    /// stale matrix converges at rate about that ratio and costs solves
+    /// instead of factorisations. A proposed step at most this much longer
+    /// than the factorised one is also shortened to it. At 0.3 (CVODE's
+    /// classic `dgmax`) the paper's loop took 576 steps and 88
+    /// factorisations at 47 nodes; at 0.1 it takes 554 and 100, with 3.4 %
+    /// fewer instructions (2 % at 1,000 nodes) and no larger errors of the
+    /// trajectory at rtol 1e-8 to 1e-10: the shortened steps had cost
+    /// more than the factorisations they saved.
     pub refactor_ratio: f64,
     /// The Newton linear solver (default [`NewtonSolver::Auto`]).
     pub solver: NewtonSolver,
@@ -337,7 +343,7 @@ impl Default for Bdf {
             atol: 1e-10,
             max_step: f64::INFINITY,
             max_order: 5,
-            refactor_ratio: 0.3,
+            refactor_ratio: 0.1,
             solver: NewtonSolver::Auto,
             locate_switches: true,
         }
