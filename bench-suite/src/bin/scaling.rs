@@ -53,7 +53,11 @@
 //!
 //! * `scaling threads [--max N]`: the integration's passes on one thread,
 //!   on `closed_loop::team` and on rayon's pool, for N = 47, 1000, 10000,
-//!   alternating runs, the same bits asserted.
+//!   alternating runs, the same bits asserted;
+//! * `scaling wide [--max N] [--rounds R]`: the integration with the loops
+//!   compiled with AVX2 (`closed_loop::wide`) against the x86-64 baseline
+//!   ones, alternating in one process for N = 47, 300, 1000, the same bits
+//!   asserted.
 //!
 //! The harness, like `cbdo`, starts itself again with its heap on
 //! transparent huge pages (`closed_loop::memory`); the cases it runs
@@ -381,6 +385,59 @@ fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>)
         r.i_x,
         peak_mib()
     );
+}
+
+/// The integration with the AVX2 loops (`closed_loop::wide`) against the
+/// baseline ones, alternating in one process: `rounds` rounds of the best
+/// of `reps` runs each way, per network size; both ways must give the
+/// same bits.
+fn wide(max: usize, rounds: usize) {
+    use closed_loop::integrate::Bdf;
+    use closed_loop::scenario::{example, CoverKind};
+    println!(
+        "the paper's example at theta = 15, 10 s: the loops compiled with AVX2 against the x86-64 baseline, alternating ({rounds} rounds; AVX2 on this processor: {})",
+        closed_loop::wide::active()
+    );
+    println!(
+        "{:>6} {:>8} {:>22} {:>22} {:>14}",
+        "N", "states", "AVX2 best/median [ms]", "base best/median [ms]", "ratio (best)"
+    );
+    for &n in [47usize, 300, 1000].iter().filter(|&&n| n <= max) {
+        let sc = example(n, 0.85, CoverKind::Paper, 1).expect("example builds");
+        let cl = sc.assemble(15.0).expect("the example assembles");
+        let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+        let s = closed_loop::simulate::SimulationSettings::default();
+        let bdf = Bdf::default();
+        let reps = if n <= 300 { 5 } else { 2 };
+        let (mut on, mut off) = (Vec::new(), Vec::new());
+        for _ in 0..rounds.max(1) {
+            for (enabled, times) in [(true, &mut on), (false, &mut off)] {
+                closed_loop::wide::set_enabled(enabled);
+                let (t, r) = simulate_best(&cl, &z0, &s, &bdf, reps);
+                times.push((t, r.i_x.to_bits(), r.stats.steps));
+            }
+        }
+        closed_loop::wide::set_enabled(true);
+        assert!(
+            on.iter()
+                .chain(&off)
+                .all(|&(_, i, k)| (i, k) == (on[0].1, on[0].2)),
+            "the two builds of the loops disagree"
+        );
+        let stats = |v: &[(f64, u64, usize)]| {
+            let mut t: Vec<f64> = v.iter().map(|x| x.0 * 1e3).collect();
+            t.sort_by(f64::total_cmp);
+            (t[0], t[t.len() / 2])
+        };
+        let ((a, am), (b, bm)) = (stats(&on), stats(&off));
+        println!(
+            "{n:>6} {:>8} {:>22} {:>22} {:>13.2}x",
+            cl.dim(),
+            format!("{a:.1} / {am:.1}"),
+            format!("{b:.1} / {bm:.1}"),
+            b / a
+        );
+    }
 }
 
 fn child(args: &[String]) -> Option<serde_json::Value> {
@@ -1204,6 +1261,13 @@ fn main() {
         Some("precision") => precision(max.unwrap_or(1000)),
         Some("runtime") => runtime(max.unwrap_or(1000)),
         Some("threads") => threads(max.unwrap_or(10_000)),
+        Some("wide") => wide(
+            max.unwrap_or(1000),
+            flag("--rounds")
+                .and_then(|k| args.get(k + 1))
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(5),
+        ),
         Some("simulate-tol") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let rtol = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(1e-8);
@@ -1219,7 +1283,7 @@ fn main() {
         }
         Some(other) => {
             eprintln!(
-                "error: unknown harness '{other}' (known: cover, cover-python, simulate, precision, dense, design, quality, runtime, threads)"
+                "error: unknown harness '{other}' (known: cover, cover-python, simulate, precision, dense, design, quality, runtime, threads, wide)"
             );
             std::process::exit(2);
         }
