@@ -138,6 +138,12 @@ pub enum NewtonSolver {
 pub trait DenseOutput: Sync {
     /// `y(t)` restricted to the components `range`, into `out`.
     fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]);
+    /// `∫ Σ_{i ∈ range} y_i(t)² dt` over the step, where the dense output
+    /// gives it exactly (an exponential span, [`crate::expo`]); `None`,
+    /// the default, where an observer must use a quadrature.
+    fn integral_of_squares(&self, _range: std::ops::Range<usize>) -> Option<f64> {
+        None
+    }
 }
 
 /// What an observer wants after a step.
@@ -181,6 +187,8 @@ pub struct IntegrationStats {
     pub switch_steps: usize,
     /// Whether the block-Jacobi Newton solver had to give way to the sparse LU.
     pub solver_fallback: bool,
+    /// Exponential spans ([`crate::expo::PiecewiseExp`]; 0 for the BDF).
+    pub spans: usize,
     /// Threads the integration's large passes were shared among (the
     /// calling thread's [`team`]; the result does not depend
     /// on it).
@@ -895,7 +903,7 @@ fn diag_positions(n: usize, cp: &[usize], ri: &[usize]) -> Result<Vec<usize>, In
 
 /// faer's sparse LU of `I - c J`: symbolic analysis and work spaces made
 /// once; sequential (parallelism belongs a level up, across runs).
-struct SparseLu {
+pub(crate) struct SparseLu {
     /// positions of the diagonal entries in the pattern
     diag: Vec<usize>,
     /// for a sub-pattern: the position in the full Jacobian of each entry
@@ -909,15 +917,23 @@ struct SparseLu {
 }
 
 impl SparseLu {
-    fn new(n: usize, cp: &[usize], ri: &[usize]) -> Result<Self, IntegrationError> {
+    pub(crate) fn new(n: usize, cp: &[usize], ri: &[usize]) -> Result<Self, IntegrationError> {
+        Self::with_params(n, cp, ri, Default::default())
+    }
+
+    pub(crate) fn with_params(
+        n: usize,
+        cp: &[usize],
+        ri: &[usize],
+        params: faer::sparse::linalg::lu::LuSymbolicParams<'_>,
+    ) -> Result<Self, IntegrationError> {
         let symbolic = SymbolicSparseColMat::new_checked(n, n, cp.to_vec(), None, ri.to_vec());
-        let lu_symbolic =
-            factorize_symbolic_lu(symbolic.as_ref(), Default::default()).map_err(|e| {
-                IntegrationError::Factorization {
-                    t: 0.0,
-                    message: format!("{e:?}"),
-                }
-            })?;
+        let lu_symbolic = factorize_symbolic_lu(symbolic.as_ref(), params).map_err(|e| {
+            IntegrationError::Factorization {
+                t: 0.0,
+                message: format!("{e:?}"),
+            }
+        })?;
         let fbuf = MemBuffer::new(
             lu_symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
         );
@@ -959,7 +975,7 @@ impl SparseLu {
         Ok(lu)
     }
 
-    fn factor(&mut self, c: f64, jac: &[f64], t: f64) -> Result<(), IntegrationError> {
+    pub(crate) fn factor(&mut self, c: f64, jac: &[f64], t: f64) -> Result<(), IntegrationError> {
         match &self.map {
             None => {
                 for (m, &j) in self.mat.iter_mut().zip(jac) {
@@ -991,7 +1007,7 @@ impl SparseLu {
         Ok(())
     }
 
-    fn solve(&mut self, rhs: &mut [f64]) {
+    pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
         let n = rhs.len();
         let mat = faer::MatMut::from_column_major_slice_mut(rhs, n, 1);
         LuRef::new_unchecked(&self.lu_symbolic, &self.numeric).solve_in_place_with_conj(
@@ -1201,7 +1217,7 @@ impl Newton {
 }
 
 /// The initial state has the system's dimension and finite entries.
-fn check_initial(n: usize, y0: &[f64]) -> Result<(), IntegrationError> {
+pub(crate) fn check_initial(n: usize, y0: &[f64]) -> Result<(), IntegrationError> {
     if y0.len() != n {
         return Err(IntegrationError::Invalid(format!(
             "y0 has {} entries, the system {n}",

@@ -21,6 +21,7 @@ pub mod adaptive;
 pub mod assembly;
 mod block_lu;
 pub mod design_file;
+pub mod expo;
 pub mod integrate;
 pub mod memory;
 #[cfg(feature = "plot")]

@@ -123,11 +123,10 @@ impl Recorder<'_> {
                 .push(self.w.iter().any(|v| v.abs() >= m));
         }
     }
-}
 
-impl StepObserver for Recorder<'_> {
-    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
-        // performance index on the plant, 5-point Gauss–Legendre per step
+    /// The performance index over one step on the plant, by the 5-point
+    /// Gauss–Legendre rule on the dense output.
+    fn gauss_legendre(&mut self, t_old: f64, t_new: f64, dense: &dyn DenseOutput) {
         let (mid, half) = (0.5 * (t_old + t_new), 0.5 * (t_new - t_old));
         let pd = self.plant_dim;
         // the five points in one pass (by pieces on the team's threads),
@@ -147,6 +146,16 @@ impl StepObserver for Recorder<'_> {
             acc += w * sum_of_squares(point);
         }
         self.out.i_x += half * acc;
+    }
+}
+
+impl StepObserver for Recorder<'_> {
+    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
+        let pd = self.plant_dim;
+        match dense.integral_of_squares(0..pd) {
+            Some(v) => self.out.i_x += v,
+            None => self.gauss_legendre(t_old, t_new, dense),
+        }
         let n = y.len();
         while self.next < self.sample_t.len() && self.sample_t[self.next] <= t_new * (1.0 + 1e-14) {
             let ts = self.sample_t[self.next];

@@ -19,6 +19,11 @@
 //!   by side, at 47, 300 and 1000 nodes (needs python3 with numpy and
 //!   scipy).
 //!
+//! * `scaling expo [--max N]`: the exponential integrator of linear
+//!   pieces (`closed_loop::expo`) against the BDF at 12, 47, 300 (and
+//!   1000) nodes, alternating: time, steps, solves, factorisations,
+//!   spans, and both errors against a BDF at rtol 1e-12.
+//!
 //! * `scaling precision [--max N]`: work against accuracy for N = 47 and
 //!   1000 — cbdo's BDF and scipy's Radau each at several tolerances, their
 //!   errors against a tight reference (cbdo's BDF at rtol 1e-12) at 1,001
@@ -385,6 +390,81 @@ fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>)
         r.i_x,
         peak_mib()
     );
+}
+
+/// The exponential integrator of linear pieces (`closed_loop::expo`)
+/// against the BDF, alternating, with both errors against a BDF at rtol
+/// 1e-12: time (best of five), solves, factorisations, spans.
+fn expo(max: usize) {
+    use closed_loop::expo::PiecewiseExp;
+    use closed_loop::integrate::{Bdf, Integrator};
+    use closed_loop::scenario::{example, CoverKind};
+    use closed_loop::simulate::{simulate_loop, SimulationSettings};
+    println!("the paper's example at theta = 15, 10 s, rtol 1e-8: the BDF and the exponential spans (best of 5, alternating)");
+    println!(
+        "{:>6} {:>8} {:>6} {:>10} {:>7} {:>7} {:>6} {:>6} {:>10} {:>10}",
+        "N",
+        "states",
+        "method",
+        "time [ms]",
+        "steps",
+        "solves",
+        "LUs",
+        "spans",
+        "plant err",
+        "I_x err"
+    );
+    for &n in [12usize, 47, 300, 1000].iter().filter(|&&n| n <= max) {
+        let sc = example(n, 0.85, CoverKind::Paper, 1).expect("example builds");
+        let cl = sc.assemble(15.0).expect("the example assembles");
+        let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+        let s = SimulationSettings::default();
+        let tight = Bdf {
+            rtol: 1e-12,
+            atol: 1e-14,
+            ..Bdf::default()
+        };
+        let re = simulate_loop(&cl, &z0, &s, &tight).expect("simulates");
+        let big = re
+            .plant
+            .iter()
+            .flatten()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        let (bdf, ex) = (Bdf::default(), PiecewiseExp::default());
+        let methods: [(&str, &dyn Integrator); 2] = [("bdf", &bdf), ("exp", &ex)];
+        let mut best = [f64::INFINITY; 2];
+        let mut last = [None, None];
+        for _ in 0..5 {
+            for (k, (_, integ)) in methods.iter().enumerate() {
+                let t0 = Instant::now();
+                let r = simulate_loop(&cl, &z0, &s, *integ).expect("simulates");
+                best[k] = best[k].min(t0.elapsed().as_secs_f64());
+                last[k] = Some(r);
+            }
+        }
+        for (k, (name, _)) in methods.iter().enumerate() {
+            let r = last[k].as_ref().expect("ran");
+            let e = r
+                .plant
+                .iter()
+                .zip(&re.plant)
+                .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+                .fold(0.0f64, f64::max);
+            println!(
+                "{:>6} {:>8} {:>6} {:>10.2} {:>7} {:>7} {:>6} {:>6} {:>10.2e} {:>10.2e}",
+                n,
+                cl.dim(),
+                name,
+                best[k] * 1e3,
+                r.stats.steps,
+                r.stats.solves,
+                r.stats.factorizations,
+                r.stats.spans,
+                e / big,
+                (r.i_x - re.i_x).abs() / re.i_x
+            );
+        }
+    }
 }
 
 /// The integration with the AVX2 loops (`closed_loop::wide`) against the
@@ -1261,6 +1341,7 @@ fn main() {
         Some("precision") => precision(max.unwrap_or(1000)),
         Some("runtime") => runtime(max.unwrap_or(1000)),
         Some("threads") => threads(max.unwrap_or(10_000)),
+        Some("expo") => expo(max.unwrap_or(300)),
         Some("wide") => wide(
             max.unwrap_or(1000),
             flag("--rounds")

@@ -1,0 +1,839 @@
+//! Exact integration of a piecewise-affine system's long linear pieces.
+//!
+//! On a linear piece the closed loop is affine, `z' = J z + c`, and its
+//! solution is an exponential: `[z(t0 + s); 1] = exp(s Ã) [z(t0); 1]` with
+//! `Ã = [[J, c], [0, 0]]`. [`PiecewiseExp`] approximates it by a
+//! shift-and-invert Krylov space (van den Eshof and Hochbruck, SIAM J. Sci.
+//! Comput. 27 (2006)): the Arnoldi process on `(I − σ Ã)⁻¹`, one sparse LU
+//! of `I − σ J` per span, gives `V_m` and `H_m`, and
+//!
+//! `exp(s Ã) v ≈ β V_m exp(s H̃_m) e_1`,  `H̃_m = (I − H_m⁻¹) / σ`,
+//!
+//! which holds for every `s` of the span at once and is not limited by the
+//! stiffness: a span of the paper's loop that the BDF crosses in 300 steps
+//! takes about 20 solves here. Where the pieces are short (a saturation
+//! window, where a clamp switches every step or two), the BDF integrates,
+//! and a span is tried again once the loop has stayed in one piece for
+//! [`PiecewiseExp::settle`] steps.
+//!
+//! The small exponential is evaluated through the eigendecomposition of
+//! `H̃_m`, `exp(s H̃_m) e_1 = Σ_j p_j e^{λ_j s}` (checked: a span whose
+//! terms do not add up to `e_1` at `s = 0` is not used). The span ends
+//! where the clamps' arguments `w = S z` cross a level: they are followed
+//! in the small space (`S V_m`), and a crossing is located by bisection.
+//! The observer sees the span as steps, four per decade of `s`, with a
+//! dense output that also gives the exact integral of a sum of squares
+//! ([`DenseOutput::integral_of_squares`], the performance index).
+//!
+//! **Cost.** Each span factorises the whole `I − σ J` (faer's supernodal
+//! LU), and `σ` is a fiftieth of the span, so the block-Jacobi matrix of
+//! the BDF does not serve. On the paper's loop that LU fills in heavily,
+//! and the integrator is 3–6× slower than [`Bdf`] at 12 to 300 nodes for
+//! the same accuracy, although it needs far fewer solves (measured in
+//! `docs/closed-loop.md`, *Exponential spans on the linear pieces*;
+//! `cargo run --release -p bench-suite --bin scaling -- expo`). It is an
+//! option, not the default. It pays where that LU is cheap and the pieces
+//! are long.
+
+use std::ops::Range;
+use std::sync::OnceLock;
+
+use faer::{c64, Mat};
+
+use crate::integrate::{
+    check_initial, clamp_state, Bdf, DenseOutput, Flow, IntegrationError, IntegrationStats,
+    Integrator, OdeSystem, SparseLu, StepObserver,
+};
+
+/// Settings of [`PiecewiseExp`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PiecewiseExp {
+    /// The integrator of the stretches where the linear pieces are short;
+    /// its `rtol` and `atol` also set the spans' tolerance.
+    pub bdf: Bdf,
+    /// The largest Krylov dimension of a span (default 40).
+    pub max_dim: usize,
+    /// BDF steps that must end in one linear piece before a span is tried
+    /// again (default 8).
+    pub settle: usize,
+    /// A span's estimated error is at most this fraction of the tolerance
+    /// (default 0.01).
+    pub safety: f64,
+}
+
+impl Default for PiecewiseExp {
+    fn default() -> Self {
+        PiecewiseExp {
+            bdf: Bdf::default(),
+            max_dim: 40,
+            settle: 8,
+            safety: 0.01,
+        }
+    }
+}
+
+/// Krylov dimensions at which a span's accuracy is judged.
+const CHECKPOINTS: [usize; 10] = [6, 9, 12, 15, 18, 22, 26, 30, 35, 40];
+/// Trial times per decade of `s` at which the accuracy is judged, and
+/// decades below the target span.
+const TRIALS_PER_DECADE: usize = 4;
+const TRIAL_DECADES: usize = 8;
+/// The target span is this many times the shift `σ`.
+const SPAN_PER_SHIFT: f64 = 50.0;
+/// Points per observed step at which the clamps are checked.
+const CLAMP_CHECKS: usize = 16;
+
+impl Integrator for PiecewiseExp {
+    fn integrate(
+        &self,
+        sys: &dyn OdeSystem,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+        observer: &mut dyn StepObserver,
+    ) -> Result<IntegrationStats, IntegrationError> {
+        let n = sys.dim();
+        check_initial(n, y0)?;
+        if !(self.safety > 0.0 && self.max_dim >= CHECKPOINTS[0] && self.settle >= 1) {
+            return Err(IntegrationError::Invalid(
+                "safety must be positive, max_dim at least 6 and settle at least 1".into(),
+            ));
+        }
+        let mut probe = Vec::new();
+        if n == 0 || t_end <= t0 || !sys.linear_piece(y0, &mut probe) {
+            return self.bdf.integrate(sys, t0, y0, t_end, observer);
+        }
+        let mut run = Run::new(self, sys, t0, y0)?;
+        let mut target = run.first_target();
+        while run.t < t_end {
+            match run.span(observer, t_end, &mut target)? {
+                SpanEnd::Stop => break,
+                SpanEnd::Limit => continue,
+                SpanEnd::Switch => {}
+            }
+            if run.t >= t_end {
+                break;
+            }
+            if matches!(run.stretch(observer, t_end, &mut target)?, Flow::Stop) {
+                break;
+            }
+        }
+        run.stats.t_final = run.t;
+        Ok(run.stats)
+    }
+}
+
+/// How a span ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SpanEnd {
+    /// The observer stopped the run.
+    Stop,
+    /// At the end of its accuracy (or `t_end`): another span follows.
+    Limit,
+    /// At a switch of the linear piece, or without progress: the BDF follows.
+    Switch,
+}
+
+/// The state of one integration.
+struct Run<'a> {
+    set: &'a PiecewiseExp,
+    sys: &'a dyn OdeSystem,
+    n: usize,
+    t: f64,
+    z: Vec<f64>,
+    jac: Vec<f64>,
+    lu: SparseLu,
+    stats: IntegrationStats,
+}
+
+impl<'a> Run<'a> {
+    fn new(
+        set: &'a PiecewiseExp,
+        sys: &'a dyn OdeSystem,
+        t0: f64,
+        y0: &[f64],
+    ) -> Result<Self, IntegrationError> {
+        let n = sys.dim();
+        let (cp, ri) = sys.jacobian_pattern();
+        Ok(Run {
+            set,
+            sys,
+            n,
+            t: t0,
+            z: y0.to_vec(),
+            jac: vec![0.0; ri.len()],
+            lu: SparseLu::with_params(
+                n,
+                cp,
+                ri,
+                // the supernodal factorisation: 140 against 210 ms for the
+                // paper's 47-node loop, whose LU fills in heavily
+                faer::sparse::linalg::lu::LuSymbolicParams {
+                    supernodal_flop_ratio_threshold:
+                        faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL,
+                    ..Default::default()
+                },
+            )?,
+            stats: IntegrationStats {
+                t_final: t0,
+                threads: 1,
+                ..Default::default()
+            },
+        })
+    }
+
+    /// The first span's target: a thousand times the fastest diagonal
+    /// rate's time scale.
+    fn first_target(&mut self) -> f64 {
+        let (cp, ri) = self.sys.jacobian_pattern();
+        self.sys.jacobian(self.t, &self.z, &mut self.jac);
+        let mut rate: f64 = 0.0;
+        for c in 0..self.n {
+            for k in cp[c]..cp[c + 1] {
+                if ri[k] == c {
+                    rate = rate.max(self.jac[k].abs());
+                }
+            }
+        }
+        if rate > 0.0 {
+            1e3 / rate
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// The BDF from `t` until its steps have ended in one linear piece
+    /// `settle` times (or `t_end`); sets the next span's target from its
+    /// last step.
+    fn stretch(
+        &mut self,
+        observer: &mut dyn StepObserver,
+        t_end: f64,
+        target: &mut f64,
+    ) -> Result<Flow, IntegrationError> {
+        let mut watch = Settle {
+            inner: observer,
+            sys: self.sys,
+            settle: self.set.settle,
+            piece: Vec::new(),
+            probe: Vec::new(),
+            same: 0,
+            y: vec![0.0; self.n],
+            t: self.t,
+            h: 0.0,
+            user_stop: false,
+        };
+        let st = self
+            .set
+            .bdf
+            .integrate(self.sys, self.t, &self.z, t_end, &mut watch)?;
+        add_stats(&mut self.stats, &st);
+        if watch.t > self.t {
+            self.t = watch.t;
+            self.z.copy_from_slice(&watch.y);
+        }
+        *target = 1e3 * watch.h;
+        if watch.user_stop {
+            self.stats.stopped = true;
+            return Ok(Flow::Stop);
+        }
+        Ok(Flow::Continue)
+    }
+
+    /// One Krylov span from `t` (see the module's documentation), observed
+    /// as steps; ends at its accuracy limit, at a clamp switch or at
+    /// `t_end`.
+    fn span(
+        &mut self,
+        observer: &mut dyn StepObserver,
+        t_end: f64,
+        target: &mut f64,
+    ) -> Result<SpanEnd, IntegrationError> {
+        let s_target = target.min(t_end - self.t);
+        let c = self.affine_part();
+        let sigma = s_target / SPAN_PER_SHIFT;
+        // the Jacobian is the piece's, made anew: factorise every span
+        self.lu.factor(sigma, &self.jac, self.t)?;
+        self.stats.factorizations += 1;
+        let k = self.krylov(&c, sigma, s_target);
+        self.stats.solves += k.m;
+        if k.span <= 0.0 {
+            *target = s_target / 10.0;
+            return Ok(SpanEnd::Switch);
+        }
+        let end = self.observe(&k, observer)?;
+        self.stats.spans += 1;
+        *target = if k.span >= s_target {
+            10.0 * s_target
+        } else {
+            2.0 * k.span
+        };
+        Ok(end)
+    }
+
+    /// The Jacobian at `z` (into `jac`) and `c = f(z) − J z`.
+    fn affine_part(&mut self) -> Vec<f64> {
+        let (cp, ri) = self.sys.jacobian_pattern();
+        self.sys.jacobian(self.t, &self.z, &mut self.jac);
+        let mut c = vec![0.0; self.n];
+        self.sys.rhs(self.t, &self.z, &mut c);
+        for col in 0..self.n {
+            let zc = self.z[col];
+            for k in cp[col]..cp[col + 1] {
+                c[ri[k]] -= self.jac[k] * zc;
+            }
+        }
+        self.stats.rhs_evaluations += 1;
+        self.stats.jacobian_evaluations += 1;
+        c
+    }
+
+    /// The Arnoldi process on `(I − σ Ã)⁻¹` from `[z; 1]`, judged at the
+    /// checkpoints; the span is the longest prefix of the trial times on
+    /// which two successive checkpoints agree to the tolerance.
+    fn krylov(&mut self, c: &[f64], sigma: f64, s_target: f64) -> Span {
+        let n1 = self.n + 1;
+        let mmax = self.set.max_dim;
+        let mut v = vec![0.0; n1 * (mmax + 1)];
+        let mut h = Mat::<f64>::zeros(mmax + 1, mmax);
+        v[..self.n].copy_from_slice(&self.z);
+        v[self.n] = 1.0;
+        let beta = norm(&v[..n1]);
+        v[..n1].iter_mut().for_each(|x| *x /= beta);
+        let trials = trial_times(s_target);
+        let (rtol, atol) = (self.set.bdf.rtol, self.set.bdf.atol);
+        let floor = atol * (n1 as f64).sqrt();
+        let mut prev: Option<Spectral> = None;
+        let mut best = Span::empty(beta);
+        let mut x = vec![0.0; n1];
+        for j in 0..mmax {
+            let (done, rest) = v.split_at_mut((j + 1) * n1);
+            let vj = &done[j * n1..];
+            for i in 0..self.n {
+                x[i] = vj[i] + sigma * vj[self.n] * c[i];
+            }
+            x[self.n] = vj[self.n];
+            self.lu.solve(&mut x[..self.n]);
+            let hnext = orthogonalise(done, &mut x, j + 1, &mut h);
+            h[(j + 1, j)] = hnext;
+            let m = j + 1;
+            let happy = hnext <= 1e-14 * beta.max(1.0);
+            if !happy {
+                for (r, xi) in rest[..n1].iter_mut().zip(&x) {
+                    *r = xi / hnext;
+                }
+            }
+            if !(CHECKPOINTS.contains(&m) || happy || m == mmax) {
+                continue;
+            }
+            let Some(spec) = Spectral::new(&h, m, sigma) else {
+                continue;
+            };
+            let ok = if happy {
+                trials.len()
+            } else if let Some(p) = &prev {
+                accepted(&spec, p, &trials, beta, rtol, floor, self.set.safety)
+            } else {
+                0
+            };
+            let span = if ok == 0 { 0.0 } else { trials[ok - 1] };
+            if span >= best.span {
+                best = Span {
+                    m,
+                    span,
+                    beta,
+                    v: Vec::new(),
+                    spec: Some(spec.clone()),
+                };
+            }
+            if ok == trials.len() {
+                break;
+            }
+            prev = Some(spec);
+        }
+        best.m = best.m.max(1);
+        let used = best.spec.as_ref().map_or(0, |s| s.m);
+        best.v = v[..n1 * used].to_vec();
+        best
+    }
+
+    /// Shows the span to the observer as steps, stopping at the first
+    /// clamp switch; moves `t` and `z` to the span's end.
+    fn observe(
+        &mut self,
+        k: &Span,
+        observer: &mut dyn StepObserver,
+    ) -> Result<SpanEnd, IntegrationError> {
+        let spec = k
+            .spec
+            .as_ref()
+            .expect("a span with a length has a spectrum");
+        let clamps = ClampView::new(self.sys, k, self.n);
+        let piece = clamps.as_ref().map(|cv| cv.states(spec, 0.0));
+        let mut generic_piece = Vec::new();
+        if clamps.is_none() {
+            self.sys.linear_piece(&self.z, &mut generic_piece);
+        }
+        let dense = KrylovDense {
+            n: self.n,
+            m: spec.m,
+            beta: k.beta,
+            t0: self.t,
+            v: &k.v,
+            spec,
+            gram: OnceLock::new(),
+        };
+        let mut z_end = vec![0.0; self.n];
+        let mut probe = Vec::new();
+        let mut s_old = 0.0;
+        let mut end = SpanEnd::Limit;
+        for s_new in step_ends(k.span) {
+            let mut s_end = s_new;
+            let mut switched = false;
+            if let (Some(cv), Some(p)) = (&clamps, &piece) {
+                if let Some(s_cross) = cv.first_change(spec, p, s_old, s_new) {
+                    s_end = s_cross;
+                    switched = true;
+                }
+            }
+            dense.eval(self.t + s_end, 0..self.n, &mut z_end);
+            if clamps.is_none() {
+                self.sys.linear_piece(&z_end, &mut probe);
+                if probe != generic_piece {
+                    // the piece changed inside this step: keep the last end
+                    // inside the old piece and let the BDF go on from there
+                    end = SpanEnd::Switch;
+                    break;
+                }
+            }
+            self.stats.steps += 1;
+            let d = StepDense {
+                inner: &dense,
+                t_old: self.t + s_old,
+                t_new: self.t + s_end,
+            };
+            let flow = observer.step(self.t + s_old, self.t + s_end, &z_end, &d);
+            s_old = s_end;
+            if flow == Flow::Stop {
+                self.stats.stopped = true;
+                self.finish(s_old, &z_end);
+                return Ok(SpanEnd::Stop);
+            }
+            if switched {
+                end = SpanEnd::Switch;
+                break;
+            }
+        }
+        if s_old > 0.0 {
+            self.finish(s_old, &z_end);
+        } else {
+            end = SpanEnd::Switch;
+        }
+        Ok(end)
+    }
+
+    fn finish(&mut self, s: f64, z_end: &[f64]) {
+        self.t += s;
+        self.z.copy_from_slice(z_end);
+    }
+}
+
+/// An accepted span: `z(t + s) ≈ β V y(s)` for `s` in `[0, span]`.
+struct Span {
+    m: usize,
+    span: f64,
+    beta: f64,
+    /// the Krylov basis, `n + 1` per column, column-major
+    v: Vec<f64>,
+    spec: Option<Spectral>,
+}
+
+impl Span {
+    fn empty(beta: f64) -> Self {
+        Span {
+            m: 0,
+            span: 0.0,
+            beta,
+            v: Vec::new(),
+            spec: None,
+        }
+    }
+}
+
+/// `exp(s H̃_m) e_1 = Σ_j p_j e^{λ_j s}`.
+#[derive(Clone)]
+struct Spectral {
+    m: usize,
+    lambda: Vec<c64>,
+    /// `p_j` in column `j`, row-major `m × m` (`p[i * m + j]`)
+    p: Vec<c64>,
+}
+
+impl Spectral {
+    /// `H̃_m = (I − H_m⁻¹) / σ` and its eigendecomposition; `None` when
+    /// the decomposition fails or its terms do not add up to `e_1`.
+    fn new(h: &Mat<f64>, m: usize, sigma: f64) -> Option<Self> {
+        let hm = Mat::from_fn(m, m, |i, j| h[(i, j)]);
+        let inv = faer::linalg::solvers::DenseSolveCore::inverse(&hm.partial_piv_lu());
+        let ht = Mat::from_fn(m, m, |i, j| {
+            ((if i == j { 1.0 } else { 0.0 }) - inv[(i, j)]) / sigma
+        });
+        let eig = ht.eigen().ok()?;
+        let u = eig.U();
+        let lambda: Vec<c64> = (0..m).map(|i| eig.S()[i]).collect();
+        let mut e1 = Mat::<c64>::zeros(m, 1);
+        e1[(0, 0)] = c64::new(1.0, 0.0);
+        let coef = faer::linalg::solvers::Solve::solve(&u.partial_piv_lu(), &e1);
+        let mut p = vec![c64::new(0.0, 0.0); m * m];
+        for i in 0..m {
+            for j in 0..m {
+                p[i * m + j] = u[(i, j)] * coef[(j, 0)];
+            }
+        }
+        if lambda
+            .iter()
+            .any(|l| !(l.re.is_finite() && l.im.is_finite()))
+        {
+            return None;
+        }
+        let spec = Spectral { m, lambda, p };
+        let mut y0 = vec![0.0; m];
+        spec.y(0.0, &mut y0);
+        let off = y0
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (v - if i == 0 { 1.0 } else { 0.0 }).abs())
+            .fold(0.0, f64::max);
+        (off <= 1e-10).then_some(spec)
+    }
+
+    /// `y(s) = Re Σ_j p_j e^{λ_j s}` into `out` (`m` entries).
+    fn y(&self, s: f64, out: &mut [f64]) {
+        let m = self.m;
+        let e: Vec<c64> = self.lambda.iter().map(|l| (l * s).exp()).collect();
+        for (i, o) in out.iter_mut().enumerate().take(m) {
+            let row = &self.p[i * m..(i + 1) * m];
+            let mut acc = 0.0;
+            for (pij, ej) in row.iter().zip(&e) {
+                acc += pij.re * ej.re - pij.im * ej.im;
+            }
+            *o = acc;
+        }
+    }
+}
+
+/// The number of trial times, from the start, on which `new` and `old`
+/// agree: `β ‖y_new(s) − y_old(s)‖ ≤ safety (rtol β ‖y_new(s)‖ + floor)`.
+fn accepted(
+    new: &Spectral,
+    old: &Spectral,
+    trials: &[f64],
+    beta: f64,
+    rtol: f64,
+    floor: f64,
+    safety: f64,
+) -> usize {
+    let (mut a, mut b) = (vec![0.0; new.m], vec![0.0; old.m]);
+    for (k, &s) in trials.iter().enumerate() {
+        new.y(s, &mut a);
+        old.y(s, &mut b);
+        let mut d2 = 0.0;
+        for (i, &ai) in a.iter().enumerate() {
+            let bi = b.get(i).copied().unwrap_or(0.0);
+            d2 += (ai - bi) * (ai - bi);
+        }
+        let scale = rtol * beta * norm(&a) + floor;
+        let within = matches!(
+            (beta * d2.sqrt()).partial_cmp(&(safety * scale)),
+            Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+        );
+        if !within {
+            return k;
+        }
+    }
+    trials.len()
+}
+
+/// Trial times: `TRIALS_PER_DECADE` per decade over the `TRIAL_DECADES`
+/// decades below `s_target`, and `s_target`.
+fn trial_times(s_target: f64) -> Vec<f64> {
+    let count = TRIALS_PER_DECADE * TRIAL_DECADES;
+    (0..=count)
+        .rev()
+        .map(|k| s_target * 10f64.powf(-(k as f64) / TRIALS_PER_DECADE as f64))
+        .collect()
+}
+
+/// The ends of the steps shown to the observer: four per decade of `s`
+/// over the six decades below `span`, and `span`.
+fn step_ends(span: f64) -> Vec<f64> {
+    let count = 4 * 6;
+    (0..=count)
+        .rev()
+        .map(|k| span * 10f64.powf(-(k as f64) / 4.0))
+        .collect()
+}
+
+/// Orthogonalises `x` against the first `cols` columns of `v` (classical
+/// Gram–Schmidt, twice), adds the coefficients to column `cols − 1` of
+/// `h`, and returns the norm of what is left.
+fn orthogonalise(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64 {
+    let n1 = x.len();
+    let mut coef = vec![0.0; cols];
+    for _ in 0..2 {
+        for (q, cq) in coef.iter_mut().enumerate() {
+            *cq = dot(&v[q * n1..(q + 1) * n1], x);
+        }
+        for (q, &cq) in coef.iter().enumerate() {
+            for (xi, vi) in x.iter_mut().zip(&v[q * n1..(q + 1) * n1]) {
+                *xi -= cq * vi;
+            }
+            h[(q, cols - 1)] += cq;
+        }
+    }
+    norm(x)
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn norm(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// The clamps followed in the small space: `w(s) = β (S V) y(s)`.
+struct ClampView {
+    level: f64,
+    /// `S V`, row-major `count × m`
+    sv: Vec<f64>,
+    count: usize,
+    m: usize,
+    beta: f64,
+}
+
+impl ClampView {
+    /// `None` for a system whose pieces are not its clamps' states.
+    fn new(sys: &dyn OdeSystem, k: &Span, n: usize) -> Option<Self> {
+        let cl = sys.clamps().filter(|c| c.pieces_are_clamp_states())?;
+        let m = k.spec.as_ref()?.m;
+        let count = cl.count();
+        let mut sv = vec![0.0; count * m];
+        let mut w = vec![0.0; count];
+        for q in 0..m {
+            cl.values(&k.v[q * (n + 1)..q * (n + 1) + n], &mut w);
+            for (r, &wr) in w.iter().enumerate() {
+                sv[r * m + q] = wr;
+            }
+        }
+        Some(ClampView {
+            level: cl.level(),
+            sv,
+            count,
+            m,
+            beta: k.beta,
+        })
+    }
+
+    /// The clamps' states at `s`.
+    fn states(&self, spec: &Spectral, s: f64) -> Vec<i8> {
+        let mut y = vec![0.0; self.m];
+        spec.y(s, &mut y);
+        (0..self.count)
+            .map(|r| {
+                let w = self.beta * dot(&self.sv[r * self.m..(r + 1) * self.m], &y);
+                clamp_state(w, self.level)
+            })
+            .collect()
+    }
+
+    /// The first `s` in `(a, b]` at which a clamp's state differs from
+    /// `piece` (checked at [`CLAMP_CHECKS`] points, then bisected to the
+    /// resolution of `s`): the end of the step just past the switch.
+    fn first_change(&self, spec: &Spectral, piece: &[i8], a: f64, b: f64) -> Option<f64> {
+        let mut lo = a;
+        for i in 1..=CLAMP_CHECKS {
+            let s = a + (b - a) * i as f64 / CLAMP_CHECKS as f64;
+            if self.states(spec, s) != piece {
+                let mut hi = s;
+                for _ in 0..200 {
+                    let mid = 0.5 * (lo + hi);
+                    if mid <= lo || mid >= hi {
+                        break;
+                    }
+                    if self.states(spec, mid) != piece {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                return Some(hi);
+            }
+            lo = s;
+        }
+        None
+    }
+}
+
+/// The span's dense output: `z(t0 + s) = β V y(s)`.
+struct KrylovDense<'a> {
+    n: usize,
+    m: usize,
+    beta: f64,
+    t0: f64,
+    v: &'a [f64],
+    spec: &'a Spectral,
+    /// `(range, Q)`: `Q_jk = p_j^T V_r^T V_r p_k`, complex, row-major
+    gram: OnceLock<(Range<usize>, Vec<c64>)>,
+}
+
+impl KrylovDense<'_> {
+    fn eval(&self, t: f64, range: Range<usize>, out: &mut [f64]) {
+        let mut y = vec![0.0; self.m];
+        self.spec.y(t - self.t0, &mut y);
+        out[..range.len()].iter_mut().for_each(|o| *o = 0.0);
+        let n1 = self.n + 1;
+        for (q, &yq) in y.iter().enumerate() {
+            let col = &self.v[q * n1 + range.start..q * n1 + range.end];
+            let f = self.beta * yq;
+            for (o, &vi) in out.iter_mut().zip(col) {
+                *o += f * vi;
+            }
+        }
+    }
+
+    /// `Q = P^T (V_r^T V_r) P` for the rows `range`.
+    fn gram(&self, range: &Range<usize>) -> Vec<c64> {
+        let (m, n1) = (self.m, self.n + 1);
+        let mut g = vec![0.0; m * m];
+        for a in 0..m {
+            for b in a..m {
+                let s = dot(
+                    &self.v[a * n1 + range.start..a * n1 + range.end],
+                    &self.v[b * n1 + range.start..b * n1 + range.end],
+                );
+                g[a * m + b] = s;
+                g[b * m + a] = s;
+            }
+        }
+        // G P, then P^T (G P)
+        let p = &self.spec.p;
+        let mut gp = vec![c64::new(0.0, 0.0); m * m];
+        for a in 0..m {
+            for q in 0..m {
+                let gaq = g[a * m + q];
+                for k in 0..m {
+                    gp[a * m + k] += p[q * m + k] * gaq;
+                }
+            }
+        }
+        let mut out = vec![c64::new(0.0, 0.0); m * m];
+        for a in 0..m {
+            for j in 0..m {
+                let paj = p[a * m + j];
+                for k in 0..m {
+                    out[j * m + k] += paj * gp[a * m + k];
+                }
+            }
+        }
+        out
+    }
+
+    /// `∫ Σ_{i ∈ range} z_i(t)^2 dt` over `[t_old, t_new]`:
+    /// `β² Σ_jk Q_jk ∫ e^{(λ_j + λ_k) s} ds`.
+    fn integral(&self, t_old: f64, t_new: f64, range: Range<usize>) -> f64 {
+        let (r, q) = self.gram.get_or_init(|| (range.clone(), self.gram(&range)));
+        let q = if *r == range {
+            q.clone()
+        } else {
+            self.gram(&range)
+        };
+        let (a, h) = (t_old - self.t0, t_new - t_old);
+        let lam = &self.spec.lambda;
+        let ea: Vec<c64> = lam.iter().map(|l| (l * a).exp()).collect();
+        let eh: Vec<c64> = lam.iter().map(|l| (l * h).exp()).collect();
+        let m = self.m;
+        let mut acc = c64::new(0.0, 0.0);
+        for j in 0..m {
+            for k in 0..m {
+                let mu = lam[j] + lam[k];
+                let x = mu * h;
+                // ∫_a^{a+h} e^{μ s} ds = e^{μ a} h φ1(μ h)
+                let phi = if x.norm() < 1e-3 {
+                    c64::new(1.0, 0.0) + x * (0.5 + x * (1.0 / 6.0 + x / 24.0))
+                } else {
+                    (eh[j] * eh[k] - 1.0) / x
+                };
+                acc += q[j * m + k] * ea[j] * ea[k] * phi;
+            }
+        }
+        self.beta * self.beta * h * acc.re
+    }
+}
+
+/// One observed step of a span.
+struct StepDense<'a, 'b> {
+    inner: &'a KrylovDense<'b>,
+    t_old: f64,
+    t_new: f64,
+}
+
+impl DenseOutput for StepDense<'_, '_> {
+    fn eval(&self, t: f64, range: Range<usize>, out: &mut [f64]) {
+        self.inner.eval(t, range, out);
+    }
+    fn integral_of_squares(&self, range: Range<usize>) -> Option<f64> {
+        Some(self.inner.integral(self.t_old, self.t_new, range))
+    }
+}
+
+/// Forwards the BDF's steps and stops it once they have ended in one
+/// linear piece `settle` times.
+struct Settle<'a> {
+    inner: &'a mut dyn StepObserver,
+    sys: &'a dyn OdeSystem,
+    settle: usize,
+    piece: Vec<i8>,
+    probe: Vec<i8>,
+    same: usize,
+    y: Vec<f64>,
+    t: f64,
+    h: f64,
+    user_stop: bool,
+}
+
+impl StepObserver for Settle<'_> {
+    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
+        if self.inner.step(t_old, t_new, y, dense) == Flow::Stop {
+            self.user_stop = true;
+            return Flow::Stop;
+        }
+        self.y.copy_from_slice(y);
+        self.t = t_new;
+        self.h = t_new - t_old;
+        self.sys.linear_piece(y, &mut self.probe);
+        if self.probe == self.piece {
+            self.same += 1;
+        } else {
+            std::mem::swap(&mut self.piece, &mut self.probe);
+            self.same = 1;
+        }
+        if self.same >= self.settle {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
+fn add_stats(to: &mut IntegrationStats, st: &IntegrationStats) {
+    to.steps += st.steps;
+    to.rejected += st.rejected;
+    to.rhs_evaluations += st.rhs_evaluations;
+    to.jacobian_evaluations += st.jacobian_evaluations;
+    to.factorizations += st.factorizations;
+    to.solves += st.solves;
+    to.switch_steps += st.switch_steps;
+    to.solver_fallback |= st.solver_fallback;
+    to.threads = to.threads.max(st.threads);
+}
