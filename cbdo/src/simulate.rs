@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use clap::Args;
 use closed_loop::design_file::Design;
+use closed_loop::expo::PiecewiseExp;
 use closed_loop::integrate::{Bdf, Integrator, Reporting, Rk4};
 use closed_loop::output::{summary_json, write_observer_error_csv, write_trajectory_csv};
 use closed_loop::plot::{log_lines, trajectories, Curve, TrajectoryPanel};
@@ -74,8 +75,12 @@ pub struct SimulateArgs {
     /// Absolute tolerance of the BDF, in (0, 1).
     #[arg(long, default_value = "1e-10", value_parser = super::ranges::tolerance, allow_negative_numbers = true)]
     atol: f64,
-    /// Integrator: bdf (stiff, error-controlled) or rk4 (fixed step, for validation).
-    #[arg(long, default_value = "bdf", value_parser = ["bdf", "rk4"])]
+    /// Integrator: bdf (stiff, error-controlled), exp (exact exponential
+    /// spans on the long linear pieces between saturation switches, the BDF
+    /// between them: on a par in time from 47 nodes up, errors two to six
+    /// times smaller at the same tolerances) or rk4 (fixed step, for
+    /// validation).
+    #[arg(long, default_value = "bdf", value_parser = ["bdf", "exp", "rk4"])]
     method: String,
     /// Step of rk4 in seconds, in (0, 1e9] (and at most t_end).
     #[arg(long, default_value = "1e-5", value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
@@ -142,7 +147,15 @@ fn integrate(
         ..Default::default()
     };
     let rk4 = Rk4 { step: a.rk4_step };
-    let integ: &dyn Integrator = if a.method == "rk4" { &rk4 } else { &bdf };
+    let exp = PiecewiseExp {
+        bdf: bdf.clone(),
+        ..Default::default()
+    };
+    let integ: &dyn Integrator = match a.method.as_str() {
+        "rk4" => &rk4,
+        "exp" => &exp,
+        _ => &bdf,
+    };
     // progress in simulated milliseconds (drawn only on a terminal); the
     // centralized reference that follows is short and leaves the bar full
     let pb = super::time_bar(

@@ -904,3 +904,40 @@ fn the_design_files_layout_is_the_drawings() {
     assert_eq!(kept, laid_out);
     assert_ne!(kept, wrong);
 }
+
+/// `--method exp` (exponential spans on the linear pieces) gives the BDF's
+/// result to its accuracy, and says that it used spans.
+#[test]
+fn the_exponential_method_agrees_with_the_bdf() {
+    let d = tmp("exp");
+    let f = design(&d, "6");
+    let run = |method: &str| -> serde_json::Value {
+        let out = d.join(format!("run-{method}"));
+        let st = cbdo()
+            .arg("simulate")
+            .arg(&f)
+            .args(["--method", method, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    };
+    let (bdf, exp) = (run("bdf"), run("exp"));
+    let num = |s: &serde_json::Value, k: &str| s[k].as_f64().unwrap();
+    for k in ["I_xr", "I_xc"] {
+        let (a, b) = (num(&exp, k), num(&bdf, k));
+        assert!((a - b).abs() <= 1e-7 * b.abs(), "{k}: {a} vs {b}");
+    }
+    assert_eq!(exp["status"], "completed");
+    let spans = |s: &serde_json::Value| {
+        s.pointer("/integrator/exponential_spans")
+            .and_then(serde_json::Value::as_u64)
+    };
+    assert_eq!(spans(&bdf), Some(0), "{bdf}");
+    assert!(spans(&exp).is_some_and(|n| n >= 1), "{exp}");
+}

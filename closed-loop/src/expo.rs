@@ -4,36 +4,43 @@
 //! solution is an exponential: `[z(t0 + s); 1] = exp(s Ã) [z(t0); 1]` with
 //! `Ã = [[J, c], [0, 0]]`. [`PiecewiseExp`] approximates it by a
 //! shift-and-invert Krylov space (van den Eshof and Hochbruck, SIAM J. Sci.
-//! Comput. 27 (2006)): the Arnoldi process on `(I − σ Ã)⁻¹`, one sparse LU
-//! of `I − σ J` per span, gives `V_m` and `H_m`, and
+//! Comput. 27 (2006)): the Arnoldi process on `(I − σ Ã)⁻¹` gives `V_m`
+//! and `H_m`, and
 //!
 //! `exp(s Ã) v ≈ β V_m exp(s H̃_m) e_1`,  `H̃_m = (I − H_m⁻¹) / σ`,
 //!
 //! which holds for every `s` of the span at once and is not limited by the
-//! stiffness: a span of the paper's loop that the BDF crosses in 300 steps
-//! takes about 20 solves here. Where the pieces are short (a saturation
-//! window, where a clamp switches every step or two), the BDF integrates,
-//! and a span is tried again once the loop has stayed in one piece for
-//! [`PiecewiseExp::settle`] steps.
+//! stiffness: the last piece of the paper's 47-node loop, 0.04 to 10 s,
+//! which the BDF crosses in about 330 steps, takes three spans of Krylov
+//! dimension 26, 10 and 15 here. The
+//! solves with `I − σ J` are exact: the block-diagonal part is factorised
+//! by the BDF's block LU, and the couplings between blocks are iterated on
+//! to the last bits (two or three block solves on the paper's loop, whose
+//! couplings between blocks are of order 1e-9; where the iteration is
+//! slow, the sparse LU of the whole matrix). Where the pieces are short (a
+//! saturation window, where a clamp switches every step or two), the BDF
+//! integrates, and a span is tried again once the loop has stayed
+//! [`PiecewiseExp::settle`] steps in one piece with no clamp at its level.
 //!
 //! The small exponential is evaluated through the eigendecomposition of
-//! `H̃_m`, `exp(s H̃_m) e_1 = Σ_j p_j e^{λ_j s}` (checked: a span whose
-//! terms do not add up to `e_1` at `s = 0` is not used). The span ends
-//! where the clamps' arguments `w = S z` cross a level: they are followed
-//! in the small space (`S V_m`), and a crossing is located by bisection.
-//! The observer sees the span as steps, four per decade of `s`, with a
-//! dense output that also gives the exact integral of a sum of squares
+//! `H_m` (whose eigenvectors are `H̃_m`'s; checked: a span whose terms do
+//! not add up to `e_1` at `s = 0` is not used). The span ends where the
+//! clamps' arguments `w = S z` cross a level: they are followed in the
+//! small space (`S V_m`), and a crossing is located by bisection. The
+//! observer sees the span as steps, four per decade of `s`, with a dense
+//! output that also gives the exact integral of a sum of squares
 //! ([`DenseOutput::integral_of_squares`], the performance index).
 //!
-//! **Cost.** Each span factorises the whole `I − σ J` (faer's supernodal
-//! LU), and `σ` is a fiftieth of the span, so the block-Jacobi matrix of
-//! the BDF does not serve. On the paper's loop that LU fills in heavily,
-//! and the integrator is 3–6× slower than [`Bdf`] at 12 to 300 nodes for
-//! the same accuracy, although it needs far fewer solves (measured in
-//! `docs/closed-loop.md`, *Exponential spans on the linear pieces*;
+//! **Cost.** A Krylov iteration (two or three block solves, the
+//! orthogonalisation, a share of the small eigendecompositions) costs
+//! about three BDF steps. On the paper's loop the spans win on the last
+//! piece and lose on the first one, whose fast transient needs the largest
+//! spaces; overall the integrator is 1.05–1.15× faster than [`Bdf`] at
+//! 47 to 1,000 nodes (slower at 12), with errors of `I_x` up to six times
+//! smaller at the same tolerances
+//! (`docs/closed-loop.md`, *Exponential spans on the linear pieces*;
 //! `cargo run --release -p bench-suite --bin scaling -- expo`). It is an
-//! option, not the default. It pays where that LU is cheap and the pieces
-//! are long.
+//! option, not the default.
 
 use std::ops::Range;
 use std::sync::OnceLock;
@@ -42,7 +49,7 @@ use faer::{c64, Mat};
 
 use crate::integrate::{
     check_initial, clamp_state, Bdf, DenseOutput, Flow, IntegrationError, IntegrationStats,
-    Integrator, OdeSystem, SparseLu, StepObserver,
+    Integrator, Newton, NewtonSolver, OdeSystem, StepObserver,
 };
 
 /// Settings of [`PiecewiseExp`].
@@ -51,13 +58,16 @@ pub struct PiecewiseExp {
     /// The integrator of the stretches where the linear pieces are short;
     /// its `rtol` and `atol` also set the spans' tolerance.
     pub bdf: Bdf,
-    /// The largest Krylov dimension of a span (default 40).
+    /// The largest Krylov dimension of a span, at most 64 (default 40).
     pub max_dim: usize,
     /// BDF steps that must end in one linear piece before a span is tried
     /// again (default 8).
     pub settle: usize,
     /// A span's estimated error is at most this fraction of the tolerance
-    /// (default 0.01).
+    /// (default 0.1). The checkpoints' Krylov dimensions are far enough
+    /// apart that 0.01, 0.1 and 1 gave `I_x` equal to 2e-13 relative on the
+    /// paper's 47-node loop; 0.01 took about 20 % longer than 0.1, and 1
+    /// about 3 % less.
     pub safety: f64,
 }
 
@@ -67,21 +77,27 @@ impl Default for PiecewiseExp {
             bdf: Bdf::default(),
             max_dim: 40,
             settle: 8,
-            safety: 0.01,
+            safety: 0.1,
         }
     }
 }
 
+/// The largest Krylov dimension allowed.
+const MAX_DIM: usize = 64;
 /// Krylov dimensions at which a span's accuracy is judged.
-const CHECKPOINTS: [usize; 10] = [6, 9, 12, 15, 18, 22, 26, 30, 35, 40];
+const CHECKPOINTS: [usize; 7] = [6, 10, 15, 20, 26, 33, 40];
 /// Trial times per decade of `s` at which the accuracy is judged, and
 /// decades below the target span.
 const TRIALS_PER_DECADE: usize = 4;
 const TRIAL_DECADES: usize = 8;
 /// The target span is this many times the shift `σ`.
 const SPAN_PER_SHIFT: f64 = 50.0;
+/// A span cut short by a switch within this many of the BDF's last step
+/// lengths doubles the wait before the next one, up to `MAX_SETTLE` steps.
+const SHORT_SPAN: f64 = 100.0;
+const MAX_SETTLE: usize = 1024;
 /// Points per observed step at which the clamps are checked.
-const CLAMP_CHECKS: usize = 16;
+const CLAMP_CHECKS: usize = 4;
 
 impl Integrator for PiecewiseExp {
     fn integrate(
@@ -94,10 +110,14 @@ impl Integrator for PiecewiseExp {
     ) -> Result<IntegrationStats, IntegrationError> {
         let n = sys.dim();
         check_initial(n, y0)?;
-        if !(self.safety > 0.0 && self.max_dim >= CHECKPOINTS[0] && self.settle >= 1) {
-            return Err(IntegrationError::Invalid(
-                "safety must be positive, max_dim at least 6 and settle at least 1".into(),
-            ));
+        if !(self.safety > 0.0
+            && (CHECKPOINTS[0]..=MAX_DIM).contains(&self.max_dim)
+            && self.settle >= 1)
+        {
+            return Err(IntegrationError::Invalid(format!(
+                "safety must be positive, max_dim in {}..={MAX_DIM} and settle at least 1",
+                CHECKPOINTS[0]
+            )));
         }
         let mut probe = Vec::new();
         if n == 0 || t_end <= t0 || !sys.linear_piece(y0, &mut probe) {
@@ -106,10 +126,20 @@ impl Integrator for PiecewiseExp {
         let mut run = Run::new(self, sys, t0, y0)?;
         let mut target = run.first_target();
         while run.t < t_end {
+            let before = run.t;
             match run.span(observer, t_end, &mut target)? {
                 SpanEnd::Stop => break,
-                SpanEnd::Limit => continue,
-                SpanEnd::Switch => {}
+                SpanEnd::Limit => {
+                    run.settle = self.settle;
+                    continue;
+                }
+                SpanEnd::Switch => {
+                    // a span that a switch cut short cost more than the
+                    // BDF steps it replaced: wait longer before the next
+                    if run.t - before < SHORT_SPAN * run.h_bdf {
+                        run.settle = (2 * run.settle).min(MAX_SETTLE);
+                    }
+                }
             }
             if run.t >= t_end {
                 break;
@@ -142,8 +172,12 @@ struct Run<'a> {
     t: f64,
     z: Vec<f64>,
     jac: Vec<f64>,
-    lu: SparseLu,
+    lu: Shifted,
     stats: IntegrationStats,
+    /// BDF steps in one piece before the next span
+    settle: usize,
+    /// the BDF's last step length
+    h_bdf: f64,
 }
 
 impl<'a> Run<'a> {
@@ -154,7 +188,7 @@ impl<'a> Run<'a> {
         y0: &[f64],
     ) -> Result<Self, IntegrationError> {
         let n = sys.dim();
-        let (cp, ri) = sys.jacobian_pattern();
+        let ri = sys.jacobian_pattern().1;
         Ok(Run {
             set,
             sys,
@@ -162,18 +196,9 @@ impl<'a> Run<'a> {
             t: t0,
             z: y0.to_vec(),
             jac: vec![0.0; ri.len()],
-            lu: SparseLu::with_params(
-                n,
-                cp,
-                ri,
-                // the supernodal factorisation: 140 against 210 ms for the
-                // paper's 47-node loop, whose LU fills in heavily
-                faer::sparse::linalg::lu::LuSymbolicParams {
-                    supernodal_flop_ratio_threshold:
-                        faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL,
-                    ..Default::default()
-                },
-            )?,
+            lu: Shifted::new(sys)?,
+            settle: set.settle,
+            h_bdf: 0.0,
             stats: IntegrationStats {
                 t_final: t0,
                 threads: 1,
@@ -214,7 +239,7 @@ impl<'a> Run<'a> {
         let mut watch = Settle {
             inner: observer,
             sys: self.sys,
-            settle: self.set.settle,
+            settle: self.settle,
             piece: Vec::new(),
             probe: Vec::new(),
             same: 0,
@@ -222,6 +247,10 @@ impl<'a> Run<'a> {
             t: self.t,
             h: 0.0,
             user_stop: false,
+            clamped: self
+                .sys
+                .clamps()
+                .is_some_and(|c| c.pieces_are_clamp_states()),
         };
         let st = self
             .set
@@ -233,6 +262,7 @@ impl<'a> Run<'a> {
             self.z.copy_from_slice(&watch.y);
         }
         *target = 1e3 * watch.h;
+        self.h_bdf = watch.h;
         if watch.user_stop {
             self.stats.stopped = true;
             return Ok(Flow::Stop);
@@ -255,8 +285,8 @@ impl<'a> Run<'a> {
         // the Jacobian is the piece's, made anew: factorise every span
         self.lu.factor(sigma, &self.jac, self.t)?;
         self.stats.factorizations += 1;
-        let k = self.krylov(&c, sigma, s_target);
-        self.stats.solves += k.m;
+        let ri = self.sys.jacobian_pattern().1;
+        let k = self.krylov(&c, sigma, s_target, ri)?;
         if k.span <= 0.0 {
             *target = s_target / 10.0;
             return Ok(SpanEnd::Switch);
@@ -291,7 +321,13 @@ impl<'a> Run<'a> {
     /// The Arnoldi process on `(I − σ Ã)⁻¹` from `[z; 1]`, judged at the
     /// checkpoints; the span is the longest prefix of the trial times on
     /// which two successive checkpoints agree to the tolerance.
-    fn krylov(&mut self, c: &[f64], sigma: f64, s_target: f64) -> Span {
+    fn krylov(
+        &mut self,
+        c: &[f64],
+        sigma: f64,
+        s_target: f64,
+        ri: &[usize],
+    ) -> Result<Span, IntegrationError> {
         let n1 = self.n + 1;
         let mmax = self.set.max_dim;
         let mut v = vec![0.0; n1 * (mmax + 1)];
@@ -313,7 +349,7 @@ impl<'a> Run<'a> {
                 x[i] = vj[i] + sigma * vj[self.n] * c[i];
             }
             x[self.n] = vj[self.n];
-            self.lu.solve(&mut x[..self.n]);
+            self.stats.solves += self.lu.solve(&self.jac, ri, &mut x[..self.n], self.t)?;
             let hnext = orthogonalise(done, &mut x, j + 1, &mut h);
             h[(j + 1, j)] = hnext;
             let m = j + 1;
@@ -354,7 +390,7 @@ impl<'a> Run<'a> {
         best.m = best.m.max(1);
         let used = best.spec.as_ref().map_or(0, |s| s.m);
         best.v = v[..n1 * used].to_vec();
-        best
+        Ok(best)
     }
 
     /// Shows the span to the observer as steps, stopping at the first
@@ -438,6 +474,101 @@ impl<'a> Run<'a> {
     }
 }
 
+/// Sweeps of the iteration on the couplings between blocks before the
+/// whole matrix is factorised instead.
+const MAX_SWEEPS: usize = 10;
+
+/// `(I − σ J)⁻¹`, exactly: the block-diagonal part factorised by the
+/// BDF's block LU and the couplings between blocks iterated on,
+/// `x ← B⁻¹ (b + σ N x)`, until what is left is below the last bits;
+/// where that is slow, faer's sparse LU of the whole matrix for the rest
+/// of the run. (The whole matrix's LU had been the first design: it fills
+/// in, and its factorisations took about 6 ms each at 47 nodes, against
+/// about 0.1 ms for the blocks.)
+struct Shifted {
+    newton: Newton,
+    /// the couplings between blocks: positions in the pattern and columns
+    off: Vec<(usize, usize)>,
+    sigma: f64,
+    b: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl Shifted {
+    fn new(sys: &dyn OdeSystem) -> Result<Self, IntegrationError> {
+        let newton = Newton::new(sys, NewtonSolver::Auto)?;
+        let (cp, ri) = sys.jacobian_pattern();
+        let mut off = Vec::new();
+        if let Some(of) = newton.block_of() {
+            for col in 0..cp.len() - 1 {
+                for (k, &r) in ri.iter().enumerate().take(cp[col + 1]).skip(cp[col]) {
+                    if of[r] != of[col] {
+                        off.push((k, col));
+                    }
+                }
+            }
+        }
+        let n = sys.dim();
+        Ok(Shifted {
+            newton,
+            off,
+            sigma: 0.0,
+            b: vec![0.0; n],
+            r: vec![0.0; n],
+        })
+    }
+
+    fn factor(&mut self, sigma: f64, jac: &[f64], t: f64) -> Result<(), IntegrationError> {
+        self.newton.jac_mut().copy_from_slice(jac);
+        self.newton.factor(sigma, t)?;
+        self.sigma = sigma;
+        Ok(())
+    }
+
+    /// `x ← (I − σ J)⁻¹ x`; returns the solves with the factors it took.
+    fn solve(
+        &mut self,
+        jac: &[f64],
+        ri: &[usize],
+        x: &mut [f64],
+        t: f64,
+    ) -> Result<usize, IntegrationError> {
+        if self.newton.exact() || self.off.is_empty() {
+            self.newton.solve(x);
+            return Ok(1);
+        }
+        self.b.copy_from_slice(x);
+        self.newton.solve(x);
+        let mut last = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for sweep in 0..MAX_SWEEPS {
+            self.r.copy_from_slice(&self.b);
+            for &(k, col) in &self.off {
+                self.r[ri[k]] += self.sigma * jac[k] * x[col];
+            }
+            self.newton.solve(&mut self.r);
+            let (mut change, mut size) = (0.0f64, 0.0f64);
+            for (xi, &ri) in x.iter_mut().zip(&self.r) {
+                change = change.max((ri - *xi).abs());
+                size = size.max(ri.abs());
+                *xi = ri;
+            }
+            // the iteration contracts at about `rate`: what is left after
+            // this sweep is about `rate / (1 − rate)` of its change
+            let rate = if last > 0.0 { change / last } else { 0.0 };
+            if change == 0.0 || (rate < 0.5 && rate / (1.0 - rate) * change <= 1e-15 * size) {
+                return Ok(sweep + 2);
+            }
+            last = change;
+        }
+        // slow: the whole matrix from now on
+        self.newton.fall_back();
+        self.newton.factor(self.sigma, t)?;
+        x.copy_from_slice(&self.b);
+        self.newton.solve(x);
+        Ok(MAX_SWEEPS + 2)
+    }
+}
+
 /// An accepted span: `z(t + s) ≈ β V y(s)` for `s` in `[0, span]`.
 struct Span {
     m: usize,
@@ -473,21 +604,21 @@ impl Spectral {
     /// `H̃_m = (I − H_m⁻¹) / σ` and its eigendecomposition; `None` when
     /// the decomposition fails or its terms do not add up to `e_1`.
     fn new(h: &Mat<f64>, m: usize, sigma: f64) -> Option<Self> {
+        // H̃_m has the eigenvectors of H_m and the eigenvalues (1 − 1/θ) / σ
         let hm = Mat::from_fn(m, m, |i, j| h[(i, j)]);
-        let inv = faer::linalg::solvers::DenseSolveCore::inverse(&hm.partial_piv_lu());
-        let ht = Mat::from_fn(m, m, |i, j| {
-            ((if i == j { 1.0 } else { 0.0 }) - inv[(i, j)]) / sigma
-        });
-        let eig = ht.eigen().ok()?;
-        let u = eig.U();
-        let lambda: Vec<c64> = (0..m).map(|i| eig.S()[i]).collect();
-        let mut e1 = Mat::<c64>::zeros(m, 1);
-        e1[(0, 0)] = c64::new(1.0, 0.0);
-        let coef = faer::linalg::solvers::Solve::solve(&u.partial_piv_lu(), &e1);
+        let (u, theta) = eigen_seq(&hm)?;
+        if theta.iter().any(|t| t.norm() == 0.0) {
+            return None;
+        }
+        let lambda: Vec<c64> = theta
+            .iter()
+            .map(|t| (c64::new(1.0, 0.0) - 1.0 / t) / sigma)
+            .collect();
+        let coef = first_unit_coordinates(&u)?;
         let mut p = vec![c64::new(0.0, 0.0); m * m];
         for i in 0..m {
             for j in 0..m {
-                p[i * m + j] = u[(i, j)] * coef[(j, 0)];
+                p[i * m + j] = u[(i, j)] * coef[j];
             }
         }
         if lambda
@@ -510,16 +641,111 @@ impl Spectral {
     /// `y(s) = Re Σ_j p_j e^{λ_j s}` into `out` (`m` entries).
     fn y(&self, s: f64, out: &mut [f64]) {
         let m = self.m;
-        let e: Vec<c64> = self.lambda.iter().map(|l| (l * s).exp()).collect();
+        let mut e = [c64::new(0.0, 0.0); MAX_DIM];
+        for (ej, l) in e.iter_mut().zip(&self.lambda) {
+            *ej = (l * s).exp();
+        }
         for (i, o) in out.iter_mut().enumerate().take(m) {
             let row = &self.p[i * m..(i + 1) * m];
             let mut acc = 0.0;
-            for (pij, ej) in row.iter().zip(&e) {
+            for (pij, ej) in row.iter().zip(&e[..m]) {
                 acc += pij.re * ej.re - pij.im * ej.im;
             }
             *o = acc;
         }
     }
+}
+
+/// `c` with `U c = e_1`, by Gaussian elimination with partial pivoting
+/// (small: on the calling thread); `None` if `U` is singular.
+fn first_unit_coordinates(u: &Mat<c64>) -> Option<Vec<c64>> {
+    let m = u.nrows();
+    let mut a: Vec<c64> = (0..m * m).map(|k| u[(k / m, k % m)]).collect();
+    let mut b = vec![c64::new(0.0, 0.0); m];
+    b[0] = c64::new(1.0, 0.0);
+    for col in 0..m {
+        let piv =
+            (col..m).max_by(|&x, &y| a[x * m + col].norm().total_cmp(&a[y * m + col].norm()))?;
+        if a[piv * m + col].norm() == 0.0 {
+            return None;
+        }
+        if piv != col {
+            for k in 0..m {
+                a.swap(piv * m + k, col * m + k);
+            }
+            b.swap(piv, col);
+        }
+        let d = a[col * m + col];
+        for r in col + 1..m {
+            let f = a[r * m + col] / d;
+            for k in col..m {
+                let v = a[col * m + k];
+                a[r * m + k] -= f * v;
+            }
+            let bc = b[col];
+            b[r] -= f * bc;
+        }
+    }
+    for col in (0..m).rev() {
+        let mut acc = b[col];
+        for k in col + 1..m {
+            acc -= a[col * m + k] * b[k];
+        }
+        b[col] = acc / a[col * m + col];
+    }
+    Some(b)
+}
+
+/// The eigendecomposition of a small real matrix on the calling thread
+/// (faer's `eigen` follows the global parallelism, and the rayon pool's
+/// wake-ups cost more than these matrices): eigenvectors as columns.
+fn eigen_seq(a: &Mat<f64>) -> Option<(Mat<c64>, Vec<c64>)> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::evd;
+    let n = a.nrows();
+    let mut ur = Mat::<f64>::zeros(n, n);
+    let mut re = faer::diag::Diag::<f64>::zeros(n);
+    let mut im = faer::diag::Diag::<f64>::zeros(n);
+    let par = faer::Par::Seq;
+    let scratch = evd::evd_scratch::<f64>(
+        n,
+        evd::ComputeEigenvectors::No,
+        evd::ComputeEigenvectors::Yes,
+        par,
+        Default::default(),
+    );
+    evd::evd_real(
+        a.as_ref(),
+        re.as_mut(),
+        im.as_mut(),
+        None,
+        Some(ur.as_mut()),
+        par,
+        MemStack::new(&mut MemBuffer::new(scratch)),
+        Default::default(),
+    )
+    .ok()?;
+    let mut u = Mat::<c64>::zeros(n, n);
+    let mut lambda = vec![c64::new(0.0, 0.0); n];
+    let mut j = 0;
+    while j < n {
+        if im[j] == 0.0 || j + 1 == n {
+            lambda[j] = c64::new(re[j], im[j]);
+            for i in 0..n {
+                u[(i, j)] = c64::new(ur[(i, j)], 0.0);
+            }
+            j += 1;
+        } else {
+            lambda[j] = c64::new(re[j], im[j]);
+            lambda[j + 1] = c64::new(re[j], -im[j]);
+            for i in 0..n {
+                u[(i, j)] = c64::new(ur[(i, j)], ur[(i, j + 1)]);
+                u[(i, j + 1)] = c64::new(ur[(i, j)], -ur[(i, j + 1)]);
+            }
+            j += 2;
+        }
+    }
+    Some((u, lambda))
 }
 
 /// The number of trial times, from the start, on which `new` and `old`
@@ -594,8 +820,21 @@ fn orthogonalise(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64
     norm(x)
 }
 
+/// `a · b` by four accumulators (a chain of dependent additions runs at
+/// the adder's latency; these are the Krylov space's inner loops).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 fn norm(a: &[f64]) -> f64 {
@@ -605,6 +844,8 @@ fn norm(a: &[f64]) -> f64 {
 /// The clamps followed in the small space: `w(s) = β (S V) y(s)`.
 struct ClampView {
     level: f64,
+    /// `β ‖(S V)_r‖`: `|w_r(s)|` is at most this times `‖y(s)‖`
+    bound: Vec<f64>,
     /// `S V`, row-major `count × m`
     sv: Vec<f64>,
     count: usize,
@@ -626,8 +867,12 @@ impl ClampView {
                 sv[r * m + q] = wr;
             }
         }
+        let bound = (0..count)
+            .map(|r| k.beta * norm(&sv[r * m..(r + 1) * m]))
+            .collect();
         Some(ClampView {
             level: cl.level(),
+            bound,
             sv,
             count,
             m,
@@ -637,14 +882,30 @@ impl ClampView {
 
     /// The clamps' states at `s`.
     fn states(&self, spec: &Spectral, s: f64) -> Vec<i8> {
-        let mut y = vec![0.0; self.m];
-        spec.y(s, &mut y);
+        let mut y = [0.0; MAX_DIM];
+        spec.y(s, &mut y[..self.m]);
         (0..self.count)
-            .map(|r| {
-                let w = self.beta * dot(&self.sv[r * self.m..(r + 1) * self.m], &y);
-                clamp_state(w, self.level)
-            })
+            .map(|r| clamp_state(self.arg(r, &y[..self.m]), self.level))
             .collect()
+    }
+
+    /// `w_r = β (S V)_r y`.
+    fn arg(&self, r: usize, y: &[f64]) -> f64 {
+        self.beta * dot(&self.sv[r * self.m..(r + 1) * self.m], y)
+    }
+
+    /// Whether a clamp's state at `s` differs from `piece`.
+    fn differs(&self, spec: &Spectral, piece: &[i8], s: f64) -> bool {
+        let mut y = [0.0; MAX_DIM];
+        spec.y(s, &mut y[..self.m]);
+        let y = &y[..self.m];
+        let size = norm(y);
+        // an unclamped argument whose bound stays below the level needs no
+        // product
+        (0..self.count).any(|r| {
+            !(piece[r] == 0 && self.bound[r] * size < self.level)
+                && clamp_state(self.arg(r, y), self.level) != piece[r]
+        })
     }
 
     /// The first `s` in `(a, b]` at which a clamp's state differs from
@@ -654,14 +915,14 @@ impl ClampView {
         let mut lo = a;
         for i in 1..=CLAMP_CHECKS {
             let s = a + (b - a) * i as f64 / CLAMP_CHECKS as f64;
-            if self.states(spec, s) != piece {
+            if self.differs(spec, piece, s) {
                 let mut hi = s;
                 for _ in 0..200 {
                     let mid = 0.5 * (lo + hi);
                     if mid <= lo || mid >= hi {
                         break;
                     }
-                    if self.states(spec, mid) != piece {
+                    if self.differs(spec, piece, mid) {
                         hi = mid;
                     } else {
                         lo = mid;
@@ -800,6 +1061,8 @@ struct Settle<'a> {
     t: f64,
     h: f64,
     user_stop: bool,
+    /// the pieces are the clamps' states (0: not at the level)
+    clamped: bool,
 }
 
 impl StepObserver for Settle<'_> {
@@ -812,7 +1075,11 @@ impl StepObserver for Settle<'_> {
         self.t = t_new;
         self.h = t_new - t_old;
         self.sys.linear_piece(y, &mut self.probe);
-        if self.probe == self.piece {
+        if self.clamped && self.probe.iter().any(|&c| c != 0) {
+            // a piece with a clamp at its level: a saturation window, whose
+            // pieces are short
+            self.same = 0;
+        } else if self.probe == self.piece {
             self.same += 1;
         } else {
             std::mem::swap(&mut self.piece, &mut self.probe);

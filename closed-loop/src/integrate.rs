@@ -903,7 +903,7 @@ fn diag_positions(n: usize, cp: &[usize], ri: &[usize]) -> Result<Vec<usize>, In
 
 /// faer's sparse LU of `I - c J`: symbolic analysis and work spaces made
 /// once; sequential (parallelism belongs a level up, across runs).
-pub(crate) struct SparseLu {
+struct SparseLu {
     /// positions of the diagonal entries in the pattern
     diag: Vec<usize>,
     /// for a sub-pattern: the position in the full Jacobian of each entry
@@ -917,23 +917,15 @@ pub(crate) struct SparseLu {
 }
 
 impl SparseLu {
-    pub(crate) fn new(n: usize, cp: &[usize], ri: &[usize]) -> Result<Self, IntegrationError> {
-        Self::with_params(n, cp, ri, Default::default())
-    }
-
-    pub(crate) fn with_params(
-        n: usize,
-        cp: &[usize],
-        ri: &[usize],
-        params: faer::sparse::linalg::lu::LuSymbolicParams<'_>,
-    ) -> Result<Self, IntegrationError> {
+    fn new(n: usize, cp: &[usize], ri: &[usize]) -> Result<Self, IntegrationError> {
         let symbolic = SymbolicSparseColMat::new_checked(n, n, cp.to_vec(), None, ri.to_vec());
-        let lu_symbolic = factorize_symbolic_lu(symbolic.as_ref(), params).map_err(|e| {
-            IntegrationError::Factorization {
-                t: 0.0,
-                message: format!("{e:?}"),
-            }
-        })?;
+        let lu_symbolic =
+            factorize_symbolic_lu(symbolic.as_ref(), Default::default()).map_err(|e| {
+                IntegrationError::Factorization {
+                    t: 0.0,
+                    message: format!("{e:?}"),
+                }
+            })?;
         let fbuf = MemBuffer::new(
             lu_symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
         );
@@ -975,7 +967,7 @@ impl SparseLu {
         Ok(lu)
     }
 
-    pub(crate) fn factor(&mut self, c: f64, jac: &[f64], t: f64) -> Result<(), IntegrationError> {
+    fn factor(&mut self, c: f64, jac: &[f64], t: f64) -> Result<(), IntegrationError> {
         match &self.map {
             None => {
                 for (m, &j) in self.mat.iter_mut().zip(jac) {
@@ -1007,7 +999,7 @@ impl SparseLu {
         Ok(())
     }
 
-    pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
+    fn solve(&mut self, rhs: &mut [f64]) {
         let n = rhs.len();
         let mat = faer::MatMut::from_column_major_slice_mut(rhs, n, 1);
         LuRef::new_unchecked(&self.lu_symbolic, &self.numeric).solve_in_place_with_conj(
@@ -1042,7 +1034,7 @@ fn block_membership(n: usize, blocks: &[Vec<usize>]) -> Result<Vec<u32>, Integra
 
 /// The Newton matrix `I - c J` and its factorisation (sparse LU or
 /// block-Jacobi).
-struct Newton {
+pub(crate) struct Newton {
     n: usize,
     col_ptr: Vec<usize>,
     row: Vec<usize>,
@@ -1060,7 +1052,7 @@ struct Newton {
 }
 
 impl Newton {
-    fn new(sys: &dyn OdeSystem, solver: NewtonSolver) -> Result<Self, IntegrationError> {
+    pub(crate) fn new(sys: &dyn OdeSystem, solver: NewtonSolver) -> Result<Self, IntegrationError> {
         let n = sys.dim();
         let (cp, ri) = sys.jacobian_pattern();
         let blocks = match solver {
@@ -1101,8 +1093,21 @@ impl Newton {
     }
 
     /// Whether the factorised matrix is the exact `I - c J`.
-    fn exact(&self) -> bool {
+    pub(crate) fn exact(&self) -> bool {
         !self.use_blocks
+    }
+
+    /// The Jacobian's values the next [`Newton::factor`] uses.
+    pub(crate) fn jac_mut(&mut self) -> &mut [f64] {
+        &mut self.jac
+    }
+
+    /// Each state's block while the block-diagonal part is used.
+    pub(crate) fn block_of(&self) -> Option<&[u32]> {
+        match (&self.blocks, self.use_blocks) {
+            (Some((_, of)), true) => Some(of),
+            _ => None,
+        }
     }
 
     /// Whether a factorisation costs about a solve (the block LU).
@@ -1111,12 +1116,12 @@ impl Newton {
     }
 
     /// Switches to the sparse LU for good.
-    fn fall_back(&mut self) {
+    pub(crate) fn fall_back(&mut self) {
         self.use_blocks = false;
         self.factored = false;
     }
 
-    fn factor(&mut self, c: f64, t: f64) -> Result<(), IntegrationError> {
+    pub(crate) fn factor(&mut self, c: f64, t: f64) -> Result<(), IntegrationError> {
         self.factored = false;
         if self.use_blocks {
             if let Some(small) = self.small.as_mut() {
@@ -1197,7 +1202,7 @@ impl Newton {
         }))
     }
 
-    fn solve(&mut self, rhs: &mut [f64]) {
+    pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
         if self.use_blocks {
             match self.small.as_mut() {
                 Some(small) => small.solve(rhs),

@@ -98,6 +98,7 @@ pub fn summary_json(run: &Run, elapsed_s: f64) -> Value {
             "steps": st.steps, "rejected": st.rejected, "rhs_evaluations": st.rhs_evaluations,
             "jacobian_evaluations": st.jacobian_evaluations, "factorizations": st.factorizations,
             "solves": st.solves, "switch_steps": st.switch_steps, "solver_fallback": st.solver_fallback,
+            "exponential_spans": st.spans,
         },
     });
     if let Status::Diverged { t, index, value } = d.status {

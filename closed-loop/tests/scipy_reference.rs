@@ -13,7 +13,7 @@
 //! states by 1.5e-6, a 0.1 % change of the coupling gain by 2e-9.
 
 use closed_loop::design_file::Design;
-use closed_loop::integrate::Bdf;
+use closed_loop::integrate::{Bdf, Integrator};
 use closed_loop::scenario::run_design;
 use closed_loop::simulate::Status;
 use std::path::Path;
@@ -69,7 +69,7 @@ fn fixture(name: &str) -> (Design, Reference) {
 /// samples relative to the largest reference state, relative error of
 /// `I_xr`, of `I_xc`, largest observer-error difference over the samples
 /// relative to the largest reference observer error).
-fn errors(name: &str, bdf: &Bdf) -> [f64; 4] {
+fn errors(name: &str, bdf: &dyn Integrator) -> [f64; 4] {
     let (design, reference) = fixture(name);
     let run = run_design(&design, bdf, reference.samples.len()).unwrap();
     let d = &run.distributed;
@@ -124,7 +124,7 @@ fn tight() -> Bdf {
 
 /// Simulates the design and checks its errors against the bounds on the
 /// states, on `I_xr` and on `I_xc`.
-fn check(name: &str, bdf: &Bdf, bounds: [f64; 4]) {
+fn check(name: &str, bdf: &dyn Integrator, bounds: [f64; 4]) {
     let errs = errors(name, bdf);
     let whats = ["states", "I_xr", "I_xc", "observer error"];
     for ((e, b), what) in errs.into_iter().zip(bounds).zip(whats) {
@@ -180,4 +180,23 @@ fn strongly_coupled_directed_network_matches_scipy() {
 #[test]
 fn multi_output_nodes_with_truncated_lqr_gains_match_scipy() {
     check("multi12_theta5", &tight(), TIGHT);
+}
+
+/// The exponential spans of the linear pieces (`closed_loop::expo`) on
+/// the paper's example at the default tolerances, and at a tight one on
+/// the strongly coupled design, whose couplings between blocks the exact
+/// solves must iterate on.
+#[test]
+fn exponential_spans_match_scipy() {
+    check(
+        "paper47_theta15",
+        &closed_loop::expo::PiecewiseExp::default(),
+        [2e-7; 4],
+    );
+    let tight_exp = closed_loop::expo::PiecewiseExp {
+        bdf: tight(),
+        ..Default::default()
+    };
+    check("coupled12_theta5", &tight_exp, TIGHT);
+    check("multi12_theta5", &tight_exp, TIGHT);
 }

@@ -354,7 +354,9 @@ def simulate(
     (the norm of all estimate errors) and ``x_c`` (the centralized
     reference at the same times). The numbers are
     bit for bit those of ``cbdo simulate --samples`` with the same
-    tolerances.
+    tolerances. ``method`` is ``"bdf"``, ``"exp"`` (exact exponential
+    spans on the long linear pieces, the BDF between them) or ``"rk4"``
+    (fixed step ``rk4_step``), as ``cbdo simulate --method``.
     """
     if not _is_int(samples):
         raise TypeError(f"samples must be an integer, got {type(samples).__name__}")

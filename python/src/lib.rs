@@ -11,6 +11,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use closed_loop::design_file::Design;
+use closed_loop::expo::PiecewiseExp;
 use closed_loop::integrate::{Bdf, Flow, Integrator, Reporting, Rk4};
 use closed_loop::scenario::{example_on, run_design, Controller, CoverKind};
 use cover_graph::{network_pair, EdgeList, NamedList, NetworkPair};
@@ -499,12 +500,17 @@ fn simulate_json<'py>(
         ..Default::default()
     };
     let rk4 = Rk4 { step: rk4_step };
+    let exp = PiecewiseExp {
+        bdf: bdf.clone(),
+        ..Default::default()
+    };
     let inner: &dyn Integrator = match method {
         "bdf" => &bdf,
+        "exp" => &exp,
         "rk4" => &rk4,
         _ => {
             return Err(value_error(format!(
-                "method must be bdf or rk4, got '{method}'"
+                "method must be bdf, exp or rk4, got '{method}'"
             )))
         }
     };
