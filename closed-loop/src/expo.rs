@@ -27,7 +27,7 @@
 //! not add up to `e_1` at `s = 0` is not used). The span ends where the
 //! clamps' arguments `w = S z` cross a level: they are followed in the
 //! small space (`S V_m`), and a crossing is located by bisection. The
-//! observer sees the span as steps, four per decade of `s`, with a dense
+//! observer sees the span as steps, two per decade of `s`, with a dense
 //! output that also gives the exact integral of a sum of squares
 //! ([`DenseOutput::integral_of_squares`], the performance index).
 //!
@@ -35,9 +35,9 @@
 //! orthogonalisation, a share of the small eigendecompositions) costs
 //! about three BDF steps. On the paper's loop the spans win on the last
 //! piece and lose on the first one, whose fast transient needs the largest
-//! spaces; overall the integrator is 1.05–1.15× faster than [`Bdf`] at
-//! 47 to 1,000 nodes (slower at 12), with errors of `I_x` up to six times
-//! smaller at the same tolerances
+//! spaces; overall the integrator is on a par with [`Bdf`] to 1.15×
+//! faster at 47 to 1,000 nodes (slower at 12), with errors of `I_x` up to
+//! six times smaller at the same tolerances
 //! (`docs/closed-loop.md`, *Exponential spans on the linear pieces*;
 //! `cargo run --release -p bench-suite --bin scaling -- expo`). It is an
 //! option, not the default.
@@ -96,8 +96,10 @@ const SPAN_PER_SHIFT: f64 = 50.0;
 /// lengths doubles the wait before the next one, up to `MAX_SETTLE` steps.
 const SHORT_SPAN: f64 = 100.0;
 const MAX_SETTLE: usize = 1024;
-/// Points per observed step at which the clamps are checked.
-const CLAMP_CHECKS: usize = 4;
+/// Observed steps per decade of a span, and points per observed step at
+/// which the clamps are checked (sixteen per decade).
+const STEPS_PER_DECADE: usize = 2;
+const CLAMP_CHECKS: usize = 8;
 
 impl Integrator for PiecewiseExp {
     fn integrate(
@@ -252,10 +254,13 @@ impl<'a> Run<'a> {
                 .clamps()
                 .is_some_and(|c| c.pieces_are_clamp_states()),
         };
-        let st = self
-            .set
-            .bdf
-            .integrate(self.sys, self.t, &self.z, t_end, &mut watch)?;
+        let st = self.set.bdf.integrate_reusing(
+            self.sys,
+            (self.t, t_end),
+            &self.z,
+            &mut watch,
+            &mut self.lu.newton,
+        )?;
         add_stats(&mut self.stats, &st);
         if watch.t > self.t {
             self.t = watch.t;
@@ -283,7 +288,7 @@ impl<'a> Run<'a> {
         let c = self.affine_part();
         let sigma = s_target / SPAN_PER_SHIFT;
         // the Jacobian is the piece's, made anew: factorise every span
-        self.lu.factor(sigma, &self.jac, self.t)?;
+        self.lu.factor(self.sys, sigma, &self.jac, self.t)?;
         self.stats.factorizations += 1;
         let ri = self.sys.jacobian_pattern().1;
         let k = self.krylov(&c, sigma, s_target, ri)?;
@@ -486,7 +491,8 @@ const MAX_SWEEPS: usize = 10;
 /// in, and its factorisations took about 6 ms each at 47 nodes, against
 /// about 0.1 ms for the blocks.)
 struct Shifted {
-    newton: Newton,
+    /// lent to the BDF's stretches between spans (`None` meanwhile)
+    newton: Option<Newton>,
     /// the couplings between blocks: positions in the pattern and columns
     off: Vec<(usize, usize)>,
     sigma: f64,
@@ -510,7 +516,7 @@ impl Shifted {
         }
         let n = sys.dim();
         Ok(Shifted {
-            newton,
+            newton: Some(newton),
             off,
             sigma: 0.0,
             b: vec![0.0; n],
@@ -518,9 +524,20 @@ impl Shifted {
         })
     }
 
-    fn factor(&mut self, sigma: f64, jac: &[f64], t: f64) -> Result<(), IntegrationError> {
-        self.newton.jac_mut().copy_from_slice(jac);
-        self.newton.factor(sigma, t)?;
+    fn factor(
+        &mut self,
+        sys: &dyn OdeSystem,
+        sigma: f64,
+        jac: &[f64],
+        t: f64,
+    ) -> Result<(), IntegrationError> {
+        let newton = match self.newton.take() {
+            Some(nw) => nw,
+            None => Newton::new(sys, NewtonSolver::Auto)?,
+        };
+        let newton = self.newton.insert(newton);
+        newton.jac_mut().copy_from_slice(jac);
+        newton.factor(sigma, t)?;
         self.sigma = sigma;
         Ok(())
     }
@@ -533,19 +550,20 @@ impl Shifted {
         x: &mut [f64],
         t: f64,
     ) -> Result<usize, IntegrationError> {
-        if self.newton.exact() || self.off.is_empty() {
-            self.newton.solve(x);
+        let newton = self.newton.as_mut().expect("factorised before solving");
+        if newton.exact() || self.off.is_empty() {
+            newton.solve(x);
             return Ok(1);
         }
         self.b.copy_from_slice(x);
-        self.newton.solve(x);
+        newton.solve(x);
         let mut last = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for sweep in 0..MAX_SWEEPS {
             self.r.copy_from_slice(&self.b);
             for &(k, col) in &self.off {
                 self.r[ri[k]] += self.sigma * jac[k] * x[col];
             }
-            self.newton.solve(&mut self.r);
+            newton.solve(&mut self.r);
             let (mut change, mut size) = (0.0f64, 0.0f64);
             for (xi, &ri) in x.iter_mut().zip(&self.r) {
                 change = change.max((ri - *xi).abs());
@@ -561,10 +579,10 @@ impl Shifted {
             last = change;
         }
         // slow: the whole matrix from now on
-        self.newton.fall_back();
-        self.newton.factor(self.sigma, t)?;
+        newton.fall_back();
+        newton.factor(self.sigma, t)?;
         x.copy_from_slice(&self.b);
-        self.newton.solve(x);
+        newton.solve(x);
         Ok(MAX_SWEEPS + 2)
     }
 }
@@ -790,22 +808,25 @@ fn trial_times(s_target: f64) -> Vec<f64> {
         .collect()
 }
 
-/// The ends of the steps shown to the observer: four per decade of `s`
-/// over the six decades below `span`, and `span`.
+/// The ends of the steps shown to the observer: `STEPS_PER_DECADE` per
+/// decade of `s` over the six decades below `span`, and `span`.
 fn step_ends(span: f64) -> Vec<f64> {
-    let count = 4 * 6;
+    let count = STEPS_PER_DECADE * 6;
     (0..=count)
         .rev()
-        .map(|k| span * 10f64.powf(-(k as f64) / 4.0))
+        .map(|k| span * 10f64.powf(-(k as f64) / STEPS_PER_DECADE as f64))
         .collect()
 }
 
 /// Orthogonalises `x` against the first `cols` columns of `v` (classical
-/// Gram–Schmidt, twice), adds the coefficients to column `cols − 1` of
-/// `h`, and returns the norm of what is left.
+/// Gram–Schmidt, repeated once where the first pass cancelled more than
+/// 1 − 1/√2 of the norm: "twice is enough", and once is where nothing
+/// cancelled), adds the coefficients to column `cols − 1` of `h`, and
+/// returns the norm of what is left.
 fn orthogonalise(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64 {
     let n1 = x.len();
     let mut coef = vec![0.0; cols];
+    let mut before = norm(x);
     for _ in 0..2 {
         for (q, cq) in coef.iter_mut().enumerate() {
             *cq = dot(&v[q * n1..(q + 1) * n1], x);
@@ -816,8 +837,13 @@ fn orthogonalise(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64
             }
             h[(q, cols - 1)] += cq;
         }
+        let after = norm(x);
+        if after >= std::f64::consts::FRAC_1_SQRT_2 * before {
+            return after;
+        }
+        before = after;
     }
-    norm(x)
+    before
 }
 
 /// `a · b` by four accumulators (a chain of dependent additions runs at

@@ -1049,6 +1049,8 @@ pub(crate) struct Newton {
     blocks: Option<(Vec<Vec<usize>>, Vec<u32>)>,
     use_blocks: bool,
     factored: bool,
+    /// what it was made for
+    solver: NewtonSolver,
 }
 
 impl Newton {
@@ -1089,7 +1091,15 @@ impl Newton {
             small,
             blocks,
             factored: false,
+            solver,
         })
+    }
+
+    /// Whether this structure serves a new run with `solver` on a system
+    /// of dimension `n` as one made for it would: made for the same
+    /// solver, and not fallen back from the blocks.
+    fn reusable(&self, n: usize, solver: NewtonSolver) -> bool {
+        self.n == n && self.solver == solver && (self.blocks.is_none() || self.use_blocks)
     }
 
     /// Whether the factorised matrix is the exact `I - c J`.
@@ -1385,6 +1395,7 @@ impl<'a> BdfRun<'a> {
         (t0, t_end): (f64, f64),
         y0: &[f64],
         mut st: IntegrationStats,
+        mut newton: Newton,
     ) -> Result<Self, IntegrationError> {
         let n = sys.dim();
         let mut f0 = vec![0.0; n];
@@ -1396,7 +1407,6 @@ impl<'a> BdfRun<'a> {
         for (x, f) in d[1].iter_mut().zip(&f0) {
             *x = f * h_abs;
         }
-        let mut newton = Newton::new(sys, cfg.solver)?;
         sys.jacobian(t0, y0, &mut newton.jac);
         st.jacobian_evaluations += 1;
         let mut piece_jac = Vec::new();
@@ -2006,21 +2016,66 @@ impl Integrator for Bdf {
         if t_end <= t0 || n == 0 {
             return Ok(st);
         }
-        let mut run = BdfRun::start(self, sys, (t0, t_end), y0, st)?;
-        loop {
+        self.integrate_reusing(sys, (t0, t_end), y0, observer, &mut None)
+    }
+}
+
+impl Bdf {
+    /// [`Integrator::integrate`] with the Newton matrix's structure taken
+    /// from `spare` where it holds one for `sys` (its block orderings cost
+    /// about a millisecond at 47 nodes), and left there at the end: for a
+    /// caller that runs the BDF in stretches ([`crate::expo`]).
+    pub(crate) fn integrate_reusing(
+        &self,
+        sys: &dyn OdeSystem,
+        (t0, t_end): (f64, f64),
+        y0: &[f64],
+        observer: &mut dyn StepObserver,
+        spare: &mut Option<Newton>,
+    ) -> Result<IntegrationStats, IntegrationError> {
+        let n = sys.dim();
+        check_initial(n, y0)?;
+        if !(self.rtol > 0.0 && self.atol > 0.0 && (1..=MAX_ORDER).contains(&self.max_order)) {
+            return Err(IntegrationError::Invalid(
+                "rtol, atol must be positive and max_order in 1..=5".into(),
+            ));
+        }
+        let st = IntegrationStats {
+            t_final: t0,
+            threads: team::parts(),
+            ..Default::default()
+        };
+        if t_end <= t0 || n == 0 {
+            return Ok(st);
+        }
+        let newton = match spare.take() {
+            Some(mut nw) if nw.reusable(n, self.solver) => {
+                nw.factored = false;
+                nw
+            }
+            _ => Newton::new(sys, self.solver)?,
+        };
+        let mut run = BdfRun::start(self, sys, (t0, t_end), y0, st, newton)?;
+        let result = loop {
             run.bound_step();
-            let (t_new, n_iter) = run.step()?;
+            let (t_new, n_iter) = match run.step() {
+                Ok(v) => v,
+                Err(e) => break Err(e),
+            };
             let t_old = run.t;
             run.update_differences(t_new);
             if run.report(t_old, observer) == Flow::Stop {
                 run.st.stopped = true;
-                return Ok(run.st);
+                break Ok(());
             }
             if run.t >= t_end {
-                return Ok(run.st);
+                break Ok(());
             }
             run.choose_step_and_order(n_iter);
-        }
+        };
+        let st = std::mem::take(&mut run.st);
+        *spare = Some(run.newton);
+        result.map(|()| st)
     }
 }
 
