@@ -824,6 +824,15 @@ fn step_ends(span: f64) -> Vec<f64> {
 /// cancelled), adds the coefficients to column `cols − 1` of `h`, and
 /// returns the norm of what is left.
 fn orthogonalise(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64 {
+    crate::wide::pick!(
+        orthogonalise_avx2(v, x, cols, h),
+        orthogonalise_base(v, x, cols, h)
+    )
+}
+
+crate::wide::twice! {
+    /// The body of [`orthogonalise`], compiled twice ([`crate::wide`]).
+    fn orthogonalise_base / orthogonalise_avx2(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64 {
     let n1 = x.len();
     let mut coef = vec![0.0; cols];
     let mut before = norm(x);
@@ -845,9 +854,11 @@ fn orthogonalise(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64
     }
     before
 }
+}
 
 /// `a · b` by four accumulators (a chain of dependent additions runs at
 /// the adder's latency; these are the Krylov space's inner loops).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -863,6 +874,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+#[inline(always)]
 fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()
 }
@@ -976,17 +988,13 @@ struct KrylovDense<'a> {
 
 impl KrylovDense<'_> {
     fn eval(&self, t: f64, range: Range<usize>, out: &mut [f64]) {
-        let mut y = vec![0.0; self.m];
-        self.spec.y(t - self.t0, &mut y);
-        out[..range.len()].iter_mut().for_each(|o| *o = 0.0);
-        let n1 = self.n + 1;
-        for (q, &yq) in y.iter().enumerate() {
-            let col = &self.v[q * n1 + range.start..q * n1 + range.end];
-            let f = self.beta * yq;
-            for (o, &vi) in out.iter_mut().zip(col) {
-                *o += f * vi;
-            }
-        }
+        let mut y = [0.0; MAX_DIM];
+        self.spec.y(t - self.t0, &mut y[..self.m]);
+        let y = &y[..self.m];
+        crate::wide::pick!(
+            combine_avx2(self.v, self.n + 1, self.beta, y, range.clone(), out),
+            combine_base(self.v, self.n + 1, self.beta, y, range, out)
+        )
     }
 
     /// `Q = P^T (V_r^T V_r) P` for the rows `range`.
@@ -1055,6 +1063,22 @@ impl KrylovDense<'_> {
             }
         }
         self.beta * self.beta * h * acc.re
+    }
+}
+
+crate::wide::twice! {
+    /// `out = β Σ_q y_q V[range, q]` (`V` column-major, `n1` rows),
+    /// compiled twice ([`crate::wide`]).
+    fn combine_base / combine_avx2(v: &[f64], n1: usize, beta: f64, y: &[f64], range: Range<usize>, out: &mut [f64]) {
+        let out = &mut out[..range.len()];
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for (q, &yq) in y.iter().enumerate() {
+            let col = &v[q * n1 + range.start..q * n1 + range.end];
+            let f = beta * yq;
+            for (o, &vi) in out.iter_mut().zip(col) {
+                *o += f * vi;
+            }
+        }
     }
 }
 

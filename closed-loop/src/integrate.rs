@@ -2189,6 +2189,42 @@ impl Integrator for Rk4 {
 mod tests {
     use super::*;
 
+    /// Records every step's end and state.
+    struct Ends(Vec<(u64, Vec<u64>)>);
+
+    impl StepObserver for Ends {
+        fn step(&mut self, _t0: f64, t1: f64, y: &[f64], _d: &dyn DenseOutput) -> Flow {
+            self.0
+                .push((t1.to_bits(), y.iter().map(|v| v.to_bits()).collect()));
+            Flow::Continue
+        }
+    }
+
+    /// A run on a borrowed Newton structure (one a previous run left, its
+    /// factors stale) is the run on a fresh one, bit for bit, and leaves
+    /// the structure for the next.
+    #[test]
+    fn a_borrowed_newton_structure_changes_no_bit() {
+        let sc = crate::scenario::example(12, 0.85, crate::scenario::CoverKind::Paper, 1).unwrap();
+        let cl = sc.assemble(15.0).unwrap();
+        let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+        let ode = crate::assembly::LoopOde::new(&cl);
+        let bdf = Bdf::default();
+        let mut fresh = Ends(Vec::new());
+        let st = bdf.integrate(&ode, 0.0, &z0, 0.5, &mut fresh).unwrap();
+        let mut spare = None;
+        let mut first = Ends(Vec::new());
+        bdf.integrate_reusing(&ode, (0.0, 0.2), &z0, &mut first, &mut spare)
+            .unwrap();
+        assert!(spare.is_some(), "the structure is handed back");
+        let mut again = Ends(Vec::new());
+        let st2 = bdf
+            .integrate_reusing(&ode, (0.0, 0.5), &z0, &mut again, &mut spare)
+            .unwrap();
+        assert_eq!(st, st2);
+        assert!(fresh.0 == again.0, "the same steps and states");
+    }
+
     /// A rejected step puts back exactly the differences before the move:
     /// kinks whose columns overlap (an entry moved twice), at orders 1, 2
     /// and 5 (one, two and three differences moved).

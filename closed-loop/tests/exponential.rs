@@ -172,3 +172,22 @@ fn an_observer_stops_the_run_inside_a_span() {
     assert!(st.t_final < 10.0);
     assert_eq!(ode.dim(), 2);
 }
+
+/// The spans' loops compiled with AVX2 and without (`closed_loop::wide`)
+/// give the same bits.
+#[test]
+fn the_wide_loops_change_no_bit_of_the_spans() {
+    let run = |wide: bool| {
+        closed_loop::wide::set_enabled(wide);
+        let r = loop_run(&PiecewiseExp::default());
+        closed_loop::wide::set_enabled(true);
+        r
+    };
+    let (a, b) = (run(true), run(false));
+    assert!(a.stats.spans >= 2, "{:?}", a.stats);
+    assert_eq!(a.i_x.to_bits(), b.i_x.to_bits());
+    assert_eq!(a.stats, b.stats);
+    for (x, y) in a.plant.iter().zip(&b.plant) {
+        assert!(x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()));
+    }
+}
