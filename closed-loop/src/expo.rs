@@ -85,7 +85,7 @@ impl Default for PiecewiseExp {
 /// The largest Krylov dimension allowed.
 const MAX_DIM: usize = 64;
 /// Krylov dimensions at which a span's accuracy is judged.
-const CHECKPOINTS: [usize; 7] = [6, 10, 15, 20, 26, 33, 40];
+const CHECKPOINTS: [usize; 9] = [6, 9, 12, 16, 20, 25, 30, 35, 40];
 /// Trial times per decade of `s` at which the accuracy is judged, and
 /// decades below the target span.
 const TRIALS_PER_DECADE: usize = 4;
