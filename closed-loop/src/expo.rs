@@ -290,8 +290,7 @@ impl<'a> Run<'a> {
         // the Jacobian is the piece's, made anew: factorise every span
         self.lu.factor(self.sys, sigma, &self.jac, self.t)?;
         self.stats.factorizations += 1;
-        let ri = self.sys.jacobian_pattern().1;
-        let k = self.krylov(&c, sigma, s_target, ri)?;
+        let k = self.krylov(&c, sigma, s_target)?;
         if k.span <= 0.0 {
             *target = s_target / 10.0;
             return Ok(SpanEnd::Switch);
@@ -326,13 +325,7 @@ impl<'a> Run<'a> {
     /// The Arnoldi process on `(I − σ Ã)⁻¹` from `[z; 1]`, judged at the
     /// checkpoints; the span is the longest prefix of the trial times on
     /// which two successive checkpoints agree to the tolerance.
-    fn krylov(
-        &mut self,
-        c: &[f64],
-        sigma: f64,
-        s_target: f64,
-        ri: &[usize],
-    ) -> Result<Span, IntegrationError> {
+    fn krylov(&mut self, c: &[f64], sigma: f64, s_target: f64) -> Result<Span, IntegrationError> {
         let n1 = self.n + 1;
         let mmax = self.set.max_dim;
         let mut v = vec![0.0; n1 * (mmax + 1)];
@@ -350,11 +343,12 @@ impl<'a> Run<'a> {
         for j in 0..mmax {
             let (done, rest) = v.split_at_mut((j + 1) * n1);
             let vj = &done[j * n1..];
-            for i in 0..self.n {
-                x[i] = vj[i] + sigma * vj[self.n] * c[i];
+            let a = sigma * vj[self.n];
+            for ((xi, &vi), &ci) in x.iter_mut().zip(&vj[..self.n]).zip(c) {
+                *xi = vi + a * ci;
             }
             x[self.n] = vj[self.n];
-            self.stats.solves += self.lu.solve(&self.jac, ri, &mut x[..self.n], self.t)?;
+            self.stats.solves += self.lu.solve(&mut x[..self.n], self.t)?;
             let hnext = orthogonalise(done, &mut x, j + 1, &mut h);
             h[(j + 1, j)] = hnext;
             let m = j + 1;
@@ -423,6 +417,7 @@ impl<'a> Run<'a> {
             v: &k.v,
             spec,
             gram: OnceLock::new(),
+            inv_mu: OnceLock::new(),
         };
         let mut z_end = vec![0.0; self.n];
         let mut probe = Vec::new();
@@ -493,8 +488,14 @@ const MAX_SWEEPS: usize = 10;
 struct Shifted {
     /// lent to the BDF's stretches between spans (`None` meanwhile)
     newton: Option<Newton>,
-    /// the couplings between blocks: positions in the pattern and columns
+    /// the couplings between blocks: positions in the pattern and columns,
+    /// by row
     off: Vec<(usize, usize)>,
+    /// the couplings by row, `(row, entries)`, and their entries
+    /// `(column, σ J_rc)` in the order of the columns, made by
+    /// [`Shifted::factor`]
+    coupling_rows: Vec<(usize, Range<usize>)>,
+    coupling: Vec<(usize, f64)>,
     sigma: f64,
     b: Vec<f64>,
     r: Vec<f64>,
@@ -514,10 +515,22 @@ impl Shifted {
                 }
             }
         }
+        // by row, a row's entries in the order of their columns (stable)
+        off.sort_by_key(|&(k, _)| ri[k]);
+        let mut coupling_rows: Vec<(usize, Range<usize>)> = Vec::new();
+        for (i, &(k, _)) in off.iter().enumerate() {
+            match coupling_rows.last_mut() {
+                Some((row, range)) if *row == ri[k] => range.end = i + 1,
+                _ => coupling_rows.push((ri[k], i..i + 1)),
+            }
+        }
+        let coupling = off.iter().map(|&(_, col)| (col, 0.0)).collect();
         let n = sys.dim();
         Ok(Shifted {
             newton: Some(newton),
             off,
+            coupling_rows,
+            coupling,
             sigma: 0.0,
             b: vec![0.0; n],
             r: vec![0.0; n],
@@ -539,17 +552,14 @@ impl Shifted {
         newton.jac_mut().copy_from_slice(jac);
         newton.factor(sigma, t)?;
         self.sigma = sigma;
+        for (e, &(k, _)) in self.coupling.iter_mut().zip(&self.off) {
+            e.1 = sigma * jac[k];
+        }
         Ok(())
     }
 
     /// `x ← (I − σ J)⁻¹ x`; returns the solves with the factors it took.
-    fn solve(
-        &mut self,
-        jac: &[f64],
-        ri: &[usize],
-        x: &mut [f64],
-        t: f64,
-    ) -> Result<usize, IntegrationError> {
+    fn solve(&mut self, x: &mut [f64], t: f64) -> Result<usize, IntegrationError> {
         let newton = self.newton.as_mut().expect("factorised before solving");
         if newton.exact() || self.off.is_empty() {
             newton.solve(x);
@@ -557,19 +567,21 @@ impl Shifted {
         }
         self.b.copy_from_slice(x);
         newton.solve(x);
-        let mut last = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut last = largest_change(&[], x).1;
         for sweep in 0..MAX_SWEEPS {
-            self.r.copy_from_slice(&self.b);
-            for &(k, col) in &self.off {
-                self.r[ri[k]] += self.sigma * jac[k] * x[col];
+            let r = &mut self.r;
+            r.copy_from_slice(&self.b);
+            // each row's sum in the order of its columns
+            for (row, range) in &self.coupling_rows {
+                let mut acc = r[*row];
+                for &(col, v) in &self.coupling[range.clone()] {
+                    acc += v * x[col];
+                }
+                r[*row] = acc;
             }
-            newton.solve(&mut self.r);
-            let (mut change, mut size) = (0.0f64, 0.0f64);
-            for (xi, &ri) in x.iter_mut().zip(&self.r) {
-                change = change.max((ri - *xi).abs());
-                size = size.max(ri.abs());
-                *xi = ri;
-            }
+            newton.solve(r);
+            let (change, size) = largest_change(x, r);
+            x.copy_from_slice(r);
             // the iteration contracts at about `rate`: what is left after
             // this sweep is about `rate / (1 − rate)` of its change
             let rate = if last > 0.0 { change / last } else { 0.0 };
@@ -585,6 +597,31 @@ impl Shifted {
         newton.solve(x);
         Ok(MAX_SWEEPS + 2)
     }
+}
+
+/// `(max_i |new_i − old_i|, max_i |new_i|)`, `old` taken as zero where it
+/// is empty; NaN entries are passed over, as `f64::max` does. By eight
+/// lanes: a maximum is exact, so the order changes no bit, and a single
+/// chain of them ran at the latency of its comparisons.
+fn largest_change(old: &[f64], new: &[f64]) -> (f64, f64) {
+    let (mut ch, mut sz) = ([0.0f64; 8], [0.0f64; 8]);
+    let (cn, co) = (new.chunks(8), old.chunks(8));
+    if old.is_empty() {
+        for b in cn {
+            for (s, &v) in sz.iter_mut().zip(b) {
+                *s = s.max(v.abs());
+            }
+        }
+    } else {
+        for (b, a) in cn.zip(co) {
+            for (((c, s), &v), &u) in ch.iter_mut().zip(sz.iter_mut()).zip(b).zip(a) {
+                *c = c.max((v - u).abs());
+                *s = s.max(v.abs());
+            }
+        }
+    }
+    let fold = |a: [f64; 8]| a.iter().fold(0.0f64, |m, &v| m.max(v));
+    (fold(ch), fold(sz))
 }
 
 /// An accepted span: `z(t + s) ≈ β V y(s)` for `s` in `[0, span]`.
@@ -616,6 +653,13 @@ struct Spectral {
     lambda: Vec<c64>,
     /// `p_j` in column `j`, row-major `m × m` (`p[i * m + j]`)
     p: Vec<c64>,
+    /// The modes [`Spectral::y`] sums: every real one, and the first of
+    /// each conjugate pair (whose partner adds the conjugate term).
+    kept: Vec<usize>,
+    /// `w_j Re p_j` and `w_j Im p_j` of the kept modes (`w_j` 2 for a
+    /// pair, else 1), column-major `m × kept.len()`.
+    p_re: Vec<f64>,
+    p_im: Vec<f64>,
 }
 
 impl Spectral {
@@ -624,7 +668,7 @@ impl Spectral {
     fn new(h: &Mat<f64>, m: usize, sigma: f64) -> Option<Self> {
         // H̃_m has the eigenvectors of H_m and the eigenvalues (1 − 1/θ) / σ
         let hm = Mat::from_fn(m, m, |i, j| h[(i, j)]);
-        let (u, theta) = eigen_seq(&hm)?;
+        let (u, theta, paired) = eigen_seq(&hm)?;
         if theta.iter().any(|t| t.norm() == 0.0) {
             return None;
         }
@@ -645,7 +689,26 @@ impl Spectral {
         {
             return None;
         }
-        let spec = Spectral { m, lambda, p };
+        // a pair's terms are conjugate: `U`'s columns are, so `U c = e_1`
+        // (real) gives conjugate coefficients
+        let mut kept = Vec::with_capacity(m);
+        let (mut p_re, mut p_im) = (Vec::with_capacity(m * m), Vec::with_capacity(m * m));
+        let mut j = 0;
+        while j < m {
+            let w = if paired[j] { 2.0 } else { 1.0 };
+            kept.push(j);
+            p_re.extend((0..m).map(|i| w * p[i * m + j].re));
+            p_im.extend((0..m).map(|i| w * p[i * m + j].im));
+            j += if paired[j] { 2 } else { 1 };
+        }
+        let spec = Spectral {
+            m,
+            lambda,
+            p,
+            kept,
+            p_re,
+            p_im,
+        };
         let mut y0 = vec![0.0; m];
         spec.y(0.0, &mut y0);
         let off = y0
@@ -656,20 +719,39 @@ impl Spectral {
         (off <= 1e-10).then_some(spec)
     }
 
-    /// `y(s) = Re Σ_j p_j e^{λ_j s}` into `out` (`m` entries).
+    /// `y(s) = Re Σ_j p_j e^{λ_j s}` into `out` (`m` entries), a
+    /// conjugate pair as twice the real part of its first term.
     fn y(&self, s: f64, out: &mut [f64]) {
         let m = self.m;
-        let mut e = [c64::new(0.0, 0.0); MAX_DIM];
-        for (ej, l) in e.iter_mut().zip(&self.lambda) {
-            *ej = (l * s).exp();
-        }
-        for (i, o) in out.iter_mut().enumerate().take(m) {
-            let row = &self.p[i * m..(i + 1) * m];
-            let mut acc = 0.0;
-            for (pij, ej) in row.iter().zip(&e[..m]) {
-                acc += pij.re * ej.re - pij.im * ej.im;
+        let (mut er, mut ei) = ([0.0; MAX_DIM], [0.0; MAX_DIM]);
+        for (c, &j) in self.kept.iter().enumerate() {
+            let l = self.lambda[j];
+            if l.im == 0.0 {
+                er[c] = (l.re * s).exp();
+            } else {
+                let e = (l * s).exp();
+                (er[c], ei[c]) = (e.re, e.im);
             }
-            *o = acc;
+        }
+        let k = self.kept.len();
+        crate::wide::pick!(
+            modal_sum_avx2(&self.p_re, &self.p_im, &er[..k], &ei[..k], &mut out[..m]),
+            modal_sum_base(&self.p_re, &self.p_im, &er[..k], &ei[..k], &mut out[..m])
+        );
+    }
+}
+
+crate::wide::twice! {
+    /// `out_i = Σ_c (re[i, c] er_c − im[i, c] ei_c)` (`re` and `im`
+    /// column-major, `out.len()` rows), compiled twice ([`crate::wide`]).
+    fn modal_sum_base / modal_sum_avx2(re: &[f64], im: &[f64], er: &[f64], ei: &[f64], out: &mut [f64]) {
+        let m = out.len();
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for (c, (&a, &b)) in er.iter().zip(ei).enumerate() {
+            let (cr, ci) = (&re[c * m..(c + 1) * m], &im[c * m..(c + 1) * m]);
+            for ((o, &x), &z) in out.iter_mut().zip(cr).zip(ci) {
+                *o += x * a - z * b;
+            }
         }
     }
 }
@@ -716,8 +798,10 @@ fn first_unit_coordinates(u: &Mat<c64>) -> Option<Vec<c64>> {
 
 /// The eigendecomposition of a small real matrix on the calling thread
 /// (faer's `eigen` follows the global parallelism, and the rayon pool's
-/// wake-ups cost more than these matrices): eigenvectors as columns.
-fn eigen_seq(a: &Mat<f64>) -> Option<(Mat<c64>, Vec<c64>)> {
+/// wake-ups cost more than these matrices): eigenvectors as columns, and
+/// whether column `j` is the first of a conjugate pair (`j + 1` the
+/// second).
+fn eigen_seq(a: &Mat<f64>) -> Option<(Mat<c64>, Vec<c64>, Vec<bool>)> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::evd;
     let n = a.nrows();
@@ -745,6 +829,7 @@ fn eigen_seq(a: &Mat<f64>) -> Option<(Mat<c64>, Vec<c64>)> {
     .ok()?;
     let mut u = Mat::<c64>::zeros(n, n);
     let mut lambda = vec![c64::new(0.0, 0.0); n];
+    let mut paired = vec![false; n];
     let mut j = 0;
     while j < n {
         if im[j] == 0.0 || j + 1 == n {
@@ -756,6 +841,7 @@ fn eigen_seq(a: &Mat<f64>) -> Option<(Mat<c64>, Vec<c64>)> {
         } else {
             lambda[j] = c64::new(re[j], im[j]);
             lambda[j + 1] = c64::new(re[j], -im[j]);
+            paired[j] = true;
             for i in 0..n {
                 u[(i, j)] = c64::new(ur[(i, j)], ur[(i, j + 1)]);
                 u[(i, j + 1)] = c64::new(ur[(i, j)], -ur[(i, j + 1)]);
@@ -763,7 +849,7 @@ fn eigen_seq(a: &Mat<f64>) -> Option<(Mat<c64>, Vec<c64>)> {
             j += 2;
         }
     }
-    Some((u, lambda))
+    Some((u, lambda, paired))
 }
 
 /// The number of trial times, from the start, on which `new` and `old`
@@ -835,18 +921,16 @@ crate::wide::twice! {
     fn orthogonalise_base / orthogonalise_avx2(v: &[f64], x: &mut [f64], cols: usize, h: &mut Mat<f64>) -> f64 {
     let n1 = x.len();
     let mut coef = vec![0.0; cols];
-    let mut before = norm(x);
+    let mut before = norm_of(x);
     for _ in 0..2 {
-        for (q, cq) in coef.iter_mut().enumerate() {
-            *cq = dot(&v[q * n1..(q + 1) * n1], x);
-        }
+        dots(&v[..cols * n1], x, &mut coef);
         for (q, &cq) in coef.iter().enumerate() {
             for (xi, vi) in x.iter_mut().zip(&v[q * n1..(q + 1) * n1]) {
                 *xi -= cq * vi;
             }
             h[(q, cols - 1)] += cq;
         }
-        let after = norm(x);
+        let after = norm_of(x);
         if after >= std::f64::consts::FRAC_1_SQRT_2 * before {
             return after;
         }
@@ -856,22 +940,104 @@ crate::wide::twice! {
 }
 }
 
-/// `a · b` by four accumulators (a chain of dependent additions runs at
-/// the adder's latency; these are the Krylov space's inner loops).
+/// `‖x‖` by [`dots`].
+fn norm_of(x: &[f64]) -> f64 {
+    let mut s = [0.0];
+    dots(x, x, &mut s);
+    s[0].sqrt()
+}
+
+/// `out[q] = v_q · x` for the first `out.len()` columns of `v` (column
+/// `q` at `v[q n..(q + 1) n]`, `n = x.len()`), each as [`dot`] forms it:
+/// with AVX2 where [`crate::wide::active`] says so, the same bits either
+/// way. (The compiler vectorises [`dot`]'s eight lanes as four pairs even
+/// with AVX2 enabled; the orthogonalisation's dot products were a third
+/// of the Krylov iterations' instructions.)
+fn dots(v: &[f64], x: &[f64], out: &mut [f64]) {
+    let n = x.len();
+    assert!(v.len() >= out.len() * n, "dots: v holds too few columns");
+    #[cfg(target_arch = "x86_64")]
+    if crate::wide::active() {
+        // SAFETY: the processor has AVX2 (`active` checked it), and `v`
+        // holds `out.len()` columns of `n` (asserted).
+        unsafe { dots_avx2(v, x, out) };
+        return;
+    }
+    for (q, o) in out.iter_mut().enumerate() {
+        *o = dot(&v[q * n..(q + 1) * n], x);
+    }
+}
+
+/// [`dots`] with AVX2: [`dot`]'s two groups of four accumulators are the
+/// two registers, added lane by lane, then as [`dot`] adds them.
+///
+/// # Safety
+/// The processor must have AVX2, and `v` must hold `out.len()` columns of
+/// `x.len()` entries.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn dots_avx2(v: &[f64], x: &[f64], out: &mut [f64]) {
+    use std::arch::x86_64::{
+        _mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+    };
+    let n = x.len();
+    let body = n / 8 * 8;
+    for (q, o) in out.iter_mut().enumerate() {
+        let col = &v[q * n..(q + 1) * n];
+        let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        let mut i = 0;
+        while i < body {
+            // SAFETY: `i + 8 <= body <= n`, the length of `col` and `x`.
+            unsafe {
+                let (a0, b0) = (
+                    _mm256_loadu_pd(col.as_ptr().add(i)),
+                    _mm256_loadu_pd(x.as_ptr().add(i)),
+                );
+                let (a1, b1) = (
+                    _mm256_loadu_pd(col.as_ptr().add(i + 4)),
+                    _mm256_loadu_pd(x.as_ptr().add(i + 4)),
+                );
+                lo = _mm256_add_pd(lo, _mm256_mul_pd(a0, b0));
+                hi = _mm256_add_pd(hi, _mm256_mul_pd(a1, b1));
+            }
+            i += 8;
+        }
+        let mut s = [0.0; 4];
+        // SAFETY: `s` holds four `f64`.
+        unsafe { _mm256_storeu_pd(s.as_mut_ptr(), _mm256_add_pd(lo, hi)) };
+        let mut tail = 0.0;
+        for (&p, &r) in col[body..].iter().zip(&x[body..]) {
+            tail += p * r;
+        }
+        *o = ((s[0] + s[2]) + (s[1] + s[3])) + tail;
+    }
+}
+
+/// `a · b` by two groups of four accumulators, entry `8 q + k` into
+/// accumulator `k` of group `k / 4`, the groups added lane by lane, then
+/// lanes 0 + 2 and 1 + 3, then the tail (a chain of dependent additions
+/// runs at the adder's latency; these are the Krylov space's inner loops).
+/// The groups are the two AVX2 registers of [`dot_avx2`], which has the
+/// same bits.
 #[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (mut lo, mut hi) = ([0.0; 4], [0.0; 4]);
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
         for k in 0..4 {
-            acc[k] += x[k] * y[k];
+            lo[k] += x[k] * y[k];
+            hi[k] += x[k + 4] * y[k + 4];
         }
     }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    let mut tail = 0.0;
+    for (&p, &q) in ra.iter().zip(rb) {
+        tail += p * q;
+    }
+    let s: [f64; 4] = std::array::from_fn(|k| lo[k] + hi[k]);
+    ((s[0] + s[2]) + (s[1] + s[3])) + tail
 }
 
 #[inline(always)]
@@ -932,45 +1098,91 @@ impl ClampView {
         self.beta * dot(&self.sv[r * self.m..(r + 1) * self.m], y)
     }
 
-    /// Whether a clamp's state at `s` differs from `piece`.
-    fn differs(&self, spec: &Spectral, piece: &[i8], s: f64) -> bool {
+    /// The index of the first of `points` (at most [`CLAMP_CHECKS`], in
+    /// increasing order) at which a clamp's state differs from `piece`.
+    /// An unclamped argument whose bound `β ‖(S V)_r‖ ‖y(s)‖` stays below
+    /// the level at a point needs no product there; the products of one
+    /// clamp at all the points are formed at once.
+    fn first_differing(&self, spec: &Spectral, piece: &[i8], points: &[f64]) -> Option<usize> {
+        let m = self.m;
+        let mut ys = [0.0; MAX_DIM * CLAMP_CHECKS];
+        let mut size = [0.0; CLAMP_CHECKS];
         let mut y = [0.0; MAX_DIM];
-        spec.y(s, &mut y[..self.m]);
-        let y = &y[..self.m];
-        let size = norm(y);
-        // an unclamped argument whose bound stays below the level needs no
-        // product
-        (0..self.count).any(|r| {
-            !(piece[r] == 0 && self.bound[r] * size < self.level)
-                && clamp_state(self.arg(r, y), self.level) != piece[r]
-        })
+        for (k, &s) in points.iter().enumerate() {
+            spec.y(s, &mut y[..m]);
+            size[k] = norm(&y[..m]);
+            for (q, &yq) in y[..m].iter().enumerate() {
+                ys[q * CLAMP_CHECKS + k] = yq;
+            }
+        }
+        let mut first = points.len();
+        let mut w = [0.0; CLAMP_CHECKS];
+        for (r, &pr) in piece.iter().enumerate().take(self.count) {
+            let needed = |k: usize| !(pr == 0 && self.bound[r] * size[k] < self.level);
+            if !(0..first).any(needed) {
+                continue;
+            }
+            let row = &self.sv[r * m..(r + 1) * m];
+            crate::wide::pick!(
+                clamp_products_avx2(row, &ys, &mut w),
+                clamp_products_base(row, &ys, &mut w)
+            );
+            if let Some(k) =
+                (0..first).find(|&k| needed(k) && clamp_state(self.beta * w[k], self.level) != pr)
+            {
+                first = k;
+            }
+        }
+        (first < points.len()).then_some(first)
     }
 
     /// The first `s` in `(a, b]` at which a clamp's state differs from
-    /// `piece` (checked at [`CLAMP_CHECKS`] points, then bisected to the
-    /// resolution of `s`): the end of the step just past the switch.
+    /// `piece` (checked at [`CLAMP_CHECKS`] points, then narrowed by as
+    /// many points inside the bracket at a time to the resolution of
+    /// `s`): the end of the step just past the switch.
     fn first_change(&self, spec: &Spectral, piece: &[i8], a: f64, b: f64) -> Option<f64> {
-        let mut lo = a;
-        for i in 1..=CLAMP_CHECKS {
-            let s = a + (b - a) * i as f64 / CLAMP_CHECKS as f64;
-            if self.differs(spec, piece, s) {
-                let mut hi = s;
-                for _ in 0..200 {
-                    let mid = 0.5 * (lo + hi);
-                    if mid <= lo || mid >= hi {
-                        break;
-                    }
-                    if self.differs(spec, piece, mid) {
-                        hi = mid;
-                    } else {
-                        lo = mid;
+        let split = |lo: f64, hi: f64, parts: usize| -> Vec<f64> {
+            (1..=CLAMP_CHECKS)
+                .map(|i| lo + (hi - lo) * i as f64 / parts as f64)
+                .filter(|&p| p > lo && p <= hi)
+                .collect()
+        };
+        let grid = split(a, b, CLAMP_CHECKS);
+        let k = self.first_differing(spec, piece, &grid)?;
+        let (mut lo, mut hi) = (if k == 0 { a } else { grid[k - 1] }, grid[k]);
+        for _ in 0..200 {
+            let inside: Vec<f64> = split(lo, hi, CLAMP_CHECKS + 1)
+                .into_iter()
+                .filter(|&p| p < hi)
+                .collect();
+            let Some(&last) = inside.last() else {
+                break;
+            };
+            match self.first_differing(spec, piece, &inside) {
+                Some(j) => {
+                    hi = inside[j];
+                    if j > 0 {
+                        lo = inside[j - 1];
                     }
                 }
-                return Some(hi);
+                None => lo = last,
             }
-            lo = s;
         }
-        None
+        Some(hi)
+    }
+}
+
+crate::wide::twice! {
+    /// `w_k = Σ_q row_q ys[q, k]` for the [`CLAMP_CHECKS`] columns of
+    /// `ys` (row-major, `row.len()` rows), compiled twice
+    /// ([`crate::wide`]).
+    fn clamp_products_base / clamp_products_avx2(row: &[f64], ys: &[f64], w: &mut [f64; CLAMP_CHECKS]) {
+        *w = [0.0; CLAMP_CHECKS];
+        for (&a, yq) in row.iter().zip(ys.chunks_exact(CLAMP_CHECKS)) {
+            for (wk, &y) in w.iter_mut().zip(yq) {
+                *wk += a * y;
+            }
+        }
     }
 }
 
@@ -984,6 +1196,8 @@ struct KrylovDense<'a> {
     spec: &'a Spectral,
     /// `(range, Q)`: `Q_jk = p_j^T V_r^T V_r p_k`, complex, row-major
     gram: OnceLock<(Range<usize>, Vec<c64>)>,
+    /// [`KrylovDense::pair_inverses`]
+    inv_mu: OnceLock<Vec<c64>>,
 }
 
 impl KrylovDense<'_> {
@@ -1035,14 +1249,18 @@ impl KrylovDense<'_> {
     }
 
     /// `∫ Σ_{i ∈ range} z_i(t)^2 dt` over `[t_old, t_new]`:
-    /// `β² Σ_jk Q_jk ∫ e^{(λ_j + λ_k) s} ds`.
+    /// `β² Σ_jk Q_jk ∫ e^{(λ_j + λ_k) s} ds`, each pair once (`Q` and the
+    /// exponents are symmetric in `j` and `k`).
     fn integral(&self, t_old: f64, t_new: f64, range: Range<usize>) -> f64 {
         let (r, q) = self.gram.get_or_init(|| (range.clone(), self.gram(&range)));
-        let q = if *r == range {
-            q.clone()
+        let other;
+        let q: &[c64] = if *r == range {
+            q
         } else {
-            self.gram(&range)
+            other = self.gram(&range);
+            &other
         };
+        let inv_mu = self.inv_mu.get_or_init(|| self.pair_inverses());
         let (a, h) = (t_old - self.t0, t_new - t_old);
         let lam = &self.spec.lambda;
         let ea: Vec<c64> = lam.iter().map(|l| (l * a).exp()).collect();
@@ -1050,19 +1268,38 @@ impl KrylovDense<'_> {
         let m = self.m;
         let mut acc = c64::new(0.0, 0.0);
         for j in 0..m {
-            for k in 0..m {
+            let mut row = c64::new(0.0, 0.0);
+            for k in j..m {
                 let mu = lam[j] + lam[k];
                 let x = mu * h;
                 // ∫_a^{a+h} e^{μ s} ds = e^{μ a} h φ1(μ h)
-                let phi = if x.norm() < 1e-3 {
-                    c64::new(1.0, 0.0) + x * (0.5 + x * (1.0 / 6.0 + x / 24.0))
+                let int = if x.norm() < 1e-3 {
+                    h * (c64::new(1.0, 0.0) + x * (0.5 + x * (1.0 / 6.0 + x / 24.0)))
                 } else {
-                    (eh[j] * eh[k] - 1.0) / x
+                    (eh[j] * eh[k] - 1.0) * inv_mu[j * m + k]
                 };
-                acc += q[j * m + k] * ea[j] * ea[k] * phi;
+                let w = q[j * m + k] * ea[k] * int;
+                row += if k == j { w } else { w * 2.0 };
+            }
+            acc += row * ea[j];
+        }
+        self.beta * self.beta * acc.re
+    }
+
+    /// `1 / (λ_j + λ_k)` for `k ≥ j` (row-major `m × m`; zero where the
+    /// sum is, where [`KrylovDense::integral`] takes the series).
+    fn pair_inverses(&self) -> Vec<c64> {
+        let (m, lam) = (self.m, &self.spec.lambda);
+        let mut out = vec![c64::new(0.0, 0.0); m * m];
+        for j in 0..m {
+            for k in j..m {
+                let mu = lam[j] + lam[k];
+                if mu.norm() > 0.0 {
+                    out[j * m + k] = mu.inv();
+                }
             }
         }
-        self.beta * self.beta * h * acc.re
+        out
     }
 }
 
@@ -1153,4 +1390,48 @@ fn add_stats(to: &mut IntegrationStats, st: &IntegrationStats) {
     to.switch_steps += st.switch_steps;
     to.solver_fallback |= st.solver_fallback;
     to.threads = to.threads.max(st.threads);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_largest_change_is_the_plain_maximum() {
+        let old: Vec<f64> = (0..37).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut new: Vec<f64> = (0..37).map(|i| (i as f64 * 0.91).cos() * 3.0).collect();
+        new[5] = f64::NAN;
+        let plain = old
+            .iter()
+            .zip(&new)
+            .fold((0.0f64, 0.0f64), |(c, s), (&u, &v)| {
+                (c.max((v - u).abs()), s.max(v.abs()))
+            });
+        assert_eq!(largest_change(&old, &new), plain);
+        let size = new.iter().fold(0.0f64, |s, &v| s.max(v.abs()));
+        assert_eq!(largest_change(&[], &new), (0.0, size));
+    }
+
+    #[test]
+    fn the_dot_products_have_the_same_bits_either_way() {
+        let n = 1_003;
+        let v: Vec<f64> = (0..3 * n).map(|i| (i as f64 * 0.013).sin() * 1e3).collect();
+        let x: Vec<f64> = (0..n).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        let (mut wide, mut base) = ([0.0; 3], [0.0; 3]);
+        dots(&v, &x, &mut wide);
+        crate::wide::set_enabled(false);
+        dots(&v, &x, &mut base);
+        crate::wide::set_enabled(true);
+        for q in 0..3 {
+            let plain = dot(&v[q * n..(q + 1) * n], &x);
+            assert_eq!(wide[q].to_bits(), plain.to_bits());
+            assert_eq!(base[q].to_bits(), plain.to_bits());
+            let exact: f64 = v[q * n..(q + 1) * n]
+                .iter()
+                .zip(&x)
+                .map(|(a, b)| a * b)
+                .sum();
+            assert!((plain - exact).abs() <= 1e-12 * exact.abs().max(1.0));
+        }
+    }
 }
