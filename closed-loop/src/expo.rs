@@ -174,6 +174,10 @@ struct Run<'a> {
     t: f64,
     z: Vec<f64>,
     jac: Vec<f64>,
+    /// the Krylov basis's storage, kept from span to span (a fresh
+    /// allocation of this size is a fresh mapping, whose page faults cost
+    /// about a tenth of the run)
+    basis: Vec<f64>,
     lu: Shifted,
     stats: IntegrationStats,
     /// BDF steps in one piece before the next span
@@ -198,6 +202,7 @@ impl<'a> Run<'a> {
             t: t0,
             z: y0.to_vec(),
             jac: vec![0.0; ri.len()],
+            basis: Vec::new(),
             lu: Shifted::new(sys)?,
             settle: set.settle,
             h_bdf: 0.0,
@@ -290,12 +295,15 @@ impl<'a> Run<'a> {
         // the Jacobian is the piece's, made anew: factorise every span
         self.lu.factor(self.sys, sigma, &self.jac, self.t)?;
         self.stats.factorizations += 1;
-        let k = self.krylov(&c, sigma, s_target)?;
+        let mut k = self.krylov(&c, sigma, s_target)?;
         if k.span <= 0.0 {
+            self.basis = std::mem::take(&mut k.v);
             *target = s_target / 10.0;
             return Ok(SpanEnd::Switch);
         }
-        let end = self.observe(&k, observer)?;
+        let end = self.observe(&k, observer);
+        self.basis = std::mem::take(&mut k.v);
+        let end = end?;
         self.stats.spans += 1;
         *target = if k.span >= s_target {
             10.0 * s_target
@@ -328,7 +336,9 @@ impl<'a> Run<'a> {
     fn krylov(&mut self, c: &[f64], sigma: f64, s_target: f64) -> Result<Span, IntegrationError> {
         let n1 = self.n + 1;
         let mmax = self.set.max_dim;
-        let mut v = vec![0.0; n1 * (mmax + 1)];
+        let mut v = std::mem::take(&mut self.basis);
+        v.clear();
+        v.resize(n1 * (mmax + 1), 0.0);
         let mut h = Mat::<f64>::zeros(mmax + 1, mmax);
         v[..self.n].copy_from_slice(&self.z);
         v[self.n] = 1.0;
@@ -388,7 +398,8 @@ impl<'a> Run<'a> {
         }
         best.m = best.m.max(1);
         let used = best.spec.as_ref().map_or(0, |s| s.m);
-        best.v = v[..n1 * used].to_vec();
+        v.truncate(n1 * used);
+        best.v = v;
         Ok(best)
     }
 

@@ -10,14 +10,15 @@
 //!   runs, best and median, and the solve alone on both sides; the two
 //!   covers are asserted equal (and the reference's equal to the shipped
 //!   expected cover);
-//! * `scaling simulate [--max N] [--scipy]`: the paper's example at
+//! * `scaling simulate [--max N] [--scipy] [--method exp]`: the paper's example at
 //!   theta = 15 (10 s) for N = 47, 100, 300, 1000, 3000, 10000 (and
 //!   30000, 100000 with `--max 100000`): states, time per simulated
 //!   second, peak memory (each case in a child process),
 //!   the traditional observer where it fits, and with `--scipy` scipy's
 //!   Radau with the exact sparse Jacobian on the same design files, side
 //!   by side, at 47, 300 and 1000 nodes (needs python3 with numpy and
-//!   scipy).
+//!   scipy); `--method exp` integrates by the exponential spans
+//!   (`closed_loop::expo`) instead of the BDF.
 //!
 //! * `scaling expo [--max N]`: the exponential integrator of linear
 //!   pieces (`closed_loop::expo`) against the BDF at 12, 47, 300 (and
@@ -73,6 +74,7 @@
 //! Run with `cargo run --release -p bench-suite --bin scaling -- simulate`.
 
 use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use bench_suite::{cover_pipeline, grid_texts};
@@ -104,7 +106,7 @@ fn simulate_best(
     cl: &closed_loop::assembly::ClosedLoop,
     z0: &[f64],
     s: &closed_loop::simulate::SimulationSettings,
-    bdf: &closed_loop::integrate::Bdf,
+    bdf: &dyn closed_loop::integrate::Integrator,
     reps: usize,
 ) -> (f64, closed_loop::simulate::SimulationResult) {
     let mut last = None;
@@ -375,8 +377,13 @@ fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>)
     let t_build = t0.elapsed().as_secs_f64();
     let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
     let s = closed_loop::simulate::SimulationSettings::default();
-    let bdf = Bdf::default();
-    let (t, r) = simulate_best(&cl, &z0, &s, &bdf, reps);
+    let (bdf, ex) = (Bdf::default(), closed_loop::expo::PiecewiseExp::default());
+    let integ: &dyn closed_loop::integrate::Integrator = if EXP.load(Ordering::Relaxed) {
+        &ex
+    } else {
+        &bdf
+    };
+    let (t, r) = simulate_best(&cl, &z0, &s, integ, reps);
     println!(
         "{{\"nodes\": {nodes}, \"full\": {full}, \"states\": {}, \"nnz\": {}, \"build_s\": {t_build}, \"simulate_s\": {t}, \"steps\": {}, \"rejected\": {}, \"rhs\": {}, \"jacobians\": {}, \"factorizations\": {}, \"solves\": {}, \"I_xr\": {}, \"peak_mib\": {}}}",
         cl.dim(),
@@ -520,9 +527,18 @@ fn wide(max: usize, rounds: usize) {
     }
 }
 
+/// Whether `simulate` (and its children) integrate by the exponential
+/// spans (`--method exp`) instead of the BDF.
+static EXP: AtomicBool = AtomicBool::new(false);
+
 fn child(args: &[String]) -> Option<serde_json::Value> {
     let exe = std::env::current_exe().ok()?;
-    let out = Command::new(exe).args(args).output().ok()?;
+    let mut cmd = Command::new(exe);
+    cmd.args(args);
+    if EXP.load(Ordering::Relaxed) {
+        cmd.args(["--method", "exp"]);
+    }
+    let out = cmd.output().ok()?;
     if !out.status.success() {
         eprintln!(
             "case {args:?} failed: {}",
@@ -596,7 +612,12 @@ fn scipy_at(design: &str, rtol: f64, samples: usize) -> Option<serde_json::Value
 }
 
 fn simulate(max: usize, with_scipy: bool) {
-    println!("the paper's example at theta = 15, 10 s, BDF rtol 1e-8 atol 1e-10 (best of several runs; each case in its own process)");
+    let method = if EXP.load(Ordering::Relaxed) {
+        "exponential spans (--method exp)"
+    } else {
+        "BDF"
+    };
+    println!("the paper's example at theta = 15, 10 s, {method} rtol 1e-8 atol 1e-10 (best of several runs; each case in its own process)");
     println!(
         "{:>6} {:>8} {:>9} {:>12} {:>14} {:>10} {:>10}",
         "N", "states", "nnz(M)", "sim [ms]", "ms / sim. s", "peak MiB", "steps"
@@ -1322,6 +1343,17 @@ fn main() {
         SCIPY_HUGE_PAGES.store(true, std::sync::atomic::Ordering::Relaxed);
     }
     let flag = |name: &str| args.iter().position(|a| a == name);
+    match flag("--method")
+        .and_then(|k| args.get(k + 1))
+        .map(String::as_str)
+    {
+        None | Some("bdf") => {}
+        Some("exp") => EXP.store(true, Ordering::Relaxed),
+        Some(other) => {
+            eprintln!("error: unknown --method '{other}' (known: bdf, exp)");
+            std::process::exit(2);
+        }
+    }
     let max = flag("--max")
         .and_then(|k| args.get(k + 1))
         .and_then(|v| v.parse().ok());
@@ -1360,7 +1392,8 @@ fn main() {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
             let full = args.get(2).is_some_and(|v| v == "full");
             let reps = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(1);
-            simulate_one(n, full, reps, args.get(4).map(String::as_str));
+            let design = args.get(4).filter(|a| !a.starts_with("--"));
+            simulate_one(n, full, reps, design.map(String::as_str));
         }
         Some(other) => {
             eprintln!(
