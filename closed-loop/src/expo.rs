@@ -1315,15 +1315,25 @@ impl KrylovDense<'_> {
 }
 
 crate::wide::twice! {
-    /// `out = β Σ_q y_q V[range, q]` (`V` column-major, `n1` rows),
+    /// `out = β Σ_q y_q V[range, q]` (`V` column-major, `n1` rows), the
+    /// terms added in the order of `q`, four columns to a pass over `out`,
     /// compiled twice ([`crate::wide`]).
     fn combine_base / combine_avx2(v: &[f64], n1: usize, beta: f64, y: &[f64], range: Range<usize>, out: &mut [f64]) {
         let out = &mut out[..range.len()];
+        let col = |q: usize| &v[q * n1 + range.start..q * n1 + range.end];
         out.iter_mut().for_each(|o| *o = 0.0);
-        for (q, &yq) in y.iter().enumerate() {
-            let col = &v[q * n1 + range.start..q * n1 + range.end];
+        let mut q = 0;
+        while q + 4 <= y.len() {
+            let f = [beta * y[q], beta * y[q + 1], beta * y[q + 2], beta * y[q + 3]];
+            let (c0, c1, c2, c3) = (col(q), col(q + 1), col(q + 2), col(q + 3));
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = (((*o + f[0] * c0[i]) + f[1] * c1[i]) + f[2] * c2[i]) + f[3] * c3[i];
+            }
+            q += 4;
+        }
+        for (q, &yq) in y.iter().enumerate().skip(q) {
             let f = beta * yq;
-            for (o, &vi) in out.iter_mut().zip(col) {
+            for (o, &vi) in out.iter_mut().zip(col(q)) {
                 *o += f * vi;
             }
         }
