@@ -12,7 +12,7 @@
 //! which holds for every `s` of the span at once and is not limited by the
 //! stiffness: the last piece of the paper's 47-node loop, 0.04 to 10 s,
 //! which the BDF crosses in about 330 steps, takes three spans of Krylov
-//! dimension 26, 10 and 15 here. The
+//! dimension 20, 9 and 9 here. The
 //! solves with `I − σ J` are exact: the block-diagonal part is factorised
 //! by the BDF's block LU, and the couplings between blocks are iterated on
 //! to the last bits (two or three block solves on the paper's loop, whose
@@ -26,18 +26,19 @@
 //! `H_m` (whose eigenvectors are `H̃_m`'s; checked: a span whose terms do
 //! not add up to `e_1` at `s = 0` is not used). The span ends where the
 //! clamps' arguments `w = S z` cross a level: they are followed in the
-//! small space (`S V_m`), and a crossing is located by bisection. The
+//! small space (`S V_m`), eight points at a time, and a crossing is
+//! narrowed by eight points inside its bracket at a time. The
 //! observer sees the span as steps, two per decade of `s`, with a dense
 //! output that also gives the exact integral of a sum of squares
 //! ([`DenseOutput::integral_of_squares`], the performance index).
 //!
-//! **Cost.** A Krylov iteration (two or three block solves, the
+//! **Cost.** A Krylov iteration (two block solves, the
 //! orthogonalisation, a share of the small eigendecompositions) costs
-//! about three BDF steps. On the paper's loop the spans win on the last
-//! piece and lose on the first one, whose fast transient needs the largest
-//! spaces; overall the integrator is on a par with [`Bdf`] to 1.15×
-//! faster at 47 to 1,000 nodes (slower at 12), with errors of `I_x` up to
-//! six times smaller at the same tolerances
+//! two to three BDF steps. On the paper's loop the spans win by far on the
+//! last piece and about break even on the first one, whose fast transient
+//! needs the largest spaces; overall the integrator is 1.3–1.5× faster
+//! than [`Bdf`] at 47 to 1,000 nodes (on a par at 12), with errors of
+//! `I_x` up to six times smaller at the same tolerances
 //! (`docs/closed-loop.md`, *Exponential spans on the linear pieces*;
 //! `cargo run --release -p bench-suite --bin scaling -- expo`). It is an
 //! option, not the default.
