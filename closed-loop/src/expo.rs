@@ -1029,7 +1029,7 @@ unsafe fn dots_avx2(v: &[f64], x: &[f64], out: &mut [f64]) {
 /// accumulator `k` of group `k / 4`, the groups added lane by lane, then
 /// lanes 0 + 2 and 1 + 3, then the tail (a chain of dependent additions
 /// runs at the adder's latency; these are the Krylov space's inner loops).
-/// The groups are the two AVX2 registers of [`dot_avx2`], which has the
+/// The groups are the two AVX2 registers of [`dots_avx2`], which has the
 /// same bits.
 #[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {

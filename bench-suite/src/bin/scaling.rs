@@ -106,12 +106,12 @@ fn simulate_best(
     cl: &closed_loop::assembly::ClosedLoop,
     z0: &[f64],
     s: &closed_loop::simulate::SimulationSettings,
-    bdf: &dyn closed_loop::integrate::Integrator,
+    integ: &dyn closed_loop::integrate::Integrator,
     reps: usize,
 ) -> (f64, closed_loop::simulate::SimulationResult) {
     let mut last = None;
     let t = time_best(reps, || {
-        last = Some(closed_loop::simulate::simulate_loop(cl, z0, s, bdf).expect("simulates"));
+        last = Some(closed_loop::simulate::simulate_loop(cl, z0, s, integ).expect("simulates"));
     });
     (t, last.expect("ran"))
 }
@@ -555,7 +555,7 @@ fn scipy(design: &str) -> Option<serde_json::Value> {
 
 /// Whether scipy runs on the heap setting cbdo chose for itself
 /// (`--scipy-huge-pages`) rather than in the user's environment.
-static SCIPY_HUGE_PAGES: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+static SCIPY_HUGE_PAGES: AtomicBool = AtomicBool::new(false);
 
 /// `python3` in the environment the harness was started in: without the
 /// huge-page setting that `prefer_huge_pages` gave this program (a user
@@ -563,8 +563,7 @@ static SCIPY_HUGE_PAGES: std::sync::atomic::AtomicBool = std::sync::atomic::Atom
 /// the same setting as cbdo.
 fn python() -> Command {
     let mut c = Command::new("python3");
-    if closed_loop::memory::restarted_for_huge_pages()
-        && !SCIPY_HUGE_PAGES.load(std::sync::atomic::Ordering::Relaxed)
+    if closed_loop::memory::restarted_for_huge_pages() && !SCIPY_HUGE_PAGES.load(Ordering::Relaxed)
     {
         c.env_remove("GLIBC_TUNABLES")
             .env_remove("CBDO_RESTARTED_FOR_HUGE_PAGES");
@@ -581,7 +580,7 @@ fn scipy_heap() -> &'static str {
         } else {
             "scipy and cbdo in the user's environment"
         }
-    } else if SCIPY_HUGE_PAGES.load(std::sync::atomic::Ordering::Relaxed) {
+    } else if SCIPY_HUGE_PAGES.load(Ordering::Relaxed) {
         "scipy on huge pages like cbdo (--scipy-huge-pages)"
     } else {
         "cbdo on huge pages (its default), scipy in the user's environment (--scipy-huge-pages gives it the same)"
@@ -1340,7 +1339,7 @@ fn main() {
     closed_loop::memory::prefer_huge_pages();
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.iter().any(|a| a == "--scipy-huge-pages") {
-        SCIPY_HUGE_PAGES.store(true, std::sync::atomic::Ordering::Relaxed);
+        SCIPY_HUGE_PAGES.store(true, Ordering::Relaxed);
     }
     let flag = |name: &str| args.iter().position(|a| a == name);
     match flag("--method")
