@@ -337,8 +337,9 @@ impl<'a> Run<'a> {
     fn krylov(&mut self, c: &[f64], sigma: f64, s_target: f64) -> Result<Span, IntegrationError> {
         let n1 = self.n + 1;
         let mmax = self.set.max_dim;
+        // every column is written before it is read: the storage kept from
+        // the last span needs no clearing
         let mut v = std::mem::take(&mut self.basis);
-        v.clear();
         v.resize(n1 * (mmax + 1), 0.0);
         let mut h = Mat::<f64>::zeros(mmax + 1, mmax);
         v[..self.n].copy_from_slice(&self.z);
@@ -348,26 +349,20 @@ impl<'a> Run<'a> {
         let trials = trial_times(s_target);
         let (rtol, atol) = (self.set.bdf.rtol, self.set.bdf.atol);
         let floor = atol * (n1 as f64).sqrt();
-        let mut prev: Option<Spectral> = None;
+        let mut prev: Option<Judged> = None;
         let mut best = Span::empty(beta);
         let mut x = vec![0.0; n1];
         for j in 0..mmax {
             let (done, rest) = v.split_at_mut((j + 1) * n1);
             let vj = &done[j * n1..];
-            let a = sigma * vj[self.n];
-            for ((xi, &vi), &ci) in x.iter_mut().zip(&vj[..self.n]).zip(c) {
-                *xi = vi + a * ci;
-            }
-            x[self.n] = vj[self.n];
+            shifted_input(vj, sigma, c, &mut x);
             self.stats.solves += self.lu.solve(&mut x[..self.n], self.t)?;
             let hnext = orthogonalise(done, &mut x, j + 1, &mut h);
             h[(j + 1, j)] = hnext;
             let m = j + 1;
             let happy = hnext <= 1e-14 * beta.max(1.0);
             if !happy {
-                for (r, xi) in rest[..n1].iter_mut().zip(&x) {
-                    *r = xi / hnext;
-                }
+                divided(&x, hnext, &mut rest[..n1]);
             }
             if !(CHECKPOINTS.contains(&m) || happy || m == mmax) {
                 continue;
@@ -375,13 +370,16 @@ impl<'a> Run<'a> {
             let Some(spec) = Spectral::new(&h, m, sigma) else {
                 continue;
             };
-            let ok = if happy {
-                trials.len()
-            } else if let Some(p) = &prev {
-                accepted(&spec, p, &trials, beta, rtol, floor, self.set.safety)
-            } else {
-                0
-            };
+            let (judged_ok, judged) = judge(
+                &spec,
+                prev.as_ref(),
+                &trials,
+                beta,
+                rtol,
+                floor,
+                self.set.safety,
+            );
+            let ok = if happy { trials.len() } else { judged_ok };
             let span = if ok == 0 { 0.0 } else { trials[ok - 1] };
             if span >= best.span {
                 best = Span {
@@ -395,7 +393,7 @@ impl<'a> Run<'a> {
             if ok == trials.len() {
                 break;
             }
-            prev = Some(spec);
+            prev = Some(judged);
         }
         best.m = best.m.max(1);
         let used = best.spec.as_ref().map_or(0, |s| s.m);
@@ -536,6 +534,10 @@ impl Shifted {
                 _ => coupling_rows.push((ri[k], i..i + 1)),
             }
         }
+        // rows of one length after another: the loop over a row's entries
+        // then ends at the same count row after row, which the processor
+        // predicts (a row's sum is formed as before, so the same bits)
+        coupling_rows.sort_by_key(|(_, r)| r.len());
         let coupling = off.iter().map(|&(_, col)| (col, 0.0)).collect();
         let n = sys.dim();
         Ok(Shifted {
@@ -864,36 +866,66 @@ fn eigen_seq(a: &Mat<f64>) -> Option<(Mat<c64>, Vec<c64>, Vec<bool>)> {
     Some((u, lambda, paired))
 }
 
-/// The number of trial times, from the start, on which `new` and `old`
-/// agree: `β ‖y_new(s) − y_old(s)‖ ≤ safety (rtol β ‖y_new(s)‖ + floor)`.
-fn accepted(
+/// A checkpoint's `y(s)` at the trial times (row by row, `m` each) and
+/// its distance `β ‖y(s) − y_prev(s)‖` from the checkpoint before
+/// (infinite where there was none).
+struct Judged {
+    m: usize,
+    ys: Vec<f64>,
+    d: Vec<f64>,
+}
+
+/// The largest contraction between checkpoints that
+/// [`judge`] extrapolates from.
+const MAX_RATE: f64 = 0.5;
+
+/// Judges the checkpoint `new` against the one before: the number of
+/// trial times, from the start, at which its error is within
+/// `safety (rtol β ‖y_new(s)‖ + floor)`, and its [`Judged`] for the next.
+///
+/// The distance `d = β ‖y_new(s) − y_old(s)‖` is about the error of the
+/// older one, so `d` within the tolerance accepts `new` (which is more
+/// accurate still). Where the distances shrink geometrically, by `ρ =
+/// d / d_old < 1/2` from one checkpoint to the next, the error of `new`
+/// itself is about `ρ / (1 − ρ) d` (what is left of a geometric series
+/// after its term `d`), and that within the tolerance accepts it too, a
+/// checkpoint earlier than `d` would.
+fn judge(
     new: &Spectral,
-    old: &Spectral,
+    old: Option<&Judged>,
     trials: &[f64],
     beta: f64,
     rtol: f64,
     floor: f64,
     safety: f64,
-) -> usize {
-    let (mut a, mut b) = (vec![0.0; new.m], vec![0.0; old.m]);
-    for (k, &s) in trials.iter().enumerate() {
-        new.y(s, &mut a);
-        old.y(s, &mut b);
+) -> (usize, Judged) {
+    let m = new.m;
+    let mut ys = vec![0.0; trials.len() * m];
+    let mut d = vec![f64::INFINITY; trials.len()];
+    let mut ok = if old.is_some() { None } else { Some(0) };
+    for (k, (&s, a)) in trials.iter().zip(ys.chunks_exact_mut(m)).enumerate() {
+        new.y(s, a);
+        let Some(old) = old else { continue };
+        let b = &old.ys[k * old.m..(k + 1) * old.m];
         let mut d2 = 0.0;
         for (i, &ai) in a.iter().enumerate() {
             let bi = b.get(i).copied().unwrap_or(0.0);
             d2 += (ai - bi) * (ai - bi);
         }
-        let scale = rtol * beta * norm(&a) + floor;
-        let within = matches!(
-            (beta * d2.sqrt()).partial_cmp(&(safety * scale)),
-            Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
-        );
+        d[k] = beta * d2.sqrt();
+        if ok.is_some() {
+            continue;
+        }
+        let bound = safety * (rtol * beta * norm(a) + floor);
+        let rate = d[k] / old.d[k];
+        // (no rate where the checkpoint before had none to measure)
+        let geometric = old.d[k].is_finite() && rate < MAX_RATE;
+        let within = d[k] <= bound || (geometric && rate / (1.0 - rate) * d[k] <= bound);
         if !within {
-            return k;
+            ok = Some(k);
         }
     }
-    trials.len()
+    (ok.unwrap_or(trials.len()), Judged { m, ys, d })
 }
 
 /// Trial times: `TRIALS_PER_DECADE` per decade over the `TRIAL_DECADES`
@@ -950,6 +982,42 @@ crate::wide::twice! {
     }
     before
 }
+}
+
+/// The Arnoldi input `[v + σ v_n c; v_n]` of `(I − σ Ã)⁻¹` for the basis
+/// vector `v` (`Ã`'s last column is `c`), into `x` (length `n + 1`).
+fn shifted_input(v: &[f64], sigma: f64, c: &[f64], x: &mut [f64]) {
+    crate::wide::pick!(
+        shifted_input_avx2(v, sigma, c, x),
+        shifted_input_base(v, sigma, c, x)
+    )
+}
+
+crate::wide::twice! {
+    /// The body of [`shifted_input`], compiled twice ([`crate::wide`]).
+    fn shifted_input_base / shifted_input_avx2(v: &[f64], sigma: f64, c: &[f64], x: &mut [f64]) {
+        let n = c.len();
+        let a = sigma * v[n];
+        for ((xi, &vi), &ci) in x[..n].iter_mut().zip(&v[..n]).zip(c) {
+            *xi = vi + a * ci;
+        }
+        x[n] = v[n];
+    }
+}
+
+/// `out = x / h`, element by element (a division each, so the same bits
+/// as ever; AVX2 divides four at a time).
+fn divided(x: &[f64], h: f64, out: &mut [f64]) {
+    crate::wide::pick!(divided_avx2(x, h, out), divided_base(x, h, out))
+}
+
+crate::wide::twice! {
+    /// The body of [`divided`], compiled twice ([`crate::wide`]).
+    fn divided_base / divided_avx2(x: &[f64], h: f64, out: &mut [f64]) {
+        for (o, xi) in out.iter_mut().zip(x) {
+            *o = xi / h;
+        }
+    }
 }
 
 /// `‖x‖` by [`dots`].
