@@ -585,20 +585,16 @@ fn estimate_error_sq(z: &[f64], n: usize, groups: &[usize], range: std::ops::Ran
             let d = v - xc;
             s += d * d;
         }
-        let whole = z[g + head..end].chunks_exact(n);
-        let tail = whole.remainder();
-        // four sums over the estimates in turn (one would be a chain of
-        // dependent additions)
-        let mut lanes = [0.0; 4];
-        for (k, e) in whole.enumerate() {
-            let mut t = 0.0;
-            for (&v, &xc) in e.iter().zip(x) {
-                let d = v - xc;
-                t += d * d;
-            }
-            lanes[k & 3] += t;
-        }
-        s += (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+        let body = &z[g + head..end];
+        let tail = &body[body.len() - body.len() % n..];
+        // the usual sizes of a node's state with their loops unrolled
+        s += match n {
+            1 => whole_estimates_sq(body, x, 1),
+            2 => whole_estimates_sq(body, x, 2),
+            3 => whole_estimates_sq(body, x, 3),
+            4 => whole_estimates_sq(body, x, 4),
+            _ => whole_estimates_sq(body, x, n),
+        };
         for (&v, &xc) in tail.iter().zip(x) {
             let d = v - xc;
             s += d * d;
@@ -607,6 +603,25 @@ fn estimate_error_sq(z: &[f64], n: usize, groups: &[usize], range: std::ops::Ran
         i += 1;
     }
     s
+}
+
+/// `Σ_k ‖e_k − x‖²` over the whole estimates `e_k` (`n` entries each) at
+/// the start of `z`, in four sums over the estimates in turn (one would be
+/// a chain of dependent additions), added as `(s0 + s1) + (s2 + s3)`.
+/// Inlined, so that a constant `n` unrolls its loops.
+#[inline(always)]
+fn whole_estimates_sq(z: &[f64], x: &[f64], n: usize) -> f64 {
+    let x = &x[..n];
+    let mut lanes = [0.0; 4];
+    for (k, e) in z.chunks_exact(n).enumerate() {
+        let mut t = 0.0;
+        for (&v, &xc) in e.iter().zip(x) {
+            let d = v - xc;
+            t += d * d;
+        }
+        lanes[k & 3] += t;
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
 }
 
 /// The gain blocks grouped by row, checked: sizes, indices, and `K_ij = 0`
