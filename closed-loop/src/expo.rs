@@ -1486,6 +1486,43 @@ fn add_stats(to: &mut IntegrationStats, st: &IntegrationStats) {
 mod tests {
     use super::*;
 
+    /// A one-dimensional space, `y(s) = e^{λ s}`, judged against a
+    /// checkpoint before it that is off by `gap` at every trial time and
+    /// was itself `d_old` from the one before that.
+    fn judged_against(gap: f64, d_old: f64) -> usize {
+        let mut h = Mat::<f64>::zeros(2, 1);
+        h[(0, 0)] = 0.5;
+        let spec = Spectral::new(&h, 1, 0.1).expect("a 1 x 1 spectrum");
+        let trials = trial_times(1.0);
+        let mut ys = vec![0.0; trials.len()];
+        for (y, &s) in ys.iter_mut().zip(&trials) {
+            spec.y(s, std::slice::from_mut(y));
+            *y += gap;
+        }
+        let old = Judged {
+            m: 1,
+            ys,
+            d: vec![d_old; trials.len()],
+        };
+        // tolerance: 0.1 (1e-8 |y| + 1e-10), with |y| <= 1
+        judge(&spec, Some(&old), &trials, 1.0, 1e-8, 1e-10, 0.1).0
+    }
+
+    #[test]
+    fn a_checkpoint_is_accepted_by_its_distance_or_by_a_measured_rate() {
+        let all = trial_times(1.0).len();
+        // within the tolerance outright
+        assert_eq!(judged_against(1e-12, f64::INFINITY), all);
+        // 1e-8 off: too far, unless the distances shrink fast enough
+        // that the rest (rate / (1 - rate) of it) is within
+        assert_eq!(judged_against(1e-8, f64::INFINITY), 0);
+        assert_eq!(judged_against(1e-8, 1e-4), all);
+        // a rate of 0.1 leaves about 1.1e-9: too much
+        assert_eq!(judged_against(1e-8, 1e-7), 0);
+        // no extrapolation from a rate of a half or more
+        assert_eq!(judged_against(1e-8, 1.5e-8), 0);
+    }
+
     #[test]
     fn the_largest_change_is_the_plain_maximum() {
         let old: Vec<f64> = (0..37).map(|i| (i as f64 * 0.37).sin()).collect();
