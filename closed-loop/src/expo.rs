@@ -49,8 +49,8 @@ use std::sync::OnceLock;
 use faer::{c64, Mat};
 
 use crate::integrate::{
-    check_initial, clamp_state, Bdf, DenseOutput, Flow, IntegrationError, IntegrationStats,
-    Integrator, Newton, NewtonSolver, OdeSystem, StepObserver,
+    check_initial, clamp_state, Bdf, DenseOutput, Flow, History, IntegrationError,
+    IntegrationStats, Integrator, Newton, NewtonSolver, OdeSystem, StepObserver,
 };
 
 /// Settings of [`PiecewiseExp`].
@@ -179,6 +179,9 @@ struct Run<'a> {
     /// allocation of this size is a fresh mapping, whose page faults cost
     /// about a tenth of the run)
     basis: Vec<f64>,
+    /// the last span, while the BDF stretch after it may start from its
+    /// solution (its basis is the storage kept)
+    last: Option<Last>,
     lu: Shifted,
     stats: IntegrationStats,
     /// BDF steps in one piece before the next span
@@ -204,6 +207,7 @@ impl<'a> Run<'a> {
             z: y0.to_vec(),
             jac: vec![0.0; ri.len()],
             basis: Vec::new(),
+            last: None,
             lu: Shifted::new(sys)?,
             settle: set.settle,
             h_bdf: 0.0,
@@ -260,13 +264,34 @@ impl<'a> Run<'a> {
                 .clamps()
                 .is_some_and(|c| c.pieces_are_clamp_states()),
         };
+        let last = self.last.take();
+        let dense = last.as_ref().and_then(|l| l.dense(self.n));
+        let eval = |t: f64, out: &mut [f64]| {
+            if let Some(d) = &dense {
+                d.eval(t, 0..out.len(), out);
+            }
+        };
+        let history = dense.as_ref().map(|d| History {
+            eval: &eval,
+            reach: self.t - d.t0,
+            step: if self.h_bdf > 0.0 {
+                self.h_bdf
+            } else {
+                (self.t - d.t0) / 100.0
+            },
+        });
         let st = self.set.bdf.integrate_reusing(
             self.sys,
             (self.t, t_end),
             &self.z,
             &mut watch,
             &mut self.lu.newton,
-        )?;
+            history.as_ref(),
+        );
+        if let Some(l) = last {
+            self.basis = l.span.v;
+        }
+        let st = st?;
         add_stats(&mut self.stats, &st);
         if watch.t > self.t {
             self.t = watch.t;
@@ -302,14 +327,19 @@ impl<'a> Run<'a> {
             *target = s_target / 10.0;
             return Ok(SpanEnd::Switch);
         }
+        let (t0, length) = (self.t, k.span);
         let end = self.observe(&k, observer);
-        self.basis = std::mem::take(&mut k.v);
+        if matches!(end, Ok(SpanEnd::Switch)) && self.t > t0 {
+            self.last = Some(Last { span: k, t0 });
+        } else {
+            self.basis = std::mem::take(&mut k.v);
+        }
         let end = end?;
         self.stats.spans += 1;
-        *target = if k.span >= s_target {
+        *target = if length >= s_target {
             10.0 * s_target
         } else {
-            2.0 * k.span
+            2.0 * length
         };
         Ok(end)
     }
@@ -339,6 +369,9 @@ impl<'a> Run<'a> {
         let mmax = self.set.max_dim;
         // every column is written before it is read: the storage kept from
         // the last span needs no clearing
+        if let Some(last) = self.last.take() {
+            self.basis = last.span.v;
+        }
         let mut v = std::mem::take(&mut self.basis);
         v.resize(n1 * (mmax + 1), 0.0);
         let mut h = Mat::<f64>::zeros(mmax + 1, mmax);
@@ -437,8 +470,14 @@ impl<'a> Run<'a> {
             let mut s_end = s_new;
             let mut switched = false;
             if let (Some(cv), Some(p)) = (&clamps, &piece) {
-                if let Some(s_cross) = cv.first_change(spec, p, s_old, s_new) {
-                    s_end = s_cross;
+                // the step ends just before the switch: the BDF that
+                // follows crosses it itself, from differences on this piece
+                if let Some((before, _)) = cv.first_change(spec, p, s_old, s_new) {
+                    if before <= s_old {
+                        end = SpanEnd::Switch;
+                        break;
+                    }
+                    s_end = before;
                     switched = true;
                 }
             }
@@ -657,6 +696,29 @@ impl Span {
             v: Vec::new(),
             spec: None,
         }
+    }
+}
+
+/// A span that a switch ended, with its start.
+struct Last {
+    span: Span,
+    t0: f64,
+}
+
+impl Last {
+    /// Its dense output (`None` without a spectrum).
+    fn dense(&self, n: usize) -> Option<KrylovDense<'_>> {
+        let spec = self.span.spec.as_ref()?;
+        Some(KrylovDense {
+            n,
+            m: spec.m,
+            beta: self.span.beta,
+            t0: self.t0,
+            v: &self.span.v,
+            spec,
+            gram: OnceLock::new(),
+            inv_mu: OnceLock::new(),
+        })
     }
 }
 
@@ -1219,8 +1281,8 @@ impl ClampView {
     /// The first `s` in `(a, b]` at which a clamp's state differs from
     /// `piece` (checked at [`CLAMP_CHECKS`] points, then narrowed by as
     /// many points inside the bracket at a time to the resolution of
-    /// `s`): the end of the step just past the switch.
-    fn first_change(&self, spec: &Spectral, piece: &[i8], a: f64, b: f64) -> Option<f64> {
+    /// `s`): the last point before the switch and the first past it.
+    fn first_change(&self, spec: &Spectral, piece: &[i8], a: f64, b: f64) -> Option<(f64, f64)> {
         let split = |lo: f64, hi: f64, parts: usize| -> Vec<f64> {
             (1..=CLAMP_CHECKS)
                 .map(|i| lo + (hi - lo) * i as f64 / parts as f64)
@@ -1248,7 +1310,7 @@ impl ClampView {
                 None => lo = last,
             }
         }
-        Some(hi)
+        Some((lo, hi))
     }
 }
 

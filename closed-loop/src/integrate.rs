@@ -1323,6 +1323,15 @@ fn initial_step(
     (100.0 * h0).min(h1).min(t_end - t0).min(cfg.max_step)
 }
 
+/// The solution before a BDF's start, for a start at a higher order
+/// ([`Bdf::integrate_reusing`]): `eval(t, out)` for `t` in `[t0 − reach,
+/// t0]`, and a trial step.
+pub(crate) struct History<'a> {
+    pub(crate) eval: &'a dyn Fn(f64, &mut [f64]),
+    pub(crate) reach: f64,
+    pub(crate) step: f64,
+}
+
 /// One integration by [`Bdf`]: the method's state between steps and its
 /// scratch vectors. A step is [`BdfRun::step`] (attempts until one is
 /// accepted), then [`BdfRun::update_differences`], the observer, and
@@ -1447,6 +1456,90 @@ impl<'a> BdfRun<'a> {
             switches: Switches::new(clamps, y0),
             st,
         })
+    }
+
+    /// Differences of a higher order from the solution before `t0`:
+    /// instead of order 1 and a step from the first derivatives, the order `q` and the step `h` that the error
+    /// estimates of the history's own differences allow, `D_j = ∇^j y(t0)`
+    /// at that step for `j ≤ q + 2` (the first step's order and error
+    /// estimates read the last two).
+    ///
+    /// The step is found from a trial step (`past.step`): at each, every
+    /// order's estimate `‖C_q ∇^{q+1} y‖` gives the step that would bring
+    /// it to the tolerance, and the largest is taken, within a factor of
+    /// ten of the trial, until it moves less than that (three rounds at
+    /// most). The history must reach `MAX_ORDER + 2` such steps back.
+    fn warm_start(&mut self, past: &History<'_>) {
+        let k = MAX_ORDER + 2;
+        let reach = past.reach / (k as f64 + 1.0);
+        let mut h = past
+            .step
+            .min(reach)
+            .min(self.cfg.max_step)
+            .min(self.t_end - self.t);
+        if h.is_nan() || h <= self.min_step() {
+            return;
+        }
+        let mut w = vec![0.0; self.n];
+        inverse_weights(&mut w, &self.d[0], self.cfg.rtol, self.cfg.atol);
+        let mut diff: Vec<Vec<f64>> = vec![vec![0.0; self.n]; k + 1];
+        let mut chosen = (1, h);
+        for round in 0..3 {
+            self.backward_differences(past, h, &mut diff);
+            let mut best = (1, 0.0);
+            for q in 1..=self.cfg.max_order {
+                let e = weighted_error(self.co.error_const[q], &diff[q + 1], &w, &mut self.sums);
+                let hq = h * (0.9 * e.powf(-1.0 / (q as f64 + 1.0))).min(MAX_FACTOR);
+                if hq > best.1 {
+                    best = (q, hq);
+                }
+            }
+            let next = best
+                .1
+                .min(reach)
+                .min(self.cfg.max_step)
+                .min(self.t_end - self.t);
+            chosen = (best.0, next);
+            if round == 2 || (0.5..=2.0).contains(&(next / h)) {
+                break;
+            }
+            h = next;
+        }
+        let (q, h_new) = chosen;
+        if h_new.is_nan() || h_new <= self.min_step() {
+            return;
+        }
+        if h_new.to_bits() != h.to_bits() {
+            self.backward_differences(past, h_new, &mut diff);
+        }
+        for (j, dj) in self.d.iter_mut().enumerate() {
+            if j <= q + 2 {
+                dj.copy_from_slice(&diff[j]);
+            } else {
+                dj.fill(0.0);
+            }
+        }
+        self.order = q;
+        self.h_abs = h_new;
+        self.n_equal = 0;
+        self.predicted = None;
+    }
+
+    /// `∇^j y(t0)` at step `h` for `j = 0..diff.len()`, from the history
+    /// at `t0 − i h` (`y(t0)` itself is `D_0`).
+    fn backward_differences(&mut self, past: &History<'_>, h: f64, diff: &mut [Vec<f64>]) {
+        diff[0].copy_from_slice(&self.d[0]);
+        for (i, di) in diff.iter_mut().enumerate().skip(1) {
+            (past.eval)(self.t - i as f64 * h, di);
+        }
+        for j in 1..diff.len() {
+            for i in (j..diff.len()).rev() {
+                let (lo, hi) = diff.split_at_mut(i);
+                for (b, &a) in hi[0].iter_mut().zip(&lo[i - 1]) {
+                    *b = a - *b;
+                }
+            }
+        }
     }
 
     /// The shortest step at the current time.
@@ -2016,7 +2109,7 @@ impl Integrator for Bdf {
         if t_end <= t0 || n == 0 {
             return Ok(st);
         }
-        self.integrate_reusing(sys, (t0, t_end), y0, observer, &mut None)
+        self.integrate_reusing(sys, (t0, t_end), y0, observer, &mut None, None)
     }
 }
 
@@ -2024,7 +2117,10 @@ impl Bdf {
     /// [`Integrator::integrate`] with the Newton matrix's structure taken
     /// from `spare` where it holds one for `sys` (its block orderings cost
     /// about a millisecond at 47 nodes), and left there at the end: for a
-    /// caller that runs the BDF in stretches ([`crate::expo`]).
+    /// caller that runs the BDF in stretches ([`crate::expo`]). With a
+    /// `history` of the solution before `t0`, the first step is of the
+    /// order and length that its differences allow
+    /// ([`BdfRun::warm_start`]) rather than of order 1.
     pub(crate) fn integrate_reusing(
         &self,
         sys: &dyn OdeSystem,
@@ -2032,6 +2128,7 @@ impl Bdf {
         y0: &[f64],
         observer: &mut dyn StepObserver,
         spare: &mut Option<Newton>,
+        history: Option<&History<'_>>,
     ) -> Result<IntegrationStats, IntegrationError> {
         let n = sys.dim();
         check_initial(n, y0)?;
@@ -2056,6 +2153,9 @@ impl Bdf {
             _ => Newton::new(sys, self.solver)?,
         };
         let mut run = BdfRun::start(self, sys, (t0, t_end), y0, st, newton)?;
+        if let Some(past) = history {
+            run.warm_start(past);
+        }
         let result = loop {
             run.bound_step();
             let (t_new, n_iter) = match run.step() {
@@ -2214,15 +2314,77 @@ mod tests {
         let st = bdf.integrate(&ode, 0.0, &z0, 0.5, &mut fresh).unwrap();
         let mut spare = None;
         let mut first = Ends(Vec::new());
-        bdf.integrate_reusing(&ode, (0.0, 0.2), &z0, &mut first, &mut spare)
+        bdf.integrate_reusing(&ode, (0.0, 0.2), &z0, &mut first, &mut spare, None)
             .unwrap();
         assert!(spare.is_some(), "the structure is handed back");
         let mut again = Ends(Vec::new());
         let st2 = bdf
-            .integrate_reusing(&ode, (0.0, 0.5), &z0, &mut again, &mut spare)
+            .integrate_reusing(&ode, (0.0, 0.5), &z0, &mut again, &mut spare, None)
             .unwrap();
         assert_eq!(st, st2);
         assert!(fresh.0 == again.0, "the same steps and states");
+    }
+
+    /// A start from the solution's history (`y0 = e^{-t}`, `y1 = e^{-t} +
+    /// e^{-50 t} / 2`, exact before `t0 = 1`) takes a first step of the
+    /// order and length its differences allow, fewer steps than a start at
+    /// order 1, and ends as accurately.
+    #[test]
+    fn a_start_from_the_history_takes_fewer_steps_as_accurately() {
+        let a = crate::assembly::Csr::from_triplets(
+            2,
+            2,
+            vec![(0, 0, -1.0), (1, 0, 49.0), (1, 1, -50.0)],
+        );
+        let ode = crate::assembly::LinearOde::new(a);
+        let ode_exact = |t: f64| [(-t).exp(), (-t).exp() + 0.5 * (-50.0 * t).exp()];
+        let exact = |t: f64, out: &mut [f64]| out.copy_from_slice(&ode_exact(t));
+        let bdf = Bdf::default();
+        let y0 = ode_exact(1.0);
+        let runs: Vec<(Ends, IntegrationStats)> = [false, true]
+            .into_iter()
+            .map(|warm| {
+                let history = History {
+                    eval: &exact,
+                    reach: 1.0,
+                    step: 1e-3,
+                };
+                let mut ends = Ends(Vec::new());
+                let st = bdf
+                    .integrate_reusing(
+                        &ode,
+                        (1.0, 3.0),
+                        &y0,
+                        &mut ends,
+                        &mut None,
+                        warm.then_some(&history),
+                    )
+                    .unwrap();
+                (ends, st)
+            })
+            .collect();
+        let first = |e: &Ends| f64::from_bits(e.0[0].0) - 1.0;
+        let (cold, warm) = (&runs[0], &runs[1]);
+        assert!(
+            first(&warm.0) > 100.0 * first(&cold.0),
+            "first steps: warm {:e}, cold {:e}",
+            first(&warm.0),
+            first(&cold.0)
+        );
+        assert!(
+            warm.1.steps < cold.1.steps,
+            "{} steps against {}",
+            warm.1.steps,
+            cold.1.steps
+        );
+        let want = ode_exact(3.0);
+        for (ends, _) in &runs {
+            let last = &ends.0.last().unwrap().1;
+            for (v, w) in last.iter().zip(want) {
+                let err = (f64::from_bits(*v) - w).abs() / w.abs();
+                assert!(err < 1e-6, "relative error {err:e} at t = 3");
+            }
+        }
     }
 
     /// A rejected step puts back exactly the differences before the move:
