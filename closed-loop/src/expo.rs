@@ -1258,8 +1258,13 @@ impl ClampView {
             }
         }
         let mut first = points.len();
+        let largest = size.iter().fold(0.0, |a: f64, &b| a.max(b));
         let mut w = [0.0; CLAMP_CHECKS];
         for (r, &pr) in piece.iter().enumerate().take(self.count) {
+            if pr == 0 && self.bound[r] * largest < self.level {
+                // below the level at every point
+                continue;
+            }
             let needed = |k: usize| !(pr == 0 && self.bound[r] * size[k] < self.level);
             if !(0..first).any(needed) {
                 continue;
