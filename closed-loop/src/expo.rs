@@ -429,8 +429,8 @@ impl<'a> Run<'a> {
             prev = Some(judged);
         }
         best.m = best.m.max(1);
-        let used = best.spec.as_ref().map_or(0, |s| s.m);
-        v.truncate(n1 * used);
+        // all of the storage, so that the next span's needs no filling
+        // (the columns past the spectrum's dimension are not read)
         best.v = v;
         Ok(best)
     }
@@ -1457,8 +1457,19 @@ crate::wide::twice! {
     fn combine_base / combine_avx2(v: &[f64], n1: usize, beta: f64, y: &[f64], range: Range<usize>, out: &mut [f64]) {
         let out = &mut out[..range.len()];
         let col = |q: usize| &v[q * n1 + range.start..q * n1 + range.end];
-        out.iter_mut().for_each(|o| *o = 0.0);
         let mut q = 0;
+        if y.len() >= 4 {
+            // the first four columns written, not added to zeros (the
+            // same sums, but for the sign of a zero)
+            let f = [beta * y[0], beta * y[1], beta * y[2], beta * y[3]];
+            let (c0, c1, c2, c3) = (col(0), col(1), col(2), col(3));
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = ((f[0] * c0[i] + f[1] * c1[i]) + f[2] * c2[i]) + f[3] * c3[i];
+            }
+            q = 4;
+        } else {
+            out.iter_mut().for_each(|o| *o = 0.0);
+        }
         while q + 4 <= y.len() {
             let f = [beta * y[q], beta * y[q + 1], beta * y[q + 2], beta * y[q + 3]];
             let (c0, c1, c2, c3) = (col(q), col(q + 1), col(q + 2), col(q + 3));
