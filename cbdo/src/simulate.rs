@@ -77,9 +77,9 @@ pub struct SimulateArgs {
     atol: f64,
     /// Integrator: bdf (stiff, error-controlled), exp (exact exponential
     /// spans on the long linear pieces between saturation switches, the BDF
-    /// between them: 1.3-1.5 times faster on the paper's example from 47
-    /// nodes up, errors of I_xr up to six times smaller at the same
-    /// tolerances) or rk4 (fixed step, for validation).
+    /// between them: 1.2-1.6 times faster on the paper's example from 47
+    /// nodes up, errors of I_xr no larger and up to 13 times smaller at
+    /// the same tolerances) or rk4 (fixed step, for validation).
     #[arg(long, default_value = "bdf", value_parser = ["bdf", "exp", "rk4"])]
     method: String,
     /// Step of rk4 in seconds, in (0, 1e9] (and at most t_end).

@@ -12,7 +12,7 @@
 //! which holds for every `s` of the span at once and is not limited by the
 //! stiffness: the last piece of the paper's 47-node loop, 0.04 to 10 s,
 //! which the BDF crosses in about 330 steps, takes three spans of Krylov
-//! dimension 20, 9 and 9 here. The
+//! dimension 16, 9 and 9 here. The
 //! solves with `I − σ J` are exact: the block-diagonal part is factorised
 //! by the BDF's block LU, and the couplings between blocks are iterated on
 //! to the last bits (two or three block solves on the paper's loop, whose
@@ -21,6 +21,16 @@
 //! saturation window, where a clamp switches every step or two), the BDF
 //! integrates, and a span is tried again once the loop has stayed
 //! [`PiecewiseExp::settle`] steps in one piece with no clamp at its level.
+//! A span that a switch ends stops just before it, and the BDF after it
+//! starts from the span's solution, at the order and step that the
+//! backward differences of that solution allow, instead of at order 1
+//! with a step from the first derivatives (on the paper's loop 2.8e-4 s
+//! instead of 1.1e-7 s); its first step crosses the switch.
+//!
+//! A span's accuracy is judged at checkpoints of the Krylov dimension
+//! (`judge`): where two successive ones agree to a tenth of the
+//! tolerance, or where their distances shrink fast enough from one pair
+//! to the next that what is left after the later one is within it.
 //!
 //! The small exponential is evaluated through the eigendecomposition of
 //! `H_m` (whose eigenvectors are `H̃_m`'s; checked: a span whose terms do
@@ -36,9 +46,9 @@
 //! orthogonalisation, a share of the small eigendecompositions) costs
 //! two to three BDF steps. On the paper's loop the spans win by far on the
 //! last piece and about break even on the first one, whose fast transient
-//! needs the largest spaces; overall the integrator is 1.3–1.5× faster
-//! than [`Bdf`] at 47 to 1,000 nodes (on a par at 12), with errors of
-//! `I_x` up to six times smaller at the same tolerances
+//! needs the largest spaces; overall the integrator is 1.2–1.6× faster
+//! than [`Bdf`] at 47 to 1,000 nodes (1.1× at 12), with errors of `I_x`
+//! no larger and up to thirteen times smaller at the same tolerances
 //! (`docs/closed-loop.md`, *Exponential spans on the linear pieces*;
 //! `cargo run --release -p bench-suite --bin scaling -- expo`). It is an
 //! option, not the default.
