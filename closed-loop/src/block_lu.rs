@@ -381,6 +381,42 @@ impl BlockLu {
         finite.into_inner().then_some(sum)
     }
 
+    /// The order of [`BlockLu::solve_ordered`]: position `p` holds the
+    /// state `order()[p]` (the parts, their groups and blocks one after
+    /// the other, each block in its elimination order).
+    pub(crate) fn order(&self) -> Vec<usize> {
+        self.parts
+            .iter()
+            .flat_map(|p| {
+                p.blocks
+                    .iter()
+                    .flat_map(|b| b.idx.iter().map(|&i| i as usize))
+            })
+            .collect()
+    }
+
+    /// [`BlockLu::solve`] of a vector held in [`BlockLu::order`]: the
+    /// same substitutions with the same bits, without the gathers and
+    /// scatters between the state's order and the blocks'.
+    pub(crate) fn solve_ordered(&mut self, y: &mut [f64]) {
+        if self.parts.len() == 1 {
+            self.parts[0].solve_in_place(y);
+            return;
+        }
+        let mut bounds = vec![0];
+        for p in &self.parts {
+            bounds.push(bounds[bounds.len() - 1] + p.groups.iter().map(|g| g.dim).sum::<usize>());
+        }
+        let view = crate::team::Disjoint::new(y);
+        let parts: Vec<std::sync::Mutex<&mut Part>> =
+            self.parts.iter_mut().map(std::sync::Mutex::new).collect();
+        crate::team::pieces(parts.len(), &|k| {
+            let p = parts[k].lock().expect("a part is locked by one thread");
+            // SAFETY: the parts' ranges are disjoint, each run once.
+            p.solve_in_place(unsafe { view.range(bounds[k]..bounds[k + 1]) });
+        });
+    }
+
     /// Solves `(L U) x = rhs` in place.
     pub(crate) fn solve(&mut self, rhs: &mut [f64]) {
         let view = crate::team::Disjoint::new(rhs);
@@ -736,6 +772,16 @@ impl Part {
     /// a part reads and writes only the indices of its own blocks (the
     /// blocks partition the state, checked by the caller of
     /// [`BlockLu::new`]).
+    /// This part's groups solved in place in `y`, its entries in
+    /// [`BlockLu::order`].
+    fn solve_in_place(&self, y: &mut [f64]) {
+        let mut at = 0;
+        for g in &self.groups {
+            self.solve_group(g, &mut y[at..at + g.dim]);
+            at += g.dim;
+        }
+    }
+
     fn solve_shared(&mut self, rhs: &crate::team::Disjoint<'_>) {
         let mut work = std::mem::take(&mut self.work);
         for g in &self.groups {
@@ -976,6 +1022,42 @@ mod tests {
         }
         for r in &results[1..] {
             assert_eq!(r, &results[0]);
+        }
+    }
+
+    /// A solve in the blocks' order is the solve in the state's order,
+    /// bit for bit, with one part and with parts on two threads.
+    #[test]
+    fn a_solve_in_the_blocks_order_has_the_same_bits() {
+        let n = 20_000;
+        let p = problem(n, 700, 5);
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.23).sin()).collect();
+        for threads in [1, 2] {
+            crate::team::scope_with(threads, || {
+                let mut lu = BlockLu::new(&p.cp, &p.ri, &p.blocks, &p.block_of).unwrap();
+                assert!(lu.factor(0.4, &p.vals));
+                let order = lu.order();
+                let mut sorted = order.clone();
+                sorted.sort_unstable();
+                assert!(
+                    sorted.iter().enumerate().all(|(i, &g)| i == g),
+                    "a permutation"
+                );
+                let mut plain = apply(&p, 0.4, &x);
+                let mut ordered: Vec<f64> = order.iter().map(|&g| plain[g]).collect();
+                lu.solve(&mut plain);
+                lu.solve_ordered(&mut ordered);
+                for (v, &g) in ordered.iter().zip(&order) {
+                    assert_eq!(
+                        v.to_bits(),
+                        plain[g].to_bits(),
+                        "{threads} threads, state {g}"
+                    );
+                }
+                if threads == 2 {
+                    assert!(lu.parts.len() > 1, "parts on two threads");
+                }
+            });
         }
     }
 

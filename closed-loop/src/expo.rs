@@ -558,6 +558,20 @@ struct Shifted {
     sigma: f64,
     b: Vec<f64>,
     r: Vec<f64>,
+    /// the block LU's order (position to state) and the couplings in it,
+    /// made at the first solve with it ([`Shifted::solve_ordered`])
+    order: Option<Ordered>,
+    x: Vec<f64>,
+}
+
+/// The couplings between blocks in the block LU's order.
+struct Ordered {
+    order: Vec<usize>,
+    /// `(position of the row, entries)`, the entries `(position of the
+    /// column, position in `Shifted::coupling`)`, each row's in the order
+    /// of its columns as before
+    rows: Vec<(usize, Range<usize>)>,
+    entries: Vec<(usize, usize)>,
 }
 
 impl Shifted {
@@ -597,6 +611,8 @@ impl Shifted {
             sigma: 0.0,
             b: vec![0.0; n],
             r: vec![0.0; n],
+            order: None,
+            x: vec![0.0; n],
         })
     }
 
@@ -627,6 +643,9 @@ impl Shifted {
         if newton.exact() || self.off.is_empty() {
             newton.solve(x);
             return Ok(1);
+        }
+        if newton.ordered() {
+            return self.solve_ordered(x, t);
         }
         self.b.copy_from_slice(x);
         newton.solve(x);
@@ -659,6 +678,81 @@ impl Shifted {
         x.copy_from_slice(&self.b);
         newton.solve(x);
         Ok(MAX_SWEEPS + 2)
+    }
+}
+
+impl Shifted {
+    /// [`Shifted::solve`] with the block LU, in its order throughout the
+    /// iteration: one gather and one scatter instead of one of each per
+    /// block solve, the same sums (each row's couplings in the order of
+    /// their columns, the largest changes independent of the order), so
+    /// the same bits.
+    fn solve_ordered(&mut self, x: &mut [f64], t: f64) -> Result<usize, IntegrationError> {
+        let newton = self.newton.as_mut().expect("factorised before solving");
+        let ord = self.order.get_or_insert_with(|| {
+            Ordered::new(
+                newton.block_order().expect("the block LU is in use"),
+                &self.coupling_rows,
+                &self.coupling,
+            )
+        });
+        let (xp, bp, rp) = (&mut self.x, &mut self.b, &mut self.r);
+        for (v, &g) in xp.iter_mut().zip(&ord.order) {
+            *v = x[g];
+        }
+        bp.copy_from_slice(xp);
+        newton.solve_ordered(xp);
+        let mut last = largest_change(&[], xp).1;
+        for sweep in 0..MAX_SWEEPS {
+            rp.copy_from_slice(bp);
+            for (row, range) in &ord.rows {
+                let mut acc = rp[*row];
+                for &(col, at) in &ord.entries[range.clone()] {
+                    acc += self.coupling[at].1 * xp[col];
+                }
+                rp[*row] = acc;
+            }
+            newton.solve_ordered(rp);
+            let (change, size) = largest_change(xp, rp);
+            std::mem::swap(xp, rp);
+            let rate = if last > 0.0 { change / last } else { 0.0 };
+            if change == 0.0 || (rate < 0.5 && rate / (1.0 - rate) * change <= 1e-15 * size) {
+                for (v, &g) in xp.iter().zip(&ord.order) {
+                    x[g] = *v;
+                }
+                return Ok(sweep + 2);
+            }
+            last = change;
+        }
+        // slow: the whole matrix from now on
+        for (v, &g) in bp.iter().zip(&ord.order) {
+            x[g] = *v;
+        }
+        newton.fall_back();
+        newton.factor(self.sigma, t)?;
+        newton.solve(x);
+        Ok(MAX_SWEEPS + 2)
+    }
+}
+
+impl Ordered {
+    fn new(order: Vec<usize>, rows: &[(usize, Range<usize>)], coupling: &[(usize, f64)]) -> Self {
+        let mut pos = vec![0; order.len()];
+        for (p, &g) in order.iter().enumerate() {
+            pos[g] = p;
+        }
+        let mut out_rows = Vec::with_capacity(rows.len());
+        let mut entries = Vec::with_capacity(coupling.len());
+        for (row, range) in rows {
+            let start = entries.len();
+            entries.extend(range.clone().map(|at| (pos[coupling[at].0], at)));
+            out_rows.push((pos[*row], start..entries.len()));
+        }
+        Ordered {
+            order,
+            rows: out_rows,
+            entries,
+        }
     }
 }
 
@@ -1573,6 +1667,54 @@ fn add_stats(to: &mut IntegrationStats, st: &IntegrationStats) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `(I − σ J)⁻¹ x` exactly, both where the iteration on the couplings
+    /// between blocks converges (weak couplings) and where it cannot
+    /// (strong ones: the whole matrix's LU takes over).
+    #[test]
+    fn the_shifted_solves_are_exact_with_weak_and_strong_couplings() {
+        use crate::integrate::OdeSystem;
+        for (coupling, sigma) in [(1e-3, 0.5), (10.0, 1.0)] {
+            // two blocks of two states, coupled by `coupling`
+            let t = vec![
+                (0, 0, -3.0),
+                (0, 1, 1.0),
+                (1, 0, 0.5),
+                (1, 1, -2.0),
+                (2, 2, -1.0),
+                (2, 3, 0.25),
+                (3, 2, -0.75),
+                (3, 3, -4.0),
+                (0, 3, coupling),
+                (2, 1, coupling),
+            ];
+            let a = crate::assembly::Csr::from_triplets(4, 4, t.clone());
+            let ode = crate::assembly::LinearOde::new(a).with_blocks(vec![vec![0, 1], vec![2, 3]]);
+            let mut jac = vec![0.0; ode.jacobian_pattern().1.len()];
+            ode.jacobian(0.0, &[0.0; 4], &mut jac);
+            let mut lu = Shifted::new(&ode).unwrap();
+            lu.factor(&ode, sigma, &jac, 0.0).unwrap();
+            let x = [1.0, -2.0, 0.5, 3.0];
+            let mut y = x;
+            let solves = lu.solve(&mut y, 0.0).unwrap();
+            // (I − σ J) y = x
+            let mut back = y;
+            for &(r, c, v) in &t {
+                back[r as usize] -= sigma * v * y[c as usize];
+            }
+            for (b, xi) in back.iter().zip(&x) {
+                assert!(
+                    (b - xi).abs() < 1e-14,
+                    "{coupling}: {b} vs {xi} after {solves} solves"
+                );
+            }
+            assert_eq!(
+                solves > MAX_SWEEPS,
+                coupling > 1.0,
+                "{coupling}: {solves} solves"
+            );
+        }
+    }
 
     /// A one-dimensional space, `y(s) = e^{λ s}`, judged against a
     /// checkpoint before it that is off by `gap` at every trial time and

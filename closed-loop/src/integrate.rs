@@ -1120,6 +1120,30 @@ impl Newton {
         }
     }
 
+    /// The order in which [`Newton::solve_ordered`] takes its vector, when
+    /// the matrix is the crate's block LU (`None` otherwise).
+    pub(crate) fn block_order(&self) -> Option<Vec<usize>> {
+        match (&self.small, self.use_blocks) {
+            (Some(small), true) => Some(small.order()),
+            _ => None,
+        }
+    }
+
+    /// Whether the matrix is the crate's block LU now (so that
+    /// [`Newton::solve_ordered`] can be used).
+    pub(crate) fn ordered(&self) -> bool {
+        self.cheap()
+    }
+
+    /// [`Newton::solve`] of a vector in [`Newton::block_order`] (only
+    /// while [`Newton::ordered`]).
+    pub(crate) fn solve_ordered(&mut self, y: &mut [f64]) {
+        match (&mut self.small, self.use_blocks) {
+            (Some(small), true) => small.solve_ordered(y),
+            _ => unreachable!("an ordered solve needs the block LU"),
+        }
+    }
+
     /// Whether a factorisation costs about a solve (the block LU).
     fn cheap(&self) -> bool {
         self.use_blocks && self.small.is_some()
