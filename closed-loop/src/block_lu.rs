@@ -398,7 +398,7 @@ impl BlockLu {
     /// [`BlockLu::solve`] of a vector held in [`BlockLu::order`]: the
     /// same substitutions with the same bits, without the gathers and
     /// scatters between the state's order and the blocks'.
-    pub(crate) fn solve_ordered(&mut self, y: &mut [f64]) {
+    pub(crate) fn solve_ordered(&self, y: &mut [f64]) {
         if self.parts.len() == 1 {
             self.parts[0].solve_in_place(y);
             return;
@@ -408,12 +408,10 @@ impl BlockLu {
             bounds.push(bounds[bounds.len() - 1] + p.groups.iter().map(|g| g.dim).sum::<usize>());
         }
         let view = crate::team::Disjoint::new(y);
-        let parts: Vec<std::sync::Mutex<&mut Part>> =
-            self.parts.iter_mut().map(std::sync::Mutex::new).collect();
+        let parts = &self.parts;
         crate::team::pieces(parts.len(), &|k| {
-            let p = parts[k].lock().expect("a part is locked by one thread");
             // SAFETY: the parts' ranges are disjoint, each run once.
-            p.solve_in_place(unsafe { view.range(bounds[k]..bounds[k + 1]) });
+            parts[k].solve_in_place(unsafe { view.range(bounds[k]..bounds[k + 1]) });
         });
     }
 

@@ -462,16 +462,7 @@ impl<'a> Run<'a> {
         if clamps.is_none() {
             self.sys.linear_piece(&self.z, &mut generic_piece);
         }
-        let dense = KrylovDense {
-            n: self.n,
-            m: spec.m,
-            beta: k.beta,
-            t0: self.t,
-            v: &k.v,
-            spec,
-            gram: OnceLock::new(),
-            inv_mu: OnceLock::new(),
-        };
+        let dense = k.dense(self.n, self.t, spec);
         let mut z_end = vec![0.0; self.n];
         let mut probe = Vec::new();
         let mut s_old = 0.0;
@@ -664,10 +655,7 @@ impl Shifted {
             newton.solve(r);
             let (change, size) = largest_change(x, r);
             x.copy_from_slice(r);
-            // the iteration contracts at about `rate`: what is left after
-            // this sweep is about `rate / (1 − rate)` of its change
-            let rate = if last > 0.0 { change / last } else { 0.0 };
-            if change == 0.0 || (rate < 0.5 && rate / (1.0 - rate) * change <= 1e-15 * size) {
+            if settled(change, last, size) {
                 return Ok(sweep + 2);
             }
             last = change;
@@ -679,9 +667,7 @@ impl Shifted {
         newton.solve(x);
         Ok(MAX_SWEEPS + 2)
     }
-}
 
-impl Shifted {
     /// [`Shifted::solve`] with the block LU, in its order throughout the
     /// iteration: one gather and one scatter instead of one of each per
     /// block solve, the same sums (each row's couplings in the order of
@@ -715,8 +701,7 @@ impl Shifted {
             newton.solve_ordered(rp);
             let (change, size) = largest_change(xp, rp);
             std::mem::swap(xp, rp);
-            let rate = if last > 0.0 { change / last } else { 0.0 };
-            if change == 0.0 || (rate < 0.5 && rate / (1.0 - rate) * change <= 1e-15 * size) {
+            if settled(change, last, size) {
                 for (v, &g) in xp.iter().zip(&ord.order) {
                     x[g] = *v;
                 }
@@ -756,6 +741,14 @@ impl Ordered {
     }
 }
 
+/// Whether the iteration on the couplings has reached the last bits: it
+/// contracts at about `rate = change / last`, so what is left after this
+/// sweep is about `rate / (1 − rate)` of its change.
+fn settled(change: f64, last: f64, size: f64) -> bool {
+    let rate = if last > 0.0 { change / last } else { 0.0 };
+    change == 0.0 || (rate < 0.5 && rate / (1.0 - rate) * change <= 1e-15 * size)
+}
+
 /// `(max_i |new_i − old_i|, max_i |new_i|)`, `old` taken as zero where it
 /// is empty; NaN entries are passed over, as `f64::max` does. By eight
 /// lanes: a maximum is exact, so the order changes no bit, and a single
@@ -792,6 +785,20 @@ struct Span {
 }
 
 impl Span {
+    /// Its dense output from `t0`, with its spectrum `spec`.
+    fn dense<'a>(&'a self, n: usize, t0: f64, spec: &'a Spectral) -> KrylovDense<'a> {
+        KrylovDense {
+            n,
+            m: spec.m,
+            beta: self.beta,
+            t0,
+            v: &self.v,
+            spec,
+            gram: OnceLock::new(),
+            inv_mu: OnceLock::new(),
+        }
+    }
+
     fn empty(beta: f64) -> Self {
         Span {
             m: 0,
@@ -813,16 +820,7 @@ impl Last {
     /// Its dense output (`None` without a spectrum).
     fn dense(&self, n: usize) -> Option<KrylovDense<'_>> {
         let spec = self.span.spec.as_ref()?;
-        Some(KrylovDense {
-            n,
-            m: spec.m,
-            beta: self.span.beta,
-            t0: self.t0,
-            v: &self.span.v,
-            spec,
-            gram: OnceLock::new(),
-            inv_mu: OnceLock::new(),
-        })
+        Some(self.span.dense(n, self.t0, spec))
     }
 }
 
