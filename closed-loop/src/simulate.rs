@@ -149,17 +149,12 @@ impl Recorder<'_> {
     }
 }
 
-impl StepObserver for Recorder<'_> {
-    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
-        let pd = self.plant_dim;
-        match dense.integral_of_squares(0..pd) {
-            Some(v) => self.out.i_x += v,
-            None => self.gauss_legendre(t_old, t_new, dense),
-        }
-        let n = y.len();
-        while self.next < self.sample_t.len() && self.sample_t[self.next] <= t_new * (1.0 + 1e-14) {
+impl Recorder<'_> {
+    /// The samples in `(last, upto]`, from the step's dense output (by
+    /// chunks on the team's threads).
+    fn record_samples(&mut self, upto: f64, n: usize, dense: &dyn DenseOutput) {
+        while self.next < self.sample_t.len() && self.sample_t[self.next] <= upto * (1.0 + 1e-14) {
             let ts = self.sample_t[self.next];
-            // by chunks on the team's threads
             let bounds: Vec<usize> = (0..n.div_ceil(crate::team::CHUNK))
                 .map(|c| c * crate::team::CHUNK)
                 .chain([n])
@@ -172,6 +167,94 @@ impl StepObserver for Recorder<'_> {
             self.buf = b;
             self.next += 1;
         }
+    }
+
+    /// Whether a checked state's magnitude exceeds the blow-up level or is
+    /// not finite.
+    fn blown(&mut self, y: &[f64]) -> bool {
+        let largest = largest_magnitude(&y[..self.checked], &mut self.scan);
+        !largest.is_finite() || largest > self.blowup
+    }
+
+    /// The first time of `(t_old, t_new]` at which the step's dense output
+    /// is [`Self::blown`], by bisection to 1e-12 of the step (the state at
+    /// `t_old` is not: the step before passed). A long step, such as an
+    /// exponential span's last observed one, would otherwise report the
+    /// divergence late and far above the level.
+    fn blowup_time(&mut self, t_old: f64, t_new: f64, dense: &dyn DenseOutput) -> f64 {
+        let c = self.checked;
+        let mut probe = std::mem::take(&mut self.buf);
+        let (mut lo, mut hi) = (t_old, t_new);
+        while hi - lo > 1e-12 * (t_new - t_old) {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            dense.eval(mid, 0..c, &mut probe[..c]);
+            if self.blown(&probe[..c]) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        self.buf = probe;
+        hi
+    }
+
+    /// The end of a diverging run: the index, the samples and the last row
+    /// up to where the state first crosses the blow-up level inside the
+    /// step, and the state's largest (or first non-finite) component there.
+    fn stop_at_blowup(
+        &mut self,
+        t_old: f64,
+        t_new: f64,
+        n: usize,
+        dense: &dyn DenseOutput,
+    ) -> Flow {
+        let t = self.blowup_time(t_old, t_new, dense);
+        self.gauss_legendre(t_old, t, dense);
+        self.record_samples(t, n, dense);
+        let mut buf = std::mem::take(&mut self.buf);
+        dense.eval(t, 0..n, &mut buf[..n]);
+        let y = &buf[..n];
+        self.out.adaptive_gains.clear();
+        self.out
+            .adaptive_gains
+            .extend_from_slice(&y[self.checked..]);
+        let (index, value) = y
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (i, v))
+            .find(|(_, v)| !v.is_finite())
+            .or_else(|| {
+                y.iter()
+                    .enumerate()
+                    .map(|(i, &v)| (i, v))
+                    .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+            })
+            .unwrap_or((0, 0.0));
+        self.out.status = Status::Diverged { t, index, value };
+        self.out.t_stop = t;
+        if self.out.times.last().is_none_or(|&s| s < t) {
+            self.record(t, y);
+        }
+        self.buf = buf;
+        Flow::Stop
+    }
+}
+
+impl StepObserver for Recorder<'_> {
+    fn step(&mut self, t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
+        let n = y.len();
+        if self.blown(y) {
+            return self.stop_at_blowup(t_old, t_new, n, dense);
+        }
+        let pd = self.plant_dim;
+        match dense.integral_of_squares(0..pd) {
+            Some(v) => self.out.i_x += v,
+            None => self.gauss_legendre(t_old, t_new, dense),
+        }
+        self.record_samples(t_new, n, dense);
         self.out.t_stop = t_new;
         if let Some(cl) = self.cl {
             cl.saturated_inputs(y, &mut self.w);
@@ -183,35 +266,11 @@ impl StepObserver for Recorder<'_> {
                 self.out.saturation_span = Some((first, t_new));
             }
         }
-        if y.len() > self.checked {
+        if n > self.checked {
             self.out.adaptive_gains.clear();
             self.out
                 .adaptive_gains
                 .extend_from_slice(&y[self.checked..]);
-        }
-        let largest = largest_magnitude(&y[..self.checked], &mut self.scan);
-        if !largest.is_finite() || largest > self.blowup {
-            let (index, value) = y
-                .iter()
-                .enumerate()
-                .map(|(i, &v)| (i, v))
-                .find(|(_, v)| !v.is_finite())
-                .or_else(|| {
-                    y.iter()
-                        .enumerate()
-                        .map(|(i, &v)| (i, v))
-                        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
-                })
-                .unwrap_or((0, 0.0));
-            self.out.status = Status::Diverged {
-                t: t_new,
-                index,
-                value,
-            };
-            if self.out.times.last().is_none_or(|&t| t < t_new) {
-                self.record(t_new, y);
-            }
-            return Flow::Stop;
         }
         Flow::Continue
     }

@@ -145,9 +145,11 @@ fn divergence_is_detected_with_time_and_component() {
     let r = simulate_linear(a, 0, &[1.0], &s, &Bdf::default()).unwrap();
     match r.status {
         Status::Diverged { t, index, value } => {
-            assert!(t > 13.0 && t < 15.0, "t = {t}");
+            // located inside the step on its dense output, to the BDF's
+            // global accuracy (about 1e-7 of the time here at rtol 1e-8)
+            assert!((t - 1e6f64.ln()).abs() < 1e-5, "t = {t}");
             assert_eq!(index, 0);
-            assert!(value > 1e6);
+            assert!(value > 1e6 && value < 1e6 * (1.0 + 1e-6), "{value}");
         }
         Status::Completed => panic!("not detected"),
     }

@@ -23,7 +23,11 @@
 //! * `scaling expo [--max N]`: the exponential integrator of linear
 //!   pieces (`closed_loop::expo`) against the BDF at 12, 47, 300 (and
 //!   1000) nodes, alternating: time, steps, solves, factorisations,
-//!   spans, and both errors against a BDF at rtol 1e-12.
+//!   spans, and both errors against a BDF at rtol 1e-12;
+//! * `scaling expo-sweep [--max N]`: the same comparison over a family of
+//!   loops (12, 47 and 300 nodes; theta 2, 5, 15, 50; three seeds; the
+//!   paper's, the pair-merge and the traditional cover; the decoupling and
+//!   the LQR controller), with the worst and the median time ratio.
 //!
 //! * `scaling precision [--max N]`: work against accuracy for N = 47 and
 //!   1000 — cbdo's BDF and scipy's Radau each at several tolerances, their
@@ -402,11 +406,56 @@ fn simulate_one(nodes: usize, full: bool, reps: usize, design_out: Option<&str>)
 /// The exponential integrator of linear pieces (`closed_loop::expo`)
 /// against the BDF, alternating, with both errors against a BDF at rtol
 /// 1e-12: time (best of five), solves, factorisations, spans.
-fn expo(max: usize) {
+/// The BDF and the exponential spans on one loop, `reps` alternating runs
+/// each: per method the best time, the last run's statistics and its
+/// errors (plant, relative to the largest state; `I_x`, relative) against
+/// a BDF at rtol 1e-12.
+fn expo_compare(
+    cl: &closed_loop::assembly::ClosedLoop,
+    z0: &[f64],
+    reps: usize,
+) -> [(f64, closed_loop::integrate::IntegrationStats, f64, f64); 2] {
     use closed_loop::expo::PiecewiseExp;
     use closed_loop::integrate::{Bdf, Integrator};
-    use closed_loop::scenario::{example, CoverKind};
     use closed_loop::simulate::{simulate_loop, SimulationSettings};
+    let s = SimulationSettings::default();
+    let tight = Bdf {
+        rtol: 1e-12,
+        atol: 1e-14,
+        ..Bdf::default()
+    };
+    let re = simulate_loop(cl, z0, &s, &tight).expect("simulates");
+    let big = re
+        .plant
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let (bdf, ex) = (Bdf::default(), PiecewiseExp::default());
+    let methods: [&dyn Integrator; 2] = [&bdf, &ex];
+    let mut best = [f64::INFINITY; 2];
+    let mut last = [None, None];
+    for _ in 0..reps {
+        for (k, integ) in methods.iter().enumerate() {
+            let t0 = Instant::now();
+            let r = simulate_loop(cl, z0, &s, *integ).expect("simulates");
+            best[k] = best[k].min(t0.elapsed().as_secs_f64());
+            last[k] = Some(r);
+        }
+    }
+    std::array::from_fn(|k| {
+        let r = last[k].take().expect("ran");
+        let e = r
+            .plant
+            .iter()
+            .zip(&re.plant)
+            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+            .fold(0.0f64, f64::max);
+        (best[k], r.stats, e / big, (r.i_x - re.i_x).abs() / re.i_x)
+    })
+}
+
+fn expo(max: usize) {
+    use closed_loop::scenario::{example, CoverKind};
     println!("the paper's example at theta = 15, 10 s, rtol 1e-8: the BDF and the exponential spans (best of 5, alternating)");
     println!(
         "{:>6} {:>8} {:>6} {:>10} {:>7} {:>7} {:>6} {:>6} {:>10} {:>10}",
@@ -425,53 +474,104 @@ fn expo(max: usize) {
         let sc = example(n, 0.85, CoverKind::Paper, 1).expect("example builds");
         let cl = sc.assemble(15.0).expect("the example assembles");
         let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
-        let s = SimulationSettings::default();
-        let tight = Bdf {
-            rtol: 1e-12,
-            atol: 1e-14,
-            ..Bdf::default()
-        };
-        let re = simulate_loop(&cl, &z0, &s, &tight).expect("simulates");
-        let big = re
-            .plant
-            .iter()
-            .flatten()
-            .fold(0.0f64, |m, v| m.max(v.abs()));
-        let (bdf, ex) = (Bdf::default(), PiecewiseExp::default());
-        let methods: [(&str, &dyn Integrator); 2] = [("bdf", &bdf), ("exp", &ex)];
-        let mut best = [f64::INFINITY; 2];
-        let mut last = [None, None];
-        for _ in 0..5 {
-            for (k, (_, integ)) in methods.iter().enumerate() {
-                let t0 = Instant::now();
-                let r = simulate_loop(&cl, &z0, &s, *integ).expect("simulates");
-                best[k] = best[k].min(t0.elapsed().as_secs_f64());
-                last[k] = Some(r);
-            }
-        }
-        for (k, (name, _)) in methods.iter().enumerate() {
-            let r = last[k].as_ref().expect("ran");
-            let e = r
-                .plant
-                .iter()
-                .zip(&re.plant)
-                .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-                .fold(0.0f64, f64::max);
+        let runs = expo_compare(&cl, &z0, 5);
+        for (name, (t, st, e, ix)) in ["bdf", "exp"].iter().zip(runs) {
             println!(
                 "{:>6} {:>8} {:>6} {:>10.2} {:>7} {:>7} {:>6} {:>6} {:>10.2e} {:>10.2e}",
                 n,
                 cl.dim(),
                 name,
-                best[k] * 1e3,
-                r.stats.steps,
-                r.stats.solves,
-                r.stats.factorizations,
-                r.stats.spans,
-                e / big,
-                (r.i_x - re.i_x).abs() / re.i_x
+                t * 1e3,
+                st.steps,
+                st.solves,
+                st.factorizations,
+                st.spans,
+                e,
+                ix
             );
         }
     }
+}
+
+/// The exponential spans against the BDF over a family of loops: the
+/// paper's example at several sizes, gains, seeds, covers and controllers
+/// (best of 3 alternating runs each), with the errors of both against a
+/// BDF at rtol 1e-12 and the time ratio; the worst and the median ratio
+/// and the worst error ratio at the end.
+fn expo_sweep(max: usize) {
+    use closed_loop::scenario::{example, Controller, CoverKind};
+    println!("the BDF and the exponential spans over a family of loops (rtol 1e-8, 10 s, best of 3 alternating)");
+    println!(
+        "{:>5} {:>5} {:>4} {:>10} {:>12} {:>7} {:>9} {:>9} {:>6} {:>10} {:>10} {:>10} {:>10}",
+        "N",
+        "theta",
+        "seed",
+        "cover",
+        "controller",
+        "states",
+        "bdf [ms]",
+        "exp [ms]",
+        "ratio",
+        "bdf plant",
+        "exp plant",
+        "bdf I_x",
+        "exp I_x"
+    );
+    let covers = [
+        ("paper", CoverKind::Paper),
+        ("pair-merge", CoverKind::PairMerge),
+        ("full", CoverKind::Full),
+    ];
+    let controllers = [
+        ("decoupling", Controller::Decoupling),
+        ("lqr", Controller::Lqr { q: 1.0, r: 1.0 }),
+    ];
+    let mut ratios = Vec::new();
+    let mut worst_err: f64 = 0.0;
+    for &n in [12usize, 47, 300].iter().filter(|&&n| n <= max) {
+        for &theta in &[2.0, 5.0, 15.0, 50.0] {
+            for seed in 1..=3u64 {
+                for (cname, cover) in covers {
+                    if matches!(cover, CoverKind::Full) && n > 47
+                        || seed > 1 && !matches!(cover, CoverKind::Paper)
+                    {
+                        continue;
+                    }
+                    for (kname, controller) in controllers {
+                        if seed > 1 && !matches!(controller, Controller::Decoupling) {
+                            continue;
+                        }
+                        let mut sc = example(n, 0.85, cover, seed).expect("example builds");
+                        if sc.use_controller(controller).is_err() {
+                            continue;
+                        }
+                        let cl = sc.assemble(theta).expect("the example assembles");
+                        let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+                        let [b, x] = expo_compare(&cl, &z0, 3);
+                        let ratio = b.0 / x.0;
+                        ratios.push(ratio);
+                        // how much larger the spans' errors are than the BDF's (at least 1e-12 each)
+                        worst_err = worst_err
+                            .max(x.2.max(1e-12) / b.2.max(1e-12))
+                            .max(x.3.max(1e-12) / b.3.max(1e-12));
+                        println!(
+                            "{:>5} {:>5} {:>4} {:>10} {:>12} {:>7} {:>9.2} {:>9.2} {:>6.2} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e}",
+                            n, theta, seed, cname, kname, cl.dim(), b.0 * 1e3, x.0 * 1e3, ratio, b.2, x.2, b.3, x.3
+                        );
+                    }
+                }
+            }
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    println!(
+        "{} loops: time ratio bdf / exp worst {:.2}, median {:.2}, best {:.2}; the spans' errors at most {:.1} times the BDF's",
+        ratios.len(),
+        ratios[0],
+        median(&ratios),
+        ratios[ratios.len() - 1],
+        worst_err
+    );
 }
 
 /// The integration with the AVX2 loops (`closed_loop::wide`) against the
@@ -1373,6 +1473,7 @@ fn main() {
         Some("runtime") => runtime(max.unwrap_or(1000)),
         Some("threads") => threads(max.unwrap_or(10_000)),
         Some("expo") => expo(max.unwrap_or(300)),
+        Some("expo-sweep") => expo_sweep(max.unwrap_or(300)),
         Some("wide") => wide(
             max.unwrap_or(1000),
             flag("--rounds")
@@ -1396,7 +1497,7 @@ fn main() {
         }
         Some(other) => {
             eprintln!(
-                "error: unknown harness '{other}' (known: cover, cover-python, simulate, precision, dense, design, quality, runtime, threads, wide)"
+                "error: unknown harness '{other}' (known: cover, cover-python, simulate, simulate-one, simulate-tol, precision, expo, expo-sweep, dense, design, quality, runtime, threads, wide)"
             );
             std::process::exit(2);
         }
