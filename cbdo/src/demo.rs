@@ -5,7 +5,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
-use closed_loop::integrate::{Bdf, Reporting};
+use closed_loop::expo::PiecewiseExp;
+use closed_loop::integrate::{Bdf, Integrator, Reporting};
 use closed_loop::output::{write_observer_error_csv, write_trajectory_csv};
 use closed_loop::plot::{
     dimension_summary, dimensions, log_lines, performance, trajectories, Curve, TrajectoryPanel,
@@ -71,6 +72,11 @@ pub struct DemoArgs {
     /// Skip the traditional-observer baseline.
     #[arg(long)]
     no_baseline: bool,
+    /// Integrator of every run, as `cbdo simulate --method`: exp (the
+    /// exponential spans on the linear pieces, the BDF between them) or
+    /// bdf.
+    #[arg(long, default_value = "exp", value_parser = ["exp", "bdf"])]
+    method: String,
     /// Also write PNG versions of the plots.
     #[arg(long)]
     png: bool,
@@ -114,8 +120,9 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         .map_err(CliError::numerical)?;
     let covers = Covers::solve(&problem, &sc)?;
     covers.print(&a, &net, sc.sys.n());
-    let bdf = Bdf::default();
-    let (runs, sweep_s) = sweep(&a, &sc, &bdf)?;
+    let (bdf, exp) = (Bdf::default(), PiecewiseExp::default());
+    let integ: &dyn Integrator = if a.method == "bdf" { &bdf } else { &exp };
+    let (runs, sweep_s) = sweep(&a, &sc, integ)?;
     files.write(a.out.join("sweep.csv"), sweep_csv(&runs))?;
     let table = SweepTable::new(&runs, &sc)?;
     let figures = Figures::new(&runs);
@@ -127,7 +134,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
     let baseline = if a.no_baseline {
         None
     } else {
-        Some(baseline(&a, &net, &bdf, &runs)?)
+        Some(baseline(&a, &net, integ, &runs)?)
     };
     say!();
     table.print();
@@ -274,7 +281,11 @@ impl Covers {
 
 /// The theta sweep over `--initial-states` random `x(0)`, in parallel with
 /// a progress bar: the runs in job order and the sweep's wall time.
-fn sweep(a: &DemoArgs, sc: &Scenario, bdf: &Bdf) -> Result<(Vec<SweepRun>, f64), CliError> {
+fn sweep(
+    a: &DemoArgs,
+    sc: &Scenario,
+    integ: &dyn Integrator,
+) -> Result<(Vec<SweepRun>, f64), CliError> {
     let n = sc.sys.n();
     let jobs: Vec<(usize, usize)> = (0..THETAS.len())
         .flat_map(|t| (0..a.initial_states).map(move |s| (t, s)))
@@ -294,7 +305,7 @@ fn sweep(a: &DemoArgs, sc: &Scenario, bdf: &Bdf) -> Result<(Vec<SweepRun>, f64),
             s.x0 = random_x0(n * a.nodes, 1000 + si as u64);
             let t0 = Instant::now();
             let r = s
-                .run(THETAS[ti], bdf, 201)
+                .run(THETAS[ti], integ, 201)
                 .map_err(|e| format!("theta = {}: {e}", THETAS[ti]))?;
             pb.inc(1);
             Ok((ti, si, r, t0.elapsed().as_secs_f64()))
@@ -741,7 +752,7 @@ impl Baseline {
 fn baseline(
     a: &DemoArgs,
     net: &Networks,
-    bdf: &Bdf,
+    integ: &dyn Integrator,
     runs: &[SweepRun],
 ) -> Result<Baseline, CliError> {
     let full = example_on(net.phys.clone(), net.comm.clone(), CoverKind::Full, a.seed)
@@ -756,7 +767,7 @@ fn baseline(
         closed_loop::integrate::Flow::Continue
     };
     let reporting = Reporting {
-        inner: bdf,
+        inner: integ,
         report: &report,
     };
     let t0 = Instant::now();

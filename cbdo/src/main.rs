@@ -202,11 +202,14 @@ fn warn_coupling(g: f64) {
 
 /// The memory a closed-loop run needs, estimated from its size: about
 /// 1.5 kB per closed-loop state (the operator, its factors and the BDF's
-/// history; measured 1.0-1.4 kB at 1,000 and 10,000 nodes), 16 bytes per
-/// recorded plant value (the distributed and the centralized run), and
-/// 16 MB for the program.
-fn estimated_bytes(states: usize, plant_states: usize, samples: usize) -> f64 {
-    1.5e3 * states as f64 + 16.0 * plant_states as f64 * samples as f64 + 16e6
+/// history; measured 1.0-1.4 kB at 1,000 and 10,000 nodes), 8 bytes per
+/// state for each of `basis` further vectors (the exponential spans'
+/// Krylov basis: 41), 16 bytes per recorded plant value (the distributed
+/// and the centralized run), and 16 MB for the program.
+fn estimated_bytes(states: usize, basis: usize, plant_states: usize, samples: usize) -> f64 {
+    (1.5e3 + 8.0 * basis as f64) * states as f64
+        + 16.0 * plant_states as f64 * samples as f64
+        + 16e6
 }
 
 /// The memory available now (Linux: `MemAvailable`), `None` elsewhere.

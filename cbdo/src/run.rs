@@ -179,7 +179,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode, CliError> {
     let design = read_design(&a.design)?;
     let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
     super::check_memory(
-        super::estimated_bytes(states, design.sys.n() * design.sys.nodes(), a.s.samples),
+        super::estimated_bytes(states, 0, design.sys.n() * design.sys.nodes(), a.s.samples),
         None,
         &format!(
             "running {states} observer and plant states with {} samples",

@@ -60,7 +60,7 @@ pub struct SimulateArgs {
     /// memory available now).
     #[arg(long, value_name = "MB", value_parser = super::ranges::positive, allow_negative_numbers = true)]
     max_memory: Option<f64>,
-    /// Relative tolerance of the BDF.
+    /// Relative tolerance of the BDF and of the exponential spans.
     ///
     /// It bounds the local error of each step. Over a long smooth decay
     /// those errors add up: on the paper's example at 1e-8 the plant
@@ -72,15 +72,17 @@ pub struct SimulateArgs {
     /// In (0, 1).
     #[arg(long, default_value = "1e-8", value_parser = super::ranges::tolerance, allow_negative_numbers = true)]
     rtol: f64,
-    /// Absolute tolerance of the BDF, in (0, 1).
+    /// Absolute tolerance of the BDF and of the exponential spans, in (0, 1).
     #[arg(long, default_value = "1e-10", value_parser = super::ranges::tolerance, allow_negative_numbers = true)]
     atol: f64,
-    /// Integrator: bdf (stiff, error-controlled), exp (exact exponential
-    /// spans on the long linear pieces between saturation switches, the BDF
-    /// between them: 1.2-1.6 times faster on the paper's example from 47
-    /// nodes up, errors of I_xr no larger and up to 13 times smaller at
-    /// the same tolerances) or rk4 (fixed step, for validation).
-    #[arg(long, default_value = "bdf", value_parser = ["bdf", "exp", "rk4"])]
+    /// Integrator: exp (the default: exact exponential spans on the long
+    /// linear pieces between saturation switches, the BDF between them;
+    /// 1.3-3.4 times faster than bdf from 47 nodes up over the loops of
+    /// `scaling expo-sweep`, errors of I_xr within the same tolerance;
+    /// on loops of a few hundred states it can be up to 1.7 times
+    /// slower, a few milliseconds), bdf (the stiff BDF alone, with the
+    /// same error control) or rk4 (fixed step, for validation).
+    #[arg(long, default_value = "exp", value_parser = ["exp", "bdf", "rk4"])]
     method: String,
     /// Step of rk4 in seconds, in (0, 1e9] (and at most t_end).
     #[arg(long, default_value = "1e-5", value_parser = super::ranges::bounded_positive, allow_negative_numbers = true)]
@@ -95,7 +97,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     let fine = (a.samples - 1) * refine + 1;
     let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
     super::check_memory(
-        super::estimated_bytes(states, plant, fine),
+        super::estimated_bytes(states, basis_columns(&a.method), plant, fine),
         a.max_memory,
         &format!(
             "simulating {states} closed-loop states with {} samples",
@@ -114,6 +116,15 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
         return Ok(ExitCode::from(3));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The vectors of the state's length that `method` keeps beyond the BDF's:
+/// the exponential spans' Krylov basis.
+fn basis_columns(method: &str) -> usize {
+    match method {
+        "exp" => PiecewiseExp::default().max_dim + 1,
+        _ => 0,
+    }
 }
 
 /// The design file, and the options checked against it.
@@ -153,8 +164,8 @@ fn integrate(
     };
     let integ: &dyn Integrator = match a.method.as_str() {
         "rk4" => &rk4,
-        "exp" => &exp,
-        _ => &bdf,
+        "bdf" => &bdf,
+        _ => &exp,
     };
     // progress in simulated milliseconds (drawn only on a terminal); the
     // centralized reference that follows is short and leaves the bar full

@@ -50,8 +50,11 @@
 //! than [`Bdf`] at 47 to 1,000 nodes (1.1× at 12), with errors of `I_x`
 //! no larger and up to thirteen times smaller at the same tolerances
 //! (`docs/closed-loop.md`, *Exponential spans on the linear pieces*;
-//! `cargo run --release -p bench-suite --bin scaling -- expo`). It is an
-//! option, not the default.
+//! `cargo run --release -p bench-suite --bin scaling -- expo`), and
+//! 1.3–3.4× over 56 loops of 47 and 300 nodes at θ = 2 to 50 with other
+//! covers and controllers (`scaling expo-sweep`); on loops of a few hundred
+//! states the small eigendecompositions' fixed cost can make it up to 1.7×
+//! slower. `cbdo simulate` and `cbdo demo` use it by default.
 
 use std::ops::Range;
 use std::sync::OnceLock;

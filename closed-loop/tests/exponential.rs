@@ -213,3 +213,37 @@ fn a_divergence_inside_a_span_is_reported_where_it_happens() {
     }
     assert!((r.t_stop - r.times.last().copied().unwrap()).abs() < 1e-12);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 12, ..Default::default() })]
+
+    /// On random loops of the example's kind (size, gain, seed, cover and
+    /// controller drawn) the spans stay within the tolerance of a tight
+    /// BDF, as the default integrator must wherever it is used.
+    #[test]
+    fn random_loops_agree_with_a_tight_bdf(
+        nodes in 4usize..16,
+        theta in 2.0f64..40.0,
+        seed in 1u64..1000,
+        pair_merge in proptest::bool::ANY,
+        lqr in proptest::bool::ANY,
+    ) {
+        use closed_loop::scenario::Controller;
+        let cover = if pair_merge { CoverKind::PairMerge } else { CoverKind::Paper };
+        let mut sc = example(nodes, 0.85, cover, seed).unwrap();
+        if lqr {
+            sc.use_controller(Controller::Lqr { q: 1.0, r: 1.0 }).unwrap();
+        }
+        let cl = sc.assemble(theta).unwrap();
+        let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+        let s = SimulationSettings::default();
+        let tight = Bdf { rtol: 1e-12, atol: 1e-14, ..Default::default() };
+        let reference = simulate_loop(&cl, &z0, &s, &tight).unwrap();
+        let r = simulate_loop(&cl, &z0, &s, &PiecewiseExp::default()).unwrap();
+        proptest::prop_assert_eq!(&r.status, &reference.status);
+        let e = max_rel(&r.plant, &reference.plant);
+        let i = (r.i_x - reference.i_x).abs() / reference.i_x;
+        proptest::prop_assert!(e < 2e-7 && i < 2e-7, "plant {:e}, I_x {:e}", e, i);
+        proptest::prop_assert!(r.stats.spans >= 1, "{:?}", r.stats);
+    }
+}

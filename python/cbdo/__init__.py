@@ -338,7 +338,7 @@ def simulate(
     samples: int = 201,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    method: str = "bdf",
+    method: str = "exp",
     rk4_step: float = 1e-5,
 ) -> dict:
     """Simulate a design (a dict from :func:`design`, or a design file's
@@ -354,9 +354,10 @@ def simulate(
     (the norm of all estimate errors) and ``x_c`` (the centralized
     reference at the same times). The numbers are
     bit for bit those of ``cbdo simulate --samples`` with the same
-    tolerances. ``method`` is ``"bdf"``, ``"exp"`` (exact exponential
-    spans on the long linear pieces, the BDF between them) or ``"rk4"``
-    (fixed step ``rk4_step``), as ``cbdo simulate --method``.
+    tolerances. ``method`` is ``"exp"`` (the default: exact exponential
+    spans on the long linear pieces, the BDF between them), ``"bdf"`` (the
+    BDF alone) or ``"rk4"`` (fixed step ``rk4_step``), as ``cbdo simulate
+    --method``.
     """
     if not _is_int(samples):
         raise TypeError(f"samples must be an integer, got {type(samples).__name__}")

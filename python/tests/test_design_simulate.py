@@ -192,8 +192,8 @@ def test_adaptive_coupling_reports_its_gains():
 def test_the_exponential_method_agrees_with_the_bdf():
     phys, comm = grid("case14")
     d = cbdo.design(phys, comm, theta=6.0)
-    a = cbdo.simulate(d)
-    b = cbdo.simulate(d, method="exp")
+    a = cbdo.simulate(d, method="bdf")
+    b = cbdo.simulate(d)
     assert abs(b["I_xr"] - a["I_xr"]) <= 1e-7 * abs(a["I_xr"])
     assert np.abs(b["x"] - a["x"]).max() <= 1e-6 * np.abs(a["x"]).max()
     assert a["integrator"]["exponential_spans"] == 0

@@ -10,15 +10,16 @@
 //!   runs, best and median, and the solve alone on both sides; the two
 //!   covers are asserted equal (and the reference's equal to the shipped
 //!   expected cover);
-//! * `scaling simulate [--max N] [--scipy] [--method exp]`: the paper's example at
+//! * `scaling simulate [--max N] [--scipy] [--method bdf]`: the paper's example at
 //!   theta = 15 (10 s) for N = 47, 100, 300, 1000, 3000, 10000 (and
 //!   30000, 100000 with `--max 100000`): states, time per simulated
 //!   second, peak memory (each case in a child process),
 //!   the traditional observer where it fits, and with `--scipy` scipy's
 //!   Radau with the exact sparse Jacobian on the same design files, side
 //!   by side, at 47, 300 and 1000 nodes (needs python3 with numpy and
-//!   scipy); `--method exp` integrates by the exponential spans
-//!   (`closed_loop::expo`) instead of the BDF.
+//!   scipy); it integrates as `cbdo simulate` does by default, by the
+//!   exponential spans (`closed_loop::expo`), and `--method bdf` by the
+//!   BDF alone.
 //!
 //! * `scaling expo [--max N]`: the exponential integrator of linear
 //!   pieces (`closed_loop::expo`) against the BDF at 12, 47, 300 (and
@@ -628,16 +629,20 @@ fn wide(max: usize, rounds: usize) {
 }
 
 /// Whether `simulate` (and its children) integrate by the exponential
-/// spans (`--method exp`) instead of the BDF.
-static EXP: AtomicBool = AtomicBool::new(false);
+/// spans (the default, as `cbdo simulate`'s) or by the BDF alone
+/// (`--method bdf`).
+static EXP: AtomicBool = AtomicBool::new(true);
 
 fn child(args: &[String]) -> Option<serde_json::Value> {
     let exe = std::env::current_exe().ok()?;
     let mut cmd = Command::new(exe);
     cmd.args(args);
-    if EXP.load(Ordering::Relaxed) {
-        cmd.args(["--method", "exp"]);
-    }
+    let method = if EXP.load(Ordering::Relaxed) {
+        "exp"
+    } else {
+        "bdf"
+    };
+    cmd.args(["--method", method]);
     let out = cmd.output().ok()?;
     if !out.status.success() {
         eprintln!(
@@ -712,9 +717,9 @@ fn scipy_at(design: &str, rtol: f64, samples: usize) -> Option<serde_json::Value
 
 fn simulate(max: usize, with_scipy: bool) {
     let method = if EXP.load(Ordering::Relaxed) {
-        "exponential spans (--method exp)"
+        "exponential spans (the default; --method bdf for the BDF alone)"
     } else {
-        "BDF"
+        "BDF (--method bdf)"
     };
     println!("the paper's example at theta = 15, 10 s, {method} rtol 1e-8 atol 1e-10 (best of several runs; each case in its own process)");
     println!(
@@ -1446,8 +1451,8 @@ fn main() {
         .and_then(|k| args.get(k + 1))
         .map(String::as_str)
     {
-        None | Some("bdf") => {}
-        Some("exp") => EXP.store(true, Ordering::Relaxed),
+        None | Some("exp") => {}
+        Some("bdf") => EXP.store(false, Ordering::Relaxed),
         Some(other) => {
             eprintln!("error: unknown --method '{other}' (known: bdf, exp)");
             std::process::exit(2);
