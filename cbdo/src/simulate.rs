@@ -10,8 +10,8 @@ use closed_loop::expo::PiecewiseExp;
 use closed_loop::integrate::{Bdf, Integrator, Reporting, Rk4};
 use closed_loop::output::{summary_json, write_observer_error_csv, write_trajectory_csv};
 use closed_loop::plot::{log_lines, trajectories, Curve, TrajectoryPanel};
-use closed_loop::scenario::{run_design, Run};
-use closed_loop::simulate::Status;
+use closed_loop::scenario::{run_centralized, run_distributed, Run};
+use closed_loop::simulate::{SimulationResult, Status};
 
 use super::output::Staging;
 use super::CliError;
@@ -106,9 +106,16 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     )?;
     let mut out = Staging::in_dir(&a.out)?;
     let t0 = Instant::now();
-    let run = integrate(&a, &design, states, fine)?;
-    let el = t0.elapsed().as_secs_f64();
-    let summary = write_outputs(&mut out, &a, &design, &run, refine, el)?;
+    let (run, el, network) = integrate(&a, &design, states, fine, refine, &mut out, t0)?;
+    let summary = write_data(&mut out, &a, &design, &run, el)?;
+    report_with(
+        &mut out,
+        &a.out,
+        &design,
+        &summary,
+        "cbdo simulate",
+        network,
+    )?;
     out.commit()?;
     print_summary(&design, &run, &summary, &a.out, el);
     if let Status::Diverged { t, index, value } = run.distributed.status {
@@ -145,13 +152,22 @@ fn read_design(a: &SimulateArgs) -> Result<Design, CliError> {
 }
 
 /// The distributed and the centralized run (MODEL.md §4–6) with the chosen
-/// integrator, `fine` samples, and a progress bar in simulated time.
+/// integrator, `fine` samples, and a progress bar in simulated time; the
+/// seconds from `t0` to the end of both; and the network drawing.
+///
+/// The reference (one thread up to 5,000 states) runs beside what needs
+/// the distributed run alone: its CSV files and the network drawing
+/// (at 1,000 nodes the reference takes about 0.1 s, the two CSV files about
+/// 40 ms, the drawing about 7 ms).
 fn integrate(
     a: &SimulateArgs,
     design: &Design,
     states: usize,
     fine: usize,
-) -> Result<Run, CliError> {
+    refine: usize,
+    out: &mut Staging,
+    t0: Instant,
+) -> Result<(Run, f64, Option<closed_loop::report::Figure>), CliError> {
     let bdf = Bdf {
         rtol: a.rtol,
         atol: a.atol,
@@ -181,41 +197,45 @@ fn integrate(
         inner: integ,
         report: &report,
     };
-    let run = run_design(design, &reporting, fine);
-    pb.finish_and_clear();
-    run.map_err(CliError::numerical)
-}
-
-/// Stages the CSV files, `summary.json` (returned), the plots and the
-/// report. The network drawing needs only the design: it is laid out
-/// beside the rest.
-fn write_outputs(
-    out: &mut Staging,
-    a: &SimulateArgs,
-    design: &Design,
-    run: &Run,
-    refine: usize,
-    el: f64,
-) -> Result<serde_json::Value, CliError> {
-    let (network, written) = rayon::join(
-        || network_figure(design),
-        || write_data(out, a, design, run, refine, el),
+    let distributed = run_distributed(design, &reporting, fine);
+    let (distributed, dim) = distributed.map_err(|e| {
+        pb.finish_and_clear();
+        CliError::numerical(e)
+    })?;
+    let ((centralized, el), staged) = rayon::join(
+        || {
+            let c = run_centralized(design, integ, fine, distributed.t_stop);
+            (c, t0.elapsed().as_secs_f64())
+        },
+        || {
+            let (network, csv) = rayon::join(
+                || network_figure(design),
+                || write_csv(out, a, design, &distributed, refine),
+            );
+            csv.map(|()| network)
+        },
     );
-    let summary = written?;
-    report_with(out, &a.out, design, &summary, "cbdo simulate", network)?;
-    Ok(summary)
+    pb.finish_and_clear();
+    let centralized = centralized.map_err(CliError::numerical)?;
+    let network = staged?;
+    let run = Run {
+        theta: f64::NAN,
+        gamma: f64::NAN,
+        distributed,
+        centralized,
+        dim,
+    };
+    Ok((run, el, network))
 }
 
-/// The CSV files, `summary.json` (returned) and the plots.
-fn write_data(
+/// Stages the two CSV files of the distributed run.
+fn write_csv(
     out: &mut Staging,
     a: &SimulateArgs,
     design: &Design,
-    run: &Run,
+    d: &SimulationResult,
     refine: usize,
-    el: f64,
-) -> Result<serde_json::Value, CliError> {
-    let d = &run.distributed;
+) -> Result<(), CliError> {
     let rows = Rows::every(d, refine, a.samples, design.t_end);
     let csv = a.out.join("trajectory.csv");
     write_trajectory_csv(
@@ -225,15 +245,25 @@ fn write_data(
         &rows.plant,
     )
     .map_err(|e| Staging::failed(&csv, e))?;
+    let ep = a.out.join("observer_error.csv");
+    write_observer_error_csv(&out.stage(ep.clone()), &rows.times, &rows.observer_error)
+        .map_err(|e| Staging::failed(&ep, e))
+}
+
+/// Stages `summary.json` (returned) and the plots.
+fn write_data(
+    out: &mut Staging,
+    a: &SimulateArgs,
+    design: &Design,
+    run: &Run,
+    el: f64,
+) -> Result<serde_json::Value, CliError> {
     let summary = summary_json(run, el);
     let sp = a.out.join("summary.json");
     out.write(
         sp.clone(),
         serde_json::to_string_pretty(&summary).map_err(CliError::numerical)?,
     )?;
-    let ep = a.out.join("observer_error.csv");
-    write_observer_error_csv(&out.stage(ep.clone()), &rows.times, &rows.observer_error)
-        .map_err(|e| Staging::failed(&ep, e))?;
     plots(out, &a.out, run, design.sys.n(), design.t_end)?;
     Ok(summary)
 }

@@ -445,38 +445,8 @@ pub fn run_design(
     integrator: &dyn Integrator,
     samples: usize,
 ) -> Result<Run, ScenarioError> {
-    let opt = LoopOptions {
-        saturation: design.saturation,
-        coupling: design.coupling,
-        leader_uses_applied_input: false,
-    };
-    let s = SimulationSettings {
-        t_end: design.t_end,
-        samples,
-        blowup: 1e6,
-    };
-    let d = design;
-    let (distributed, dim) = if let Some(a) = d.adaptive {
-        let al = AdaptiveLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt, a)?;
-        let z0 = al.initial_state(&d.x0, &d.xhat0);
-        (simulate_adaptive(&al, &z0, &s, integrator)?, al.cl.dim())
-    } else {
-        let cl = ClosedLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt)?;
-        let z0 = cl.initial_state(&d.x0, &d.xhat0);
-        (simulate_loop(&cl, &z0, &s, integrator)?, cl.dim())
-    };
-    // the reference over the same interval as the distributed run
-    let sc = SimulationSettings {
-        t_end: distributed.t_stop.max(f64::MIN_POSITIVE),
-        ..s
-    };
-    let centralized = simulate_linear(
-        centralized_matrix(&design.sys, &design.k),
-        design.sys.n(),
-        &design.x0,
-        &sc,
-        integrator,
-    )?;
+    let (distributed, dim) = run_distributed(design, integrator, samples)?;
+    let centralized = run_centralized(design, integrator, samples, distributed.t_stop)?;
     Ok(Run {
         theta: f64::NAN,
         gamma: f64::NAN,
@@ -484,4 +454,66 @@ pub fn run_design(
         centralized,
         dim,
     })
+}
+
+/// The first half of [`run_design`]: the cover-based loop (MODEL.md §4–6)
+/// at `samples` times, and its state count.
+///
+/// # Errors
+/// Assembly or integration errors.
+pub fn run_distributed(
+    design: &Design,
+    integrator: &dyn Integrator,
+    samples: usize,
+) -> Result<(SimulationResult, usize), ScenarioError> {
+    let d = design;
+    let opt = LoopOptions {
+        saturation: d.saturation,
+        coupling: d.coupling,
+        leader_uses_applied_input: false,
+    };
+    let s = run_settings(d.t_end, samples);
+    Ok(if let Some(a) = d.adaptive {
+        let al = AdaptiveLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt, a)?;
+        let z0 = al.initial_state(&d.x0, &d.xhat0);
+        (simulate_adaptive(&al, &z0, &s, integrator)?, al.cl.dim())
+    } else {
+        let cl = ClosedLoop::new(&d.sys, &d.comm, &d.cover, &d.k, &d.gains, &opt)?;
+        let z0 = cl.initial_state(&d.x0, &d.xhat0);
+        (simulate_loop(&cl, &z0, &s, integrator)?, cl.dim())
+    })
+}
+
+/// The second half of [`run_design`]: the centralized reference `u = K x`
+/// from the same `x(0)` over `[0, t_stop]`, the interval the distributed
+/// run reached, on the grid of `samples` times over the design's horizon.
+///
+/// # Errors
+/// Integration errors.
+pub fn run_centralized(
+    design: &Design,
+    integrator: &dyn Integrator,
+    samples: usize,
+    t_stop: f64,
+) -> Result<SimulationResult, ScenarioError> {
+    let sc = SimulationSettings {
+        t_end: t_stop.max(f64::MIN_POSITIVE),
+        ..run_settings(design.t_end, samples)
+    };
+    Ok(simulate_linear(
+        centralized_matrix(&design.sys, &design.k),
+        design.sys.n(),
+        &design.x0,
+        &sc,
+        integrator,
+    )?)
+}
+
+/// A design run's settings: `samples` times over `t_end`, blow-up at 1e6.
+fn run_settings(t_end: f64, samples: usize) -> SimulationSettings {
+    SimulationSettings {
+        t_end,
+        samples,
+        blowup: 1e6,
+    }
 }
