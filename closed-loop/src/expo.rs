@@ -110,6 +110,9 @@ const SPAN_PER_SHIFT: f64 = 50.0;
 /// lengths doubles the wait before the next one, up to `MAX_SETTLE` steps.
 const SHORT_SPAN: f64 = 100.0;
 const MAX_SETTLE: usize = 1024;
+/// Rows of a block of [`KrylovDense::eval_many`]: 256 rows of a basis of
+/// 40 columns are 80 KB, which the second-level cache holds.
+const EVAL_ROWS: usize = 256;
 /// Observed steps per decade of a span, and points per observed step at
 /// which the clamps are checked (sixteen per decade).
 const STEPS_PER_DECADE: usize = 2;
@@ -1463,6 +1466,33 @@ impl KrylovDense<'_> {
         )
     }
 
+    /// [`Self::eval`] at every time of `ts` (`out`: one block of
+    /// `range.len()` per time), by blocks of [`EVAL_ROWS`] rows: a block of
+    /// the basis is read from memory once and stays in the cache for the
+    /// other times. Every entry is [`combine_base`]'s sum, so the bits are
+    /// `eval`'s.
+    fn eval_many(&self, ts: &[f64], range: Range<usize>, out: &mut [f64]) {
+        let (m, len) = (self.m, range.len());
+        let mut ys = vec![0.0; m * ts.len()];
+        for (&t, y) in ts.iter().zip(ys.chunks_exact_mut(m.max(1))) {
+            self.spec.y(t - self.t0, y);
+        }
+        for lo in (0..len).step_by(EVAL_ROWS) {
+            let hi = (lo + EVAL_ROWS).min(len);
+            let rows = range.start + lo..range.start + hi;
+            for (y, o) in ys
+                .chunks_exact(m.max(1))
+                .zip(out.chunks_exact_mut(len.max(1)))
+            {
+                let o = &mut o[lo..hi];
+                crate::wide::pick!(
+                    combine_avx2(self.v, self.n + 1, self.beta, y, rows.clone(), o),
+                    combine_base(self.v, self.n + 1, self.beta, y, rows.clone(), o)
+                )
+            }
+        }
+    }
+
     /// `Q = P^T (V_r^T V_r) P` for the rows `range`.
     fn gram(&self, range: &Range<usize>) -> Vec<c64> {
         let (m, n1) = (self.m, self.n + 1);
@@ -1602,6 +1632,9 @@ struct StepDense<'a, 'b> {
 impl DenseOutput for StepDense<'_, '_> {
     fn eval(&self, t: f64, range: Range<usize>, out: &mut [f64]) {
         self.inner.eval(t, range, out);
+    }
+    fn eval_many(&self, ts: &[f64], range: Range<usize>, out: &mut [f64]) {
+        self.inner.eval_many(ts, range, out);
     }
     fn integral_of_squares(&self, range: Range<usize>) -> Option<f64> {
         Some(self.inner.integral(self.t_old, self.t_new, range))

@@ -138,6 +138,17 @@ pub enum NewtonSolver {
 pub trait DenseOutput: Sync {
     /// `y(t)` restricted to the components `range`, into `out`.
     fn eval(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]);
+    /// `y(t_k)` restricted to `range` for every `t_k` of `ts`, into `out`:
+    /// `ts.len()` blocks of `range.len()` entries, one per time, each with
+    /// the bits [`Self::eval`] gives. The default evaluates one time after
+    /// the other; an exponential span reads its Krylov basis once for all
+    /// of them ([`crate::expo`]).
+    fn eval_many(&self, ts: &[f64], range: std::ops::Range<usize>, out: &mut [f64]) {
+        let len = range.len();
+        for (&t, o) in ts.iter().zip(out.chunks_exact_mut(len.max(1))) {
+            self.eval(t, range.clone(), o);
+        }
+    }
     /// `∫ Σ_{i ∈ range} y_i(t)² dt` over the step, where the dense output
     /// gives it exactly (an exponential span, [`crate::expo`]); `None`,
     /// the default, where an observer must use a quadrature.

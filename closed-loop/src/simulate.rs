@@ -92,6 +92,9 @@ const GL_W: [f64; 5] = [
     0.236_926_885_056_189_1,
 ];
 
+/// The most memory a batch of samples takes ([`Recorder::record_samples`]).
+const BATCH_BYTES: usize = 32 << 20;
+
 struct Recorder<'a> {
     cl: Option<&'a ClosedLoop>,
     plant_dim: usize,
@@ -104,6 +107,8 @@ struct Recorder<'a> {
     w: Vec<f64>,
     /// the chunks' largest magnitudes
     scan: Vec<f64>,
+    /// a batch of samples, chunk by chunk ([`Recorder::record_samples`])
+    many: Vec<f64>,
     blowup: f64,
     /// the states checked for divergence, `y[..checked]` (the rest are
     /// adaptive gains)
@@ -150,23 +155,46 @@ impl Recorder<'_> {
 }
 
 impl Recorder<'_> {
-    /// The samples in `(last, upto]`, from the step's dense output (by
-    /// chunks on the team's threads).
+    /// The samples in `(last, upto]`, from the step's dense output: up to
+    /// [`Self::batch`] of them at once ([`DenseOutput::eval_many`]), by
+    /// chunks of the state on the team's threads, each chunk's values for
+    /// all of the batch's times side by side in `many`.
     fn record_samples(&mut self, upto: f64, n: usize, dense: &dyn DenseOutput) {
-        while self.next < self.sample_t.len() && self.sample_t[self.next] <= upto * (1.0 + 1e-14) {
-            let ts = self.sample_t[self.next];
-            let bounds: Vec<usize> = (0..n.div_ceil(crate::team::CHUNK))
-                .map(|c| c * crate::team::CHUNK)
-                .chain([n])
-                .collect();
-            crate::team::ranges(&mut self.buf[..n], &bounds, &|r, out| {
-                dense.eval(ts, r, out)
+        use crate::team::CHUNK;
+        let end = self.sample_t[self.next..]
+            .iter()
+            .position(|&t| t > upto * (1.0 + 1e-14))
+            .map_or(self.sample_t.len(), |k| self.next + k);
+        let batch = self.batch(n);
+        let chunks = n.div_ceil(CHUNK);
+        while self.next < end {
+            let times = self.next..end.min(self.next + batch);
+            let k = times.len();
+            self.many.resize(self.many.len().max(k * n), 0.0);
+            let ts = &self.sample_t[times.clone()];
+            let view = crate::team::Disjoint::new(&mut self.many[..k * n]);
+            crate::team::pieces(chunks, &|c| {
+                let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+                // SAFETY: the chunks' blocks `k r` are disjoint, each run once.
+                dense.eval_many(ts, r.clone(), unsafe { view.range(k * r.start..k * r.end) });
             });
-            let b = std::mem::take(&mut self.buf);
-            self.record(ts, &b);
+            let mut b = std::mem::take(&mut self.buf);
+            for j in 0..k {
+                for c in 0..chunks {
+                    let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+                    let at = k * r.start + j * r.len();
+                    b[r.clone()].copy_from_slice(&self.many[at..at + r.len()]);
+                }
+                self.record(self.sample_t[times.start + j], &b[..n]);
+            }
             self.buf = b;
-            self.next += 1;
+            self.next = times.end;
         }
+    }
+
+    /// Samples evaluated at once: up to 16, in at most [`BATCH_BYTES`].
+    fn batch(&self, n: usize) -> usize {
+        (BATCH_BYTES / (8 * n.max(1))).clamp(1, 16)
     }
 
     /// Whether a checked state's magnitude exceeds the blow-up level or is
@@ -362,6 +390,7 @@ fn run(
         gl: vec![0.0; GL_X.len() * plant_dim],
         w: vec![0.0; cl.map_or(0, |c| c.saturated_count())],
         scan: Vec::new(),
+        many: Vec::new(),
         blowup: s.blowup,
         checked,
     };

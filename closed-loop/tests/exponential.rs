@@ -247,3 +247,73 @@ proptest::proptest! {
         proptest::prop_assert!(r.stats.spans >= 1, "{:?}", r.stats);
     }
 }
+
+/// Evaluates every step's dense output at the sample times inside it, one
+/// time at a time and all at once.
+struct BothWays {
+    times: Vec<f64>,
+    next: usize,
+    one: Vec<Vec<f64>>,
+    many: Vec<Vec<f64>>,
+}
+
+impl StepObserver for BothWays {
+    fn step(&mut self, _t_old: f64, t_new: f64, y: &[f64], dense: &dyn DenseOutput) -> Flow {
+        let n = y.len();
+        let start = self.next;
+        while self.next < self.times.len() && self.times[self.next] <= t_new * (1.0 + 1e-14) {
+            let mut v = vec![0.0; n];
+            dense.eval(self.times[self.next], 0..n, &mut v);
+            self.one.push(v);
+            self.next += 1;
+        }
+        let ts = &self.times[start..self.next];
+        // a range that is not the whole state and not a multiple of four
+        let r = 3..n - 5;
+        let mut all = vec![0.0; ts.len() * r.len()];
+        dense.eval_many(ts, r.clone(), &mut all);
+        for (k, block) in all.chunks_exact(r.len()).enumerate() {
+            let mut v = self.one[start + k].clone();
+            v[r.clone()].copy_from_slice(block);
+            self.many.push(v);
+        }
+        Flow::Continue
+    }
+}
+
+#[test]
+fn the_samples_of_a_span_have_the_same_bits_one_by_one_and_together() {
+    // 2,368 states: several blocks of rows, and two chunks of the recorder
+    let sc = example(100, 0.85, CoverKind::Paper, 1).unwrap();
+    let cl = sc.assemble(15.0).unwrap();
+    let z0 = cl.initial_state(&sc.x0, &sc.xhat0);
+    let s = SimulationSettings {
+        samples: 2001,
+        ..SimulationSettings::default()
+    };
+    let times: Vec<f64> = (1..s.samples)
+        .map(|k| s.t_end * k as f64 / (s.samples - 1) as f64)
+        .collect();
+    let mut obs = BothWays {
+        times,
+        next: 0,
+        one: Vec::new(),
+        many: Vec::new(),
+    };
+    let ode = closed_loop::assembly::LoopOde::new(&cl);
+    let st = PiecewiseExp::default()
+        .integrate(&ode, 0.0, &z0, s.t_end, &mut obs)
+        .unwrap();
+    assert!(st.spans >= 1 && obs.one.len() == s.samples - 1);
+    let bits =
+        |v: &Vec<Vec<f64>>| -> Vec<u64> { v.iter().flatten().map(|x| x.to_bits()).collect() };
+    assert_eq!(bits(&obs.one), bits(&obs.many));
+    // and the recorder's samples (batches by chunks on the team) are these
+    let r = simulate_loop(&cl, &z0, &s, &PiecewiseExp::default()).unwrap();
+    let pd = cl.plant_dim();
+    for (row, v) in r.plant[1..].iter().zip(&obs.one) {
+        let a: Vec<u64> = row.iter().map(|x| x.to_bits()).collect();
+        let b: Vec<u64> = v[..pd].iter().map(|x| x.to_bits()).collect();
+        assert_eq!(a, b);
+    }
+}
