@@ -30,8 +30,9 @@
 //!   paper's, the pair-merge and the traditional cover; the decoupling and
 //!   the LQR controller), with the worst and the median time ratio.
 //!
-//! * `scaling precision [--max N]`: work against accuracy for N = 47 and
-//!   1000 — cbdo's BDF and scipy's Radau each at several tolerances, their
+//! * `scaling precision [--max N] [--method bdf]`: work against accuracy
+//!   for N = 47 and 1000 — cbdo (by default the exponential spans; the BDF
+//!   alone with `--method bdf`) and scipy's Radau each at several tolerances, their
 //!   errors against a tight reference (cbdo's BDF at rtol 1e-12) at 1,001
 //!   times, and the time ratio at equal accuracy (cbdo's time interpolated,
 //!   log-log, at each scipy run's error). Each round runs every cbdo
@@ -843,10 +844,13 @@ fn simulate(max: usize, with_scipy: bool) {
 }
 
 /// Child of `precision`: the example of `nodes` nodes at theta = 15 by
-/// cbdo's BDF at `rtol` (atol = rtol / 100), best of `reps`: time, steps,
-/// I_xr and the plant state at `samples` equally spaced times.
-fn simulate_tol(nodes: usize, rtol: f64, samples: usize, reps: usize) {
-    use closed_loop::integrate::Bdf;
+/// cbdo's default integrator (the exponential spans; the BDF alone with
+/// `--method bdf` or where `bdf` says so, as for the reference) at `rtol`
+/// (atol = rtol / 100), best of `reps`: time, steps, I_xr and the plant
+/// state at `samples` equally spaced times.
+fn simulate_tol(nodes: usize, rtol: f64, samples: usize, reps: usize, bdf_only: bool) {
+    use closed_loop::expo::PiecewiseExp;
+    use closed_loop::integrate::{Bdf, Integrator};
     use closed_loop::scenario::{example, CoverKind};
     use closed_loop::simulate::SimulationSettings;
     let sc = example(nodes, 0.85, CoverKind::Paper, 1).expect("example builds");
@@ -861,7 +865,16 @@ fn simulate_tol(nodes: usize, rtol: f64, samples: usize, reps: usize) {
         atol: rtol * 1e-2,
         ..Default::default()
     };
-    let (t, r) = simulate_best(&cl, &z0, &s, &bdf, reps);
+    let exp = PiecewiseExp {
+        bdf: bdf.clone(),
+        ..Default::default()
+    };
+    let integ: &dyn Integrator = if bdf_only || !EXP.load(Ordering::Relaxed) {
+        &bdf
+    } else {
+        &exp
+    };
+    let (t, r) = simulate_best(&cl, &z0, &s, integ, reps);
     println!(
         "{}",
         serde_json::json!({
@@ -970,7 +983,12 @@ fn ratio_range(r: &[f64]) -> String {
 
 fn precision(max: usize) {
     const SAMPLES: usize = 1001;
-    println!("work against accuracy: the example at theta = 15, 10 s; errors against cbdo's BDF at rtol 1e-12 (atol = rtol / 100 throughout)");
+    let method = if EXP.load(Ordering::Relaxed) {
+        "the exponential spans (the default; --method bdf for the BDF alone)"
+    } else {
+        "the BDF (--method bdf)"
+    };
+    println!("work against accuracy: the example at theta = 15, 10 s; cbdo by {method}; errors against cbdo's BDF at rtol 1e-12 (atol = rtol / 100 throughout)");
     println!("({})", scipy_heap());
     println!("e_x = max over {SAMPLES} samples and all plant states of |x - x_ref| / max |x_ref|; e_I = |I_xr - I_ref| / I_ref");
     let dir = std::env::temp_dir().join(format!("cbdo-precision-{}", std::process::id()));
@@ -989,16 +1007,18 @@ fn precision(max: usize) {
         {
             continue;
         }
-        let run = |rtol: f64, reps: usize| {
+        let run_with = |rtol: f64, reps: usize, integ: &str| {
             child(&[
                 "simulate-tol".into(),
                 n.to_string(),
                 rtol.to_string(),
                 SAMPLES.to_string(),
                 reps.to_string(),
+                integ.into(),
             ])
         };
-        let Some(reference) = run(1e-12, 1) else {
+        let run = |rtol: f64, reps: usize| run_with(rtol, reps, "default");
+        let Some(reference) = run_with(1e-12, 1, "bdf") else {
             continue;
         };
         println!();
@@ -1491,7 +1511,13 @@ fn main() {
             let rtol = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(1e-8);
             let samples = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(201);
             let reps = args.get(4).and_then(|v| v.parse().ok()).unwrap_or(1);
-            simulate_tol(n, rtol, samples, reps);
+            simulate_tol(
+                n,
+                rtol,
+                samples,
+                reps,
+                args.get(5).is_some_and(|v| v == "bdf"),
+            );
         }
         Some("simulate-one") => {
             let n = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(47);
