@@ -192,28 +192,6 @@ fn the_wide_loops_change_no_bit_of_the_spans() {
     }
 }
 
-#[test]
-fn a_divergence_inside_a_span_is_reported_where_it_happens() {
-    // x' = x from 1 exceeds 1e6 at t = ln 1e6 ≈ 13.8; the spans must stop
-    // near there, as the BDF does, not at the end of a long span
-    let a = Csr::from_triplets(1, 1, vec![(0, 0, 1.0)]);
-    let s = SimulationSettings {
-        t_end: 20.0,
-        samples: 21,
-        blowup: 1e6,
-    };
-    let r = simulate_linear(a, 0, &[1.0], &s, &PiecewiseExp::default()).unwrap();
-    match r.status {
-        Status::Diverged { t, index, value } => {
-            assert!((t - 1e6f64.ln()).abs() < 1e-8, "t = {t}");
-            assert_eq!(index, 0);
-            assert!(value > 1e6 && value < 1e6 * (1.0 + 1e-8), "{value}");
-        }
-        Status::Completed => panic!("not detected"),
-    }
-    assert!((r.t_stop - r.times.last().copied().unwrap()).abs() < 1e-12);
-}
-
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig { cases: 12, ..Default::default() })]
 

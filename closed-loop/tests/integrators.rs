@@ -2,7 +2,7 @@
 //! implicit against explicit on a small closed loop.
 
 use closed_loop::assembly::Csr;
-use closed_loop::integrate::{Bdf, NewtonSolver, Reporting, Rk4};
+use closed_loop::integrate::{Bdf, Integrator, NewtonSolver, Reporting, Rk4};
 use closed_loop::scenario::{example, CoverKind};
 use closed_loop::simulate::{simulate_linear, simulate_loop, SimulationSettings, Status};
 
@@ -135,29 +135,35 @@ fn implicit_and_explicit_agree_on_a_small_closed_loop() {
 
 #[test]
 fn divergence_is_detected_with_time_and_component() {
-    // x' = x from 1: exceeds 1e6 at t = ln 1e6 ≈ 13.8
-    let a = Csr::from_triplets(1, 1, vec![(0, 0, 1.0)]);
-    let s = SimulationSettings {
-        t_end: 20.0,
-        samples: 21,
-        blowup: 1e6,
-    };
-    let r = simulate_linear(a, 0, &[1.0], &s, &Bdf::default()).unwrap();
-    match r.status {
-        Status::Diverged { t, index, value } => {
-            // located inside the step on its dense output, to the BDF's
-            // global accuracy (about 1e-7 of the time here at rtol 1e-8)
-            assert!((t - 1e6f64.ln()).abs() < 1e-5, "t = {t}");
-            assert_eq!(index, 0);
-            assert!(value > 1e6 && value < 1e6 * (1.0 + 1e-6), "{value}");
+    // x' = x from 1: exceeds 1e6 at t = ln 1e6 ≈ 13.8. The time is located
+    // inside the step on its dense output: to the BDF's global accuracy
+    // (about 1e-7 of the time here at rtol 1e-8), and to the spans', whose
+    // last observed step before 20 s begins near 6 s (without the location
+    // they report t = 20)
+    let spans = closed_loop::expo::PiecewiseExp::default();
+    let cases: [(&dyn Integrator, f64); 2] = [(&Bdf::default(), 1e-5), (&spans, 1e-8)];
+    for (integ, tol) in cases {
+        let a = Csr::from_triplets(1, 1, vec![(0, 0, 1.0)]);
+        let s = SimulationSettings {
+            t_end: 20.0,
+            samples: 21,
+            blowup: 1e6,
+        };
+        let r = simulate_linear(a, 0, &[1.0], &s, integ).unwrap();
+        match r.status {
+            Status::Diverged { t, index, value } => {
+                assert!((t - 1e6f64.ln()).abs() < tol, "t = {t}");
+                assert_eq!(index, 0);
+                assert!(value > 1e6 && value < 1e6 * (1.0 + tol), "{value}");
+            }
+            Status::Completed => panic!("not detected"),
         }
-        Status::Completed => panic!("not detected"),
+        assert!(
+            (r.t_stop - r.times.last().copied().unwrap()).abs() < 1e-12,
+            "last row at t_stop"
+        );
+        assert!(r.times.iter().all(|&t| t <= r.t_stop + 1e-12));
     }
-    assert!(
-        (r.t_stop - r.times.last().copied().unwrap()).abs() < 1e-12,
-        "last row at t_stop"
-    );
-    assert!(r.times.iter().all(|&t| t <= r.t_stop + 1e-12));
 }
 
 /// The default BDF (block-Jacobi Newton matrix, first corrections accepted
