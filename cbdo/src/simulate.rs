@@ -155,10 +155,13 @@ fn read_design(a: &SimulateArgs) -> Result<Design, CliError> {
 /// integrator, `fine` samples, and a progress bar in simulated time; the
 /// seconds from `t0` to the end of both; and the network drawing.
 ///
-/// The reference (one thread up to 5,000 states) runs beside what needs
-/// the distributed run alone: its CSV files and the network drawing
-/// (at 1,000 nodes the reference takes about 0.1 s, the two CSV files about
-/// 40 ms, the drawing about 7 ms).
+/// The reference runs beside what needs the distributed run alone: its
+/// CSV files and the network drawing (at 1,000 nodes the reference takes
+/// about 0.1 s, the two CSV files about 40 ms, the drawing about 7 ms).
+/// It runs on a worker of the thread pool, so on one thread whatever its
+/// size (`closed_loop::team` makes no team there); at 10,000 nodes the
+/// whole process still took 4.0-4.2 s against 4.3-5.4 s with the
+/// reference on the team before the CSV files.
 fn integrate(
     a: &SimulateArgs,
     design: &Design,
