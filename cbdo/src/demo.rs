@@ -5,8 +5,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
-use closed_loop::expo::PiecewiseExp;
-use closed_loop::integrate::{Bdf, Integrator, Reporting};
+use closed_loop::integrate::{Bdf, Integrator, Method, Reporting};
 use closed_loop::output::{write_observer_error_csv, write_trajectory_csv};
 use closed_loop::plot::{
     dimension_summary, dimensions, log_lines, performance, trajectories, Curve, TrajectoryPanel,
@@ -120,8 +119,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode, CliError> {
         .map_err(CliError::numerical)?;
     let covers = Covers::solve(&problem, &sc)?;
     covers.print(&a, &net, sc.sys.n());
-    let (bdf, exp) = (Bdf::default(), PiecewiseExp::default());
-    let integ: &dyn Integrator = if a.method == "bdf" { &bdf } else { &exp };
+    let d = Bdf::default();
+    let method =
+        Method::parse(&a.method, d.rtol, d.atol, 0.0).expect("clap admits only the known methods");
+    let integ = method.integrator();
     let (runs, sweep_s) = sweep(&a, &sc, integ)?;
     files.write(a.out.join("sweep.csv"), sweep_csv(&runs))?;
     let table = SweepTable::new(&runs, &sc)?;

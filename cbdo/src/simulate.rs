@@ -6,8 +6,7 @@ use std::time::Instant;
 
 use clap::Args;
 use closed_loop::design_file::Design;
-use closed_loop::expo::PiecewiseExp;
-use closed_loop::integrate::{Bdf, Integrator, Reporting, Rk4};
+use closed_loop::integrate::{Method, Reporting};
 use closed_loop::output::{summary_json, write_observer_error_csv, write_trajectory_csv};
 use closed_loop::plot::{log_lines, trajectories, Curve, TrajectoryPanel};
 use closed_loop::scenario::{run_centralized, run_distributed, Run};
@@ -97,7 +96,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     let fine = (a.samples - 1) * refine + 1;
     let states = closed_loop::assembly::state_count(&design.sys, &design.cover);
     super::check_memory(
-        super::estimated_bytes(states, basis_columns(&a.method), plant, fine),
+        super::estimated_bytes(states, a.method().extra_vectors(), plant, fine),
         a.max_memory,
         &format!(
             "simulating {states} closed-loop states with {} samples",
@@ -125,12 +124,12 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode, CliError> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The vectors of the state's length that `method` keeps beyond the BDF's:
-/// the exponential spans' Krylov basis.
-fn basis_columns(method: &str) -> usize {
-    match method {
-        "exp" => PiecewiseExp::default().max_dim + 1,
-        _ => 0,
+impl SimulateArgs {
+    /// The chosen integrator (`--method`, checked by clap) at the
+    /// tolerances of the options.
+    fn method(&self) -> Method {
+        Method::parse(&self.method, self.rtol, self.atol, self.rk4_step)
+            .expect("clap admits only the known methods")
     }
 }
 
@@ -171,21 +170,8 @@ fn integrate(
     out: &mut Staging,
     t0: Instant,
 ) -> Result<(Run, f64, Option<closed_loop::report::Figure>), CliError> {
-    let bdf = Bdf {
-        rtol: a.rtol,
-        atol: a.atol,
-        ..Default::default()
-    };
-    let rk4 = Rk4 { step: a.rk4_step };
-    let exp = PiecewiseExp {
-        bdf: bdf.clone(),
-        ..Default::default()
-    };
-    let integ: &dyn Integrator = match a.method.as_str() {
-        "rk4" => &rk4,
-        "bdf" => &bdf,
-        _ => &exp,
-    };
+    let method = a.method();
+    let integ = method.integrator();
     // progress in simulated milliseconds (drawn only on a terminal); the
     // centralized reference that follows is short and leaves the bar full
     let pb = super::time_bar(

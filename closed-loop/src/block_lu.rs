@@ -766,10 +766,6 @@ impl Part {
         }
     }
 
-    /// Solves in place in the global vector shared with the other parts:
-    /// a part reads and writes only the indices of its own blocks (the
-    /// blocks partition the state, checked by the caller of
-    /// [`BlockLu::new`]).
     /// This part's groups solved in place in `y`, its entries in
     /// [`BlockLu::order`].
     fn solve_in_place(&self, y: &mut [f64]) {
@@ -780,6 +776,10 @@ impl Part {
         }
     }
 
+    /// Solves in place in the global vector shared with the other parts:
+    /// a part reads and writes only the indices of its own blocks (the
+    /// blocks partition the state, checked by the caller of
+    /// [`BlockLu::new`]).
     fn solve_shared(&mut self, rhs: &crate::team::Disjoint<'_>) {
         let mut work = std::mem::take(&mut self.work);
         for g in &self.groups {

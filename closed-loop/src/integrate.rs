@@ -2214,6 +2214,61 @@ impl Bdf {
     }
 }
 
+/// The integrators a user picks by name (`cbdo simulate --method`,
+/// `cbdo.simulate(method=...)`), with the tolerances they share.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Method {
+    /// The exponential spans on the long linear pieces and the BDF between
+    /// them ([`crate::expo::PiecewiseExp`]; the default).
+    Exp(crate::expo::PiecewiseExp),
+    /// The BDF alone.
+    Bdf(Bdf),
+    /// Fixed-step RK4, for validation.
+    Rk4(Rk4),
+}
+
+impl Method {
+    /// `exp`, `bdf` or `rk4` at the tolerances `rtol`, `atol` (the spans'
+    /// and the BDF's) and the RK4 step `rk4_step`.
+    ///
+    /// # Errors
+    /// A message naming the known methods.
+    pub fn parse(name: &str, rtol: f64, atol: f64, rk4_step: f64) -> Result<Self, String> {
+        let bdf = Bdf {
+            rtol,
+            atol,
+            ..Bdf::default()
+        };
+        match name {
+            "exp" => Ok(Self::Exp(crate::expo::PiecewiseExp {
+                bdf,
+                ..Default::default()
+            })),
+            "bdf" => Ok(Self::Bdf(bdf)),
+            "rk4" => Ok(Self::Rk4(Rk4 { step: rk4_step })),
+            _ => Err(format!("method must be exp, bdf or rk4, got '{name}'")),
+        }
+    }
+
+    /// The integrator.
+    pub fn integrator(&self) -> &dyn Integrator {
+        match self {
+            Self::Exp(e) => e,
+            Self::Bdf(b) => b,
+            Self::Rk4(r) => r,
+        }
+    }
+
+    /// Vectors of the state's length it keeps beyond the BDF's (the
+    /// spans' Krylov basis), for a memory estimate.
+    pub fn extra_vectors(&self) -> usize {
+        match self {
+            Self::Exp(e) => e.max_dim + 1,
+            Self::Bdf(_) | Self::Rk4(_) => 0,
+        }
+    }
+}
+
 /// Classical fixed-step fourth-order Runge–Kutta (for validation on
 /// non-stiff settings; it needs steps below the fastest time constant).
 #[derive(Debug, Clone, PartialEq)]
@@ -2323,6 +2378,42 @@ impl Integrator for Rk4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A method's name gives that integrator at the given tolerances; an
+    /// unknown name is an error naming the known ones.
+    #[test]
+    fn a_method_is_picked_by_name_with_its_tolerances() {
+        let bdf = Bdf {
+            rtol: 1e-7,
+            atol: 1e-9,
+            ..Bdf::default()
+        };
+        let exp = crate::expo::PiecewiseExp {
+            bdf: bdf.clone(),
+            ..Default::default()
+        };
+        let pick = |name| Method::parse(name, 1e-7, 1e-9, 0.5).unwrap();
+        assert_eq!(pick("exp"), Method::Exp(exp));
+        assert_eq!(pick("bdf"), Method::Bdf(bdf));
+        assert_eq!(pick("rk4"), Method::Rk4(Rk4 { step: 0.5 }));
+        let e = Method::parse("euler", 1e-7, 1e-9, 0.5).unwrap_err();
+        assert!(
+            e.contains("exp, bdf or rk4") && e.contains("'euler'"),
+            "{e}"
+        );
+        assert_eq!(
+            Method::parse("exp", 1e-8, 1e-10, 1e-5)
+                .unwrap()
+                .extra_vectors(),
+            41
+        );
+        assert_eq!(
+            Method::parse("bdf", 1e-8, 1e-10, 1e-5)
+                .unwrap()
+                .extra_vectors(),
+            0
+        );
+    }
 
     /// Records every step's end and state.
     struct Ends(Vec<(u64, Vec<u64>)>);

@@ -11,8 +11,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use closed_loop::design_file::Design;
-use closed_loop::expo::PiecewiseExp;
-use closed_loop::integrate::{Bdf, Flow, Integrator, Reporting, Rk4};
+use closed_loop::integrate::{Flow, Method, Reporting};
 use closed_loop::scenario::{example_on, run_design, Controller, CoverKind};
 use cover_graph::{network_pair, EdgeList, NamedList, NetworkPair};
 use cover_solver::{CoverJob, CoverProblem};
@@ -494,26 +493,8 @@ fn simulate_json<'py>(
     within("rtol", rtol, 0.0, 1.0 - f64::EPSILON, true)?;
     within("atol", atol, 0.0, 1.0 - f64::EPSILON, true)?;
     within("rk4_step", rk4_step, 0.0, 1e9, true)?;
-    let bdf = Bdf {
-        rtol,
-        atol,
-        ..Default::default()
-    };
-    let rk4 = Rk4 { step: rk4_step };
-    let exp = PiecewiseExp {
-        bdf: bdf.clone(),
-        ..Default::default()
-    };
-    let inner: &dyn Integrator = match method {
-        "bdf" => &bdf,
-        "exp" => &exp,
-        "rk4" => &rk4,
-        _ => {
-            return Err(value_error(format!(
-                "method must be bdf, exp or rk4, got '{method}'"
-            )))
-        }
-    };
+    let method = Method::parse(method, rtol, atol, rk4_step).map_err(value_error)?;
+    let inner = method.integrator();
     let design = Design::parse(design).map_err(|e| value_error(format!("design: {e}")))?;
     let interrupt = Interrupt::new();
     let report = |_t: f64| match interrupt.go_on() {
