@@ -50,10 +50,13 @@ use cover_graph::{CommNetwork, EdgeList, PhysicalNetwork};
 /// failed). Outputs are all or nothing: on failure, what was there before
 /// is left as it was.
 ///
-/// Memory: on Linux with glibc, cbdo starts itself again once with
-/// GLIBC_TUNABLES=glibc.malloc.hugetlb=1, which puts its heap on
-/// transparent huge pages (7-20 % faster on loops of 1,000 nodes and more);
-/// set GLIBC_TUNABLES yourself (even to nothing) to turn that off.
+/// Memory: on Linux with glibc, the commands that simulate (demo, design,
+/// simulate, run, agent, plant) start themselves again once with
+/// GLIBC_TUNABLES=glibc.malloc.hugetlb=1, which puts their heap on
+/// transparent huge pages (7-20 % faster on loops of 1,000 nodes and
+/// more); set GLIBC_TUNABLES yourself (even to nothing) to turn that off.
+/// cover, draw and generate do not: their work is over in milliseconds,
+/// and the restart would be a tenth of it.
 #[derive(Debug, Parser)]
 #[command(name = "cbdo", version, about, long_about, propagate_version = true)]
 pub struct Cli {
@@ -273,9 +276,22 @@ fn read_networks(
     Ok((pair.physical, pair.comm))
 }
 
+impl Command {
+    /// Whether the command streams the large arrays of a simulation,
+    /// where huge pages pay for the restart (see `Cli`'s "Memory").
+    fn simulates(&self) -> bool {
+        !matches!(
+            self,
+            Command::Cover(_) | Command::Draw(_) | Command::Generate(_)
+        )
+    }
+}
+
 fn main() -> std::process::ExitCode {
-    closed_loop::memory::prefer_huge_pages();
     let args = Cli::parse();
+    if args.command.simulates() {
+        closed_loop::memory::prefer_huge_pages();
+    }
     match run(args) {
         Ok(code) => code,
         Err(e) => {

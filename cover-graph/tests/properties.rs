@@ -2,8 +2,8 @@
 //! computations (petgraph's algorithms, a plain BFS written here).
 
 use cover_graph::{
-    induced_connected, shortest_path, similarity, BfsScratch, CommNetwork, EdgeList, GraphError,
-    PhysicalNetwork,
+    induced_connected, path_union, shortest_path, similarity, BfsScratch, CommNetwork, EdgeList,
+    GraphError, PhysicalNetwork,
 };
 use proptest::prelude::*;
 
@@ -21,6 +21,22 @@ fn connected(n: u32) -> impl Strategy<Value = Vec<(u32, u32)>> {
             .iter()
             .enumerate()
             .map(|(k, p)| ((k + 1) as u32, p % (k as u32 + 1)))
+            .collect();
+        out.extend(extra);
+        out
+    })
+}
+
+/// A sparse connected edge list (a random spanning tree plus a few extra
+/// edges), whose far pairs make `path_union` meet in the middle.
+fn sparse(n: u32) -> impl Strategy<Value = Vec<(u32, u32)>> {
+    let tree = proptest::collection::vec(any::<u32>(), (n as usize).saturating_sub(1));
+    (tree, edges(n, n as usize / 4)).prop_map(move |(parents, extra)| {
+        let mut out: Vec<(u32, u32)> = parents
+            .iter()
+            .enumerate()
+            // a parent among the last few nodes: long, thin trees
+            .map(|(k, p)| ((k + 1) as u32, k as u32 - p % (k as u32 + 1).min(4)))
             .collect();
         out.extend(extra);
         out
@@ -103,6 +119,41 @@ proptest! {
         // and a path's node set induces a connected subgraph
         let mut scratch = BfsScratch::new(n as usize);
         prop_assert!(induced_connected(&comm, &path, None, &mut scratch));
+    }
+
+    /// `path_union` (the search that meets in the middle) gives the union
+    /// of the plain BFS tree's paths `Pa(s, j)` (`shortest_path`), for
+    /// sources and targets far apart, with one scratch reused across
+    /// searches, targets repeated and the source among them.
+    #[test]
+    fn path_unions_are_the_trees_paths(
+        n in 2u32..200,
+        dense in any::<bool>(),
+        e in sparse(200),
+        e2 in connected(200),
+        searches in proptest::collection::vec(
+            (0u32..200, proptest::collection::vec(0u32..200, 1..6)),
+            1..8,
+        ),
+    ) {
+        let e = if dense { e2 } else { e };
+        let e: Vec<(u32, u32)> = e.into_iter().filter(|&(a, b)| a < n && b < n).collect();
+        let comm = CommNetwork::from_edges(n as usize, &EdgeList { edges: e }).unwrap();
+        let mut scratch = BfsScratch::new(n as usize);
+        let mut out = Vec::new();
+        for (s, targets) in searches {
+            let s = s % n;
+            let targets: Vec<u32> = targets.iter().map(|t| t % n).collect();
+            path_union(&comm, s, &targets, &mut scratch, &mut out);
+            let mut expected: Vec<u32> = targets
+                .iter()
+                .flat_map(|&t| shortest_path(&comm, s, t).unwrap())
+                .chain([s])
+                .collect();
+            expected.sort_unstable();
+            expected.dedup();
+            prop_assert_eq!(&out, &expected, "source {} targets {:?}", s, targets);
+        }
     }
 
     /// `S_pc` is symmetric in the two networks, within [0, 1], and 1 for a
