@@ -136,6 +136,31 @@ proptest! {
         prop_assert_eq!(lb.improved_sum, lb.improved.iter().sum::<usize>());
         prop_assert_eq!(lb.improved_max, lb.improved.iter().copied().max().unwrap_or(0));
     }
+
+    /// The same on long, thin communication networks (each node's parent
+    /// among the four before it, a few extra edges), where physical
+    /// neighbours are far apart and the searches meet in the middle.
+    #[test]
+    fn the_improved_bound_is_the_zero_one_shortest_path_between_far_nodes(
+        n in 2usize..150,
+        parents in proptest::collection::vec(0u32..4, 149),
+        extra in proptest::collection::vec((0u32..150, 0u32..150), 0..12),
+        phys in proptest::collection::vec((0u32..150, 0u32..150), 0..300),
+        directed in any::<bool>(),
+    ) {
+        let inside = |&(a, b): &(u32, u32)| (a as usize) < n && (b as usize) < n && a != b;
+        let mut comm: Vec<(u32, u32)> = (1..n as u32)
+            .map(|k| (k, k - 1 - parents[k as usize - 1] % k.min(4)))
+            .collect();
+        comm.extend(extra.iter().copied().filter(inside));
+        let phys: Vec<(u32, u32)> = phys.iter().copied().filter(inside).collect();
+        let p = PhysicalNetwork::from_edges(n, &EdgeList { edges: phys }, directed).unwrap();
+        let c = CommNetwork::from_edges(n, &EdgeList { edges: comm }).unwrap();
+        let lb = lower_bounds(&CoverProblem::new(&p, &c).unwrap());
+        for i in 0..n {
+            prop_assert_eq!(lb.improved[i], lb.basic[i] + extra_by_relaxation(&p, &c, i), "node {}", i);
+        }
+    }
 }
 
 proptest! {
