@@ -338,6 +338,9 @@ pub fn induced_connected(
     skip: Option<u32>,
     scratch: &mut BfsScratch,
 ) -> bool {
+    if nodes.len() <= 3 {
+        return small_connected(comm, nodes, skip);
+    }
     let g = scratch.next_generation();
     let mut count = 0usize;
     let mut first = None;
@@ -367,4 +370,26 @@ pub fn induced_connected(
         }
     }
     queue.len() == count
+}
+
+/// [`induced_connected`] for at most three nodes, without a search: one or
+/// no node is connected, two need their edge, three need two of their
+/// three edges. (Most cover sets of a grid have two or three nodes.)
+fn small_connected(comm: &CommNetwork, nodes: &[u32], skip: Option<u32>) -> bool {
+    let mut kept = [0u32; 3];
+    let mut k = 0;
+    for &v in nodes {
+        if Some(v) != skip {
+            kept[k] = v;
+            k += 1;
+        }
+    }
+    let edge = |a: u32, b: u32| comm.neighbors(a as usize).binary_search(&b).is_ok();
+    match kept[..k] {
+        [a, b] => edge(a, b),
+        [a, b, c] => {
+            usize::from(edge(a, b)) + usize::from(edge(a, c)) + usize::from(edge(b, c)) >= 2
+        }
+        _ => true,
+    }
 }

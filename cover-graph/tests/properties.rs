@@ -207,4 +207,41 @@ proptest! {
         );
         prop_assert!((s - expected).abs() < 1e-15, "{} vs {}", s, expected);
     }
+
+    /// `induced_connected` on small sets (up to five nodes, where the
+    /// sets of up to three are decided without a search), with and
+    /// without a skipped node, against a plain search over the edges.
+    #[test]
+    fn small_sets_are_connected_as_a_plain_search_says(
+        n in 2u32..12,
+        e in edges(12, 30),
+        picks in proptest::collection::vec(0u32..12, 0..6),
+        skip in proptest::option::of(0u32..12),
+    ) {
+        let mut e: Vec<(u32, u32)> = e.into_iter().filter(|&(a, b)| a < n && b < n).collect();
+        e.extend((1..n).map(|k| (k - 1, k))); // connected, as a network must be
+        let comm = CommNetwork::from_edges(n as usize, &EdgeList { edges: e.clone() }).unwrap();
+        let mut set: Vec<u32> = picks.iter().map(|v| v % n).collect();
+        set.sort_unstable();
+        set.dedup();
+        set.reverse(); // any order, not only ascending
+        let skip = skip.map(|v| v % n);
+        let kept: Vec<u32> = set.iter().copied().filter(|&v| Some(v) != skip).collect();
+        // grow from the first kept node along edges inside `kept`
+        let mut reached: Vec<u32> = kept.first().copied().into_iter().collect();
+        loop {
+            let more: Vec<u32> = kept
+                .iter()
+                .copied()
+                .filter(|v| !reached.contains(v))
+                .filter(|&v| e.iter().any(|&(a, b)| (a == v && reached.contains(&b)) || (b == v && reached.contains(&a))))
+                .collect();
+            if more.is_empty() {
+                break;
+            }
+            reached.extend(more);
+        }
+        let mut scratch = BfsScratch::new(n as usize);
+        prop_assert_eq!(induced_connected(&comm, &set, skip, &mut scratch), reached.len() == kept.len());
+    }
 }

@@ -4,7 +4,7 @@ use cover_graph::{induced_connected, BfsScratch, CommNetwork, PhysicalNetwork};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::cover::is_subset;
+use crate::cover::{intersects, is_subset};
 use crate::{Cover, CoverProblem};
 
 /// One way in which a cover is not valid.
@@ -86,17 +86,14 @@ pub fn validate(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<Violation> {
             out.push(Violation::Disconnected { set: p });
         }
     }
-    let mut mark = vec![u32::MAX; n];
+    // condition 3: `j ∈ O(P_i)` exactly when some set holds both, i.e.
+    // `P_i ∩ P_j ≠ ∅` (a few set ids each: one pass over the physical
+    // edges, not over every member of every set of every node)
     for i in 0..n_check {
-        for &p in cover.memberships(i) {
-            for &v in cover.set(p as usize) {
-                if (v as usize) < n {
-                    mark[v as usize] = i as u32;
-                }
-            }
-        }
+        let mine = cover.memberships(i);
         for &j in phys.neighbors(i) {
-            if mark[j as usize] != i as u32 {
+            let seen = (j as usize) < n_check && intersects(mine, cover.memberships(j as usize));
+            if !seen {
                 out.push(Violation::MissingNeighbor {
                     node: i as u32,
                     neighbor: j,
@@ -151,7 +148,11 @@ fn can_delete_node(
             return false;
         }
     }
-    // members of p that need v and see it only through p
+    // members of p that need v and see it only through p (undirected,
+    // `v ∈ N_k` is `k ∈ N_v`: the loop above has checked them)
+    if !phys.is_directed() {
+        return induced_connected(comm, s, Some(v), scratch);
+    }
     for &k in s {
         if k != v
             && phys.neighbors(k as usize).binary_search(&v).is_ok()

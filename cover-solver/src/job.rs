@@ -338,17 +338,19 @@ impl CoverJob {
                 )
             },
         );
-        let mut hits = sol.info.merge_limit_hit.clone();
+        let d = cover.d_all().to_vec();
+        let mut hits = sol.info.merge_limit_hit;
         hits.sort_unstable();
         let with_restarts = self.restarts > 0;
         CoverReport {
             nodes: problem.nodes(),
-            strategy: sol.info.strategy.to_string(),
+            strategy: sol.info.strategy,
             proven_optimal: proven,
             restarts: with_restarts.then_some(self.restarts),
             seed: with_restarts.then_some(self.seed),
-            sets: cover.sets().to_vec(),
-            d: cover.d_all().to_vec(),
+            // moved, not copied: 15,000 small vectors on a 25,000-node grid
+            sets: sol.cover.into_sets(),
+            d,
             valid: violations.is_empty(),
             validity_errors: violations.iter().map(|v| v.to_string()).collect(),
             pareto_moves,

@@ -2,6 +2,7 @@
 
 use cover_graph::CommNetwork;
 
+use crate::cover::intersect_count;
 use crate::Cover;
 
 /// A cover's cost as users care about it, for subsystems of dimension `n`.
@@ -41,14 +42,17 @@ impl CoverCost {
     pub fn of(cover: &Cover, comm: &CommNetwork, n: usize) -> Self {
         let total = n * cover.total();
         let max = n * cover.d_all().iter().copied().max().unwrap_or(0);
+        // a communication edge `u-v` carries one message per set holding
+        // both ends: `|P_u ∩ P_v|`, summed over the edges, is the count
+        // per set of the edges inside it
+        let nodes = cover.nodes().min(comm.nodes());
         let mut messages = 0;
-        for s in cover.sets() {
-            for &u in s {
-                messages += comm
-                    .neighbors(u as usize)
-                    .iter()
-                    .filter(|&&v| v > u && s.binary_search(&v).is_ok())
-                    .count();
+        for u in 0..nodes {
+            let pu = cover.memberships(u);
+            for &v in comm.neighbors(u) {
+                if v as usize > u && (v as usize) < nodes {
+                    messages += intersect_count(pu, cover.memberships(v as usize));
+                }
             }
         }
         CoverCost {
