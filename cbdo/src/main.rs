@@ -287,10 +287,37 @@ impl Command {
     }
 }
 
+/// Keeps freed memory in the heap for the next allocation, instead of
+/// giving each large array (from 128 kB) its own fresh mapping that is
+/// returned to the system when freed: a process that is over in tens of
+/// milliseconds pays mostly for first touches of fresh pages (2-3 µs
+/// each on a virtual machine), and the read's buffers, once freed, can
+/// hold the cover's arrays. `cbdo cover` on a 25,000-node grid touches a
+/// quarter fewer pages. glibc on Linux only; elsewhere nothing.
+fn reuse_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn mallopt(param: i32, value: i32) -> i32;
+        }
+        const M_TRIM_THRESHOLD: i32 = -1;
+        const M_MMAP_THRESHOLD: i32 = -3;
+        // SAFETY: `mallopt` only sets two of glibc's allocator parameters
+        // (to values it accepts: 32 MiB is its largest mmap threshold);
+        // it is called before any other thread exists
+        unsafe {
+            mallopt(M_MMAP_THRESHOLD, 32 << 20);
+            mallopt(M_TRIM_THRESHOLD, 256 << 20);
+        }
+    }
+}
+
 fn main() -> std::process::ExitCode {
     let args = Cli::parse();
     if args.command.simulates() {
         closed_loop::memory::prefer_huge_pages();
+    } else {
+        reuse_freed_memory();
     }
     match run(args) {
         Ok(code) => code,

@@ -55,7 +55,18 @@ impl EdgeList {
     pub fn parse_bytes(bytes: &[u8], origin: &str) -> Result<Self, GraphError> {
         let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
         let mut edges = Vec::with_capacity(bytes.len() / 8);
-        for (idx, line) in lines(bytes).enumerate() {
+        let mut rest = bytes;
+        let mut idx = 0;
+        loop {
+            // the usual line, `s,t` and its end, in one pass; anything
+            // else (spaces, comments, errors) by the general rules below
+            if let Some((e, next)) = plain_line(rest) {
+                edges.push(e);
+                rest = next;
+                idx += 1;
+                continue;
+            }
+            let (line, next) = next_line(rest);
             let line = match line.iter().position(|&b| b == b'#') {
                 Some(p) => &line[..p],
                 None => line,
@@ -66,6 +77,11 @@ impl EdgeList {
                 message,
             })? {
                 edges.push(e);
+            }
+            idx += 1;
+            match next {
+                Some(next) => rest = next,
+                None => break,
             }
         }
         Ok(EdgeList { edges })
@@ -119,27 +135,59 @@ impl EdgeList {
     }
 }
 
-/// The lines of `bytes`, ended by `\n`, `\r\n` or a lone `\r`.
-fn lines(bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
-    let mut rest = Some(bytes);
-    std::iter::from_fn(move || {
-        let b = rest?;
-        match b.iter().position(|&c| c == b'\n' || c == b'\r') {
-            Some(p) => {
-                let skip = if b[p] == b'\r' && b.get(p + 1) == Some(&b'\n') {
-                    2
-                } else {
-                    1
-                };
-                rest = Some(&b[p + skip..]);
-                Some(&b[..p])
-            }
-            None => {
-                rest = None;
-                Some(b)
-            }
+/// The first line of `bytes`, ended by `\n`, `\r\n` or a lone `\r`, and
+/// the text after its end; `None` for that text when the line runs to the
+/// end (it is the last: the lines of `"0,1\n"` are `0,1` and an empty one).
+fn next_line(bytes: &[u8]) -> (&[u8], Option<&[u8]>) {
+    match bytes.iter().position(|&c| c == b'\n' || c == b'\r') {
+        Some(p) => {
+            let skip = if bytes[p] == b'\r' && bytes.get(p + 1) == Some(&b'\n') {
+                2
+            } else {
+                1
+            };
+            (&bytes[..p], Some(&bytes[p + skip..]))
         }
-    })
+        None => (bytes, None),
+    }
+}
+
+/// A line of exactly `s,t` (decimal ids below `u32::MAX`, no spaces, no
+/// comment) with its end (`\n`, `\r\n`, or the end of the text): the edge
+/// and the text after the line. `None` for any other line, which the
+/// general rules then read (and report, if it is wrong).
+#[inline]
+fn plain_line(bytes: &[u8]) -> Option<((u32, u32), &[u8])> {
+    let (a, k) = plain_id(bytes, 0)?;
+    if bytes.get(k) != Some(&b',') {
+        return None;
+    }
+    let (b, k) = plain_id(bytes, k + 1)?;
+    match bytes.get(k) {
+        Some(b'\n') => Some(((a, b), &bytes[k + 1..])),
+        Some(b'\r') if bytes.get(k + 1) == Some(&b'\n') => Some(((a, b), &bytes[k + 2..])),
+        // the last line, without an end: the text after it is one empty line
+        None => Some(((a, b), &bytes[k..])),
+        _ => None,
+    }
+}
+
+/// The decimal id starting at `bytes[k]` (1 to 10 digits, at most
+/// `u32::MAX - 1`) and the position after it.
+#[inline]
+fn plain_id(bytes: &[u8], mut k: usize) -> Option<(u32, usize)> {
+    let start = k;
+    let mut v: u64 = 0;
+    while let Some(&d) = bytes.get(k) {
+        if !d.is_ascii_digit() || k - start == 10 {
+            break;
+        }
+        v = v * 10 + u64::from(d - b'0');
+        k += 1;
+    }
+    let digits = k - start;
+    (digits > 0 && v < u64::from(u32::MAX) && bytes.get(k).is_none_or(|d| !d.is_ascii_digit()))
+        .then_some((v as u32, k))
 }
 
 /// At most 40 characters of `bytes` as text, for messages.

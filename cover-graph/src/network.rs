@@ -22,32 +22,36 @@ impl Adjacency {
         nodes: usize,
         pairs: impl Iterator<Item = (u32, u32)> + Clone,
     ) -> Self {
-        let mut counts = vec![0usize; nodes + 1];
+        // one array of node count's size, not three: `ends[r + 1]` counts
+        // row r's entries, its prefix sums give the rows' starts, filling
+        // moves each start to its row's end, and compacting writes the
+        // rows' new ends there (a fresh page costs more to touch than the
+        // work done on it)
+        let mut ends = vec![0usize; nodes + 1];
         for (r, e) in pairs.clone() {
             if r != e {
-                counts[r as usize + 1] += 1;
+                ends[r as usize + 1] += 1;
             }
         }
         for i in 0..nodes {
-            counts[i + 1] += counts[i];
+            ends[i + 1] += ends[i];
         }
-        let mut fill = counts.clone();
-        let mut targets = vec![0u32; counts[nodes]];
+        let mut targets = vec![0u32; ends[nodes]];
         for (r, e) in pairs {
             if r != e {
-                targets[fill[r as usize]] = e;
-                fill[r as usize] += 1;
+                targets[ends[r as usize]] = e;
+                ends[r as usize] += 1;
             }
         }
-        // sort and de-duplicate each row, compacting in place
-        let mut offsets = Vec::with_capacity(nodes + 1);
-        offsets.push(0);
-        let mut write = 0;
+        // row i is now `targets[ends[i - 1]..ends[i]]` (from 0 for i = 0):
+        // sort and de-duplicate each, compacting in place, its new end in
+        // `ends[i]`; then shift the ends up by one to make the offsets
+        let (mut start, mut write) = (0, 0);
         for i in 0..nodes {
-            let (s, e) = (counts[i], counts[i + 1]);
-            targets[s..e].sort_unstable();
+            let end = ends[i];
+            targets[start..end].sort_unstable();
             let mut last = u32::MAX;
-            for k in s..e {
+            for k in start..end {
                 let v = targets[k];
                 if v != last {
                     targets[write] = v;
@@ -55,11 +59,17 @@ impl Adjacency {
                     last = v;
                 }
             }
-            offsets.push(write);
+            start = end;
+            ends[i] = write;
         }
+        ends.rotate_right(1);
+        ends[0] = 0;
         targets.truncate(write);
         targets.shrink_to_fit();
-        Adjacency { offsets, targets }
+        Adjacency {
+            offsets: ends,
+            targets,
+        }
     }
 
     /// Number of rows (nodes).

@@ -90,8 +90,130 @@ fn apply(mut b: Vec<u8>, muts: &[Mutation]) -> Vec<u8> {
     b
 }
 
+/// The format's rules read plainly, line by line (MODEL.md's edge lists,
+/// as `EdgeList::parse_bytes` documents them): the edges, or the number of
+/// the first line that breaks them.
+fn reference(text: &[u8]) -> Result<Vec<(u32, u32)>, usize> {
+    let text = text.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(text);
+    let mut lines = Vec::new();
+    let mut start = 0;
+    let mut k = 0;
+    while k < text.len() {
+        if text[k] == b'\n' || text[k] == b'\r' {
+            lines.push(&text[start..k]);
+            k += if text[k] == b'\r' && text.get(k + 1) == Some(&b'\n') {
+                2
+            } else {
+                1
+            };
+            start = k;
+        } else {
+            k += 1;
+        }
+    }
+    lines.push(&text[start..]);
+    let space = |b: &u8| matches!(b, b' ' | b'\t' | b'\r');
+    let mut edges = Vec::new();
+    for (no, line) in lines.iter().enumerate() {
+        let line = &line[..line.iter().position(|&b| b == b'#').unwrap_or(line.len())];
+        let mut rest: &[u8] = line;
+        while rest.first().is_some_and(space) {
+            rest = &rest[1..];
+        }
+        if rest.is_empty() {
+            continue;
+        }
+        // an id: digits, then the end, a space or a comma
+        let id = |r: &[u8]| -> Option<(u32, usize)> {
+            let n = r.iter().take_while(|b| b.is_ascii_digit()).count();
+            let ok = n > 0 && r.get(n).is_none_or(|b| space(b) || *b == b',');
+            let v = r[..n].iter().try_fold(0u64, |v, &d| {
+                let v = v * 10 + u64::from(d - b'0');
+                (v < u64::from(u32::MAX)).then_some(v)
+            })?;
+            ok.then_some((v as u32, n))
+        };
+        let bad = no + 1;
+        let (a, n) = id(rest).ok_or(bad)?;
+        rest = &rest[n..];
+        while rest.first().is_some_and(space) {
+            rest = &rest[1..];
+        }
+        if rest.first() == Some(&b',') {
+            rest = &rest[1..];
+            while rest.first().is_some_and(space) {
+                rest = &rest[1..];
+            }
+        }
+        let (b, n) = id(rest).ok_or(bad)?;
+        rest = &rest[n..];
+        if !rest.iter().all(space) {
+            return Err(bad);
+        }
+        edges.push((a, b));
+    }
+    Ok(edges)
+}
+
+/// What `parse_bytes` gives, in the reference's terms.
+fn parsed(text: &[u8]) -> Result<Vec<(u32, u32)>, usize> {
+    match EdgeList::parse_bytes(text, "f.csv") {
+        Ok(list) => Ok(list.edges),
+        Err(GraphError::Parse { line, .. }) => Err(line),
+        Err(e) => panic!("unexpected error kind: {e}"),
+    }
+}
+
+/// Texts from the bytes the format gives meaning to (and `x`), with ids
+/// near the largest allowed.
+fn text() -> impl Strategy<Value = Vec<u8>> {
+    let fixed: Vec<Vec<u8>> = [
+        &b"0"[..],
+        b"7",
+        b"12",
+        b",",
+        b" ",
+        b"\t",
+        b"\r",
+        b"\n",
+        b"\r\n",
+        b"#",
+        b"x",
+        b"4294967294",
+        b"4294967295",
+        b"00000000000001",
+        b"3,4\n",
+        b"\xEF\xBB\xBF",
+    ]
+    .iter()
+    .map(|b| b.to_vec())
+    .collect();
+    let piece = prop_oneof![
+        prop::sample::select(fixed),
+        (0u32..1000, 0u32..1000).prop_map(|(a, b)| format!("{a},{b}\n").into_bytes()),
+    ];
+    prop::collection::vec(piece, 0..40).prop_map(|p| p.concat())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
+
+    /// The reader gives what the format's rules give, line for line: the
+    /// edges, or the first wrong line.
+    #[test]
+    fn texts_read_as_the_rules_say(t in text()) {
+        prop_assert_eq!(parsed(&t), reference(&t), "{:?}", String::from_utf8_lossy(&t));
+    }
+
+    #[test]
+    fn mutated_grids_read_as_the_rules_say(
+        file in 0usize..64,
+        muts in prop::collection::vec(mutation(), 1..6),
+    ) {
+        let corpus = corpus();
+        let text = apply(corpus[file % corpus.len()].clone(), &muts);
+        prop_assert_eq!(parsed(&text), reference(&text));
+    }
 
     #[test]
     fn mutated_grids_parse_or_name_a_line(
