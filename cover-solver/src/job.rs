@@ -313,6 +313,8 @@ impl CoverJob {
                 let paper = PaperGreedy::new(PaperGreedySettings {
                     merge_limit: self.merge_limit,
                     phase1_only: self.phase1_only,
+                    // the report does not show the cover after phase 1
+                    record_phase1: false,
                 });
                 one(paper, starts, problem, progress)
             }

@@ -15,6 +15,11 @@ pub struct PaperGreedySettings {
     pub merge_limit: usize,
     /// Stop after phase 1 and the singleton fill-in (no merging).
     pub phase1_only: bool,
+    /// Keep a copy of the cover after phase 1 in
+    /// [`SolveInfo::phase1_sets`] (default `true`). The copy is one
+    /// allocation per set (a twentieth of the solve on a 25,000-node
+    /// grid): a caller that does not read it can skip it.
+    pub record_phase1: bool,
 }
 
 impl Default for PaperGreedySettings {
@@ -22,6 +27,7 @@ impl Default for PaperGreedySettings {
         PaperGreedySettings {
             merge_limit: 4096,
             phase1_only: false,
+            record_phase1: true,
         }
     }
 }
@@ -87,7 +93,9 @@ impl CoverStrategy for PaperGreedy {
     fn solve(&self, problem: &CoverProblem<'_>) -> Result<CoverSolution, CoverError> {
         let mut info = SolveInfo::new(self.name());
         let mut cover = phase1(problem, &mut info);
-        info.phase1_sets = Some(cover.sets().to_vec());
+        if self.settings.record_phase1 {
+            info.phase1_sets = Some(cover.sets().to_vec());
+        }
         if !self.settings.phase1_only {
             phase2(problem, &mut cover, self.settings.merge_limit, &mut info);
         }
@@ -545,6 +553,27 @@ mod tests {
         let cover = phase1(&problem, &mut info);
         assert_eq!(info.singletons_added, 2);
         assert_eq!(cover.sets(), &[vec![0, 1], vec![2], vec![3]]);
+    }
+
+    #[test]
+    fn the_copy_after_phase_1_is_kept_only_when_asked() {
+        let e = path(6);
+        let (p, g) = (
+            PhysicalNetwork::from_edges(6, &e, false).unwrap(),
+            CommNetwork::from_edges(6, &e).unwrap(),
+        );
+        let problem = CoverProblem::new(&p, &g).unwrap();
+        let kept = PaperGreedy::default().solve(&problem).unwrap();
+        let skipped = PaperGreedy::new(PaperGreedySettings {
+            record_phase1: false,
+            ..Default::default()
+        })
+        .solve(&problem)
+        .unwrap();
+        assert_eq!(kept.cover, skipped.cover);
+        assert_eq!(kept.info.merges, skipped.info.merges);
+        assert!(kept.info.phase1_sets.as_ref().is_some_and(|s| s.len() >= 2));
+        assert_eq!(skipped.info.phase1_sets, None);
     }
 
     #[test]

@@ -77,7 +77,8 @@ pub struct SolveInfo {
     /// The strategy's name.
     pub strategy: String,
     /// The cover after phase 1 (and the singletons), ids = creation order,
-    /// where the strategy has such a phase.
+    /// where the strategy has such a phase (and, for [`crate::PaperGreedy`],
+    /// keeps it: `record_phase1`).
     pub phase1_sets: Option<Vec<Vec<u32>>>,
     /// Singleton sets added for nodes no set contained.
     pub singletons_added: usize,

@@ -266,7 +266,7 @@ fn merge_limit_bounds_adversarial_hubs() {
         // not asserted here): the hit is recorded and the cover stays valid
         let sol = PaperGreedy::new(PaperGreedySettings {
             merge_limit: limit,
-            phase1_only: false,
+            ..Default::default()
         })
         .solve(&problem)
         .unwrap();
@@ -282,14 +282,14 @@ fn merge_limit_bounds_adversarial_hubs() {
     let problem = CoverProblem::new(&p, &c).unwrap();
     let sol = PaperGreedy::new(PaperGreedySettings {
         merge_limit: 26,
-        phase1_only: false,
+        ..Default::default()
     })
     .solve(&problem)
     .unwrap();
     assert!(sol.info.merge_limit_hit.is_empty());
     let sol = PaperGreedy::new(PaperGreedySettings {
         merge_limit: 25,
-        phase1_only: false,
+        ..Default::default()
     })
     .solve(&problem)
     .unwrap();
