@@ -372,6 +372,63 @@ pub fn induced_connected(
     queue.len() == count
 }
 
+/// [`induced_connected`] for a sorted set: whether the ascending,
+/// distinct `nodes` minus `skip` induce a connected subgraph of the
+/// communication network. The work space `work` is of the set's size,
+/// not the network's (a neighbour is found in the set by binary search):
+/// checking every set of a cover needs no node-indexed array, whose first
+/// touch costs more than the search on a grid's small sets.
+///
+/// # Example
+/// ```
+/// use cover_graph::{sorted_set_connected, CommNetwork, EdgeList};
+/// let c = CommNetwork::from_edges(5, &EdgeList { edges: vec![(0, 1), (1, 2), (2, 3), (3, 4)] }).unwrap();
+/// let mut work = Vec::new();
+/// assert!(sorted_set_connected(&c, &[0, 1, 2, 3], None, &mut work));
+/// assert!(!sorted_set_connected(&c, &[0, 1, 2, 3], Some(1), &mut work));
+/// assert!(!sorted_set_connected(&c, &[0, 1, 3, 4], None, &mut work));
+/// ```
+pub fn sorted_set_connected(
+    comm: &CommNetwork,
+    nodes: &[u32],
+    skip: Option<u32>,
+    work: &mut Vec<u32>,
+) -> bool {
+    if nodes.len() <= 3 {
+        return small_connected(comm, nodes, skip);
+    }
+    let len = nodes.len();
+    let skipped = skip.and_then(|v| nodes.binary_search(&v).ok());
+    let count = len - usize::from(skipped.is_some());
+    // `work[..len]`: 1 for a position found (or skipped), then the stack
+    work.clear();
+    work.resize(len, 0);
+    if let Some(k) = skipped {
+        work[k] = 1;
+    }
+    let first = usize::from(skipped == Some(0));
+    work[first] = 1;
+    work.push(first as u32);
+    let (lo, hi) = (nodes[0], nodes[len - 1]);
+    let mut found = 1;
+    while work.len() > len {
+        let k = work.pop().unwrap_or_default() as usize;
+        for &v in comm.neighbors(nodes[k] as usize) {
+            if v < lo || v > hi {
+                continue;
+            }
+            if let Ok(q) = nodes.binary_search(&v) {
+                if work[q] == 0 {
+                    work[q] = 1;
+                    found += 1;
+                    work.push(q as u32);
+                }
+            }
+        }
+    }
+    found == count
+}
+
 /// [`induced_connected`] for at most three nodes, without a search: one or
 /// no node is connected, two need their edge, three need two of their
 /// three edges. (Most cover sets of a grid have two or three nodes.)

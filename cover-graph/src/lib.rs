@@ -42,7 +42,9 @@ pub mod interop;
 pub mod layout;
 mod network;
 
-pub use bfs::{bfs_tree, induced_connected, path_union, shortest_path, BfsScratch};
+pub use bfs::{
+    bfs_tree, induced_connected, path_union, shortest_path, sorted_set_connected, BfsScratch,
+};
 pub use edgelist::EdgeList;
 pub use error::{ComponentInfo, GraphError};
 pub use generate::{random_grid, rewire_communication, GRID_WINDOW};

@@ -2,8 +2,8 @@
 //! computations (petgraph's algorithms, a plain BFS written here).
 
 use cover_graph::{
-    induced_connected, path_union, shortest_path, similarity, BfsScratch, CommNetwork, EdgeList,
-    GraphError, PhysicalNetwork,
+    induced_connected, path_union, shortest_path, similarity, sorted_set_connected, BfsScratch,
+    CommNetwork, EdgeList, GraphError, PhysicalNetwork,
 };
 use proptest::prelude::*;
 
@@ -208,14 +208,15 @@ proptest! {
         prop_assert!((s - expected).abs() < 1e-15, "{} vs {}", s, expected);
     }
 
-    /// `induced_connected` on small sets (up to five nodes, where the
-    /// sets of up to three are decided without a search), with and
-    /// without a skipped node, against a plain search over the edges.
+    /// `induced_connected` and `sorted_set_connected` on small sets (up
+    /// to eight nodes; sets of up to three are decided without a search),
+    /// with and without a skipped node, against a plain search over the
+    /// edges.
     #[test]
     fn small_sets_are_connected_as_a_plain_search_says(
         n in 2u32..12,
         e in edges(12, 30),
-        picks in proptest::collection::vec(0u32..12, 0..6),
+        picks in proptest::collection::vec(0u32..12, 0..9),
         skip in proptest::option::of(0u32..12),
     ) {
         let mut e: Vec<(u32, u32)> = e.into_iter().filter(|&(a, b)| a < n && b < n).collect();
@@ -242,6 +243,11 @@ proptest! {
             reached.extend(more);
         }
         let mut scratch = BfsScratch::new(n as usize);
-        prop_assert_eq!(induced_connected(&comm, &set, skip, &mut scratch), reached.len() == kept.len());
+        let connected = reached.len() == kept.len();
+        prop_assert_eq!(induced_connected(&comm, &set, skip, &mut scratch), connected);
+        // and the sorted set's search, with its set-sized work space
+        set.reverse();
+        let mut work = vec![7; 3];
+        prop_assert_eq!(sorted_set_connected(&comm, &set, skip, &mut work), connected);
     }
 }

@@ -1,6 +1,6 @@
 //! Validity (MODEL.md §2), local Pareto-optimality and pruning.
 
-use cover_graph::{induced_connected, BfsScratch, CommNetwork, PhysicalNetwork};
+use cover_graph::{sorted_set_connected, PhysicalNetwork};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -80,9 +80,13 @@ pub fn validate(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<Violation> {
             out.push(Violation::Uncovered { node: i as u32 });
         }
     }
-    let mut scratch = BfsScratch::new(n.max(cover.nodes()));
+    let mut work = Vec::new();
     for (p, s) in cover.sets().iter().enumerate() {
-        if s.iter().any(|&v| v as usize >= n) || !induced_connected(comm, s, None, &mut scratch) {
+        // sorted and distinct, as every set of a cover: an id beyond the
+        // network would be the last
+        if s.last().is_some_and(|&v| v as usize >= n)
+            || !sorted_set_connected(comm, s, None, &mut work)
+        {
             out.push(Violation::Disconnected { set: p });
         }
     }
@@ -128,13 +132,14 @@ pub enum ParetoMove {
 
 /// Whether deleting node `v` from set `p` keeps the cover valid (it always
 /// lowers `D` of every member of `p` and raises none). Needs `|O_p| >= 2`.
+/// `connected_without` says whether the set stays connected without `v`
+/// (asked last, only when everything else allows the deletion).
 fn can_delete_node(
     phys: &PhysicalNetwork,
-    comm: &CommNetwork,
     cover: &Cover,
     p: usize,
     v: u32,
-    scratch: &mut BfsScratch,
+    connected_without: impl FnOnce() -> bool,
 ) -> bool {
     let s = cover.set(p);
     let vu = v as usize;
@@ -150,18 +155,17 @@ fn can_delete_node(
     }
     // members of p that need v and see it only through p (undirected,
     // `v ∈ N_k` is `k ∈ N_v`: the loop above has checked them)
-    if !phys.is_directed() {
-        return induced_connected(comm, s, Some(v), scratch);
-    }
-    for &k in s {
-        if k != v
-            && phys.neighbors(k as usize).binary_search(&v).is_ok()
-            && cover.shared_sets(k as usize, vu) < 2
-        {
-            return false;
+    if phys.is_directed() {
+        for &k in s {
+            if k != v
+                && phys.neighbors(k as usize).binary_search(&v).is_ok()
+                && cover.shared_sets(k as usize, vu) < 2
+            {
+                return false;
+            }
         }
     }
-    induced_connected(comm, s, Some(v), scratch)
+    connected_without()
 }
 
 /// The lowest-id other non-empty set that contains set `p`, if any.
@@ -186,20 +190,17 @@ fn superset_of(cover: &Cover, p: usize) -> Option<usize> {
 /// dimension.
 pub fn pareto_check(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<ParetoMove> {
     // the sets are checked independently: by chunks on the thread pool,
-    // each with its own scratch, the chunks' moves joined in set order
+    // each with its own work space, the chunks' moves joined in set order
     let ids: Vec<usize> = (0..cover.sets().len()).collect();
     let chunks: Vec<Vec<ParetoMove>> = ids
         .par_chunks(PARETO_CHUNK)
-        .map_init(
-            || BfsScratch::new(problem.nodes()),
-            |scratch, sets| {
-                let mut out = Vec::new();
-                for &p in sets {
-                    moves_of_set(problem, cover, p, scratch, &mut out);
-                }
-                out
-            },
-        )
+        .map_init(Vec::new, |work, sets| {
+            let mut out = Vec::new();
+            for &p in sets {
+                moves_of_set(problem, cover, p, work, &mut out);
+            }
+            out
+        })
         .collect();
     chunks.concat()
 }
@@ -213,14 +214,16 @@ fn moves_of_set(
     problem: &CoverProblem<'_>,
     cover: &Cover,
     p: usize,
-    scratch: &mut BfsScratch,
+    work: &mut Vec<u32>,
     out: &mut Vec<ParetoMove>,
 ) {
     let (phys, comm) = (problem.physical(), problem.communication());
     let s = cover.set(p);
     if s.len() >= 2 {
         for &v in s {
-            if can_delete_node(phys, comm, cover, p, v, scratch) {
+            // asked of few nodes: most fail the membership tests first
+            let connected_without = || sorted_set_connected(comm, s, Some(v), work);
+            if can_delete_node(phys, cover, p, v, connected_without) {
                 out.push(ParetoMove::DeleteNode { set: p, node: v });
             }
         }
@@ -268,7 +271,7 @@ pub(crate) fn prune_near(
     mut mark: Option<&mut [bool]>,
 ) -> PruneReport {
     let (phys, comm) = (problem.physical(), problem.communication());
-    let mut scratch = BfsScratch::new(problem.nodes());
+    let mut work = Vec::new();
     let mut report = PruneReport::default();
     let mut nodes: Vec<u32> = Vec::new();
     // Both checks of a set read only the sets that share a node with it, so
@@ -320,7 +323,9 @@ pub(crate) fn prune_near(
             nodes.extend_from_slice(cover.set(p));
             nodes.sort_by_key(|&v| (std::cmp::Reverse(cover.d(v as usize)), v));
             for &v in &nodes {
-                if cover.set(p).len() >= 2 && can_delete_node(phys, comm, cover, p, v, &mut scratch)
+                let connected_without =
+                    || sorted_set_connected(comm, cover.set(p), Some(v), &mut work);
+                if cover.set(p).len() >= 2 && can_delete_node(phys, cover, p, v, connected_without)
                 {
                     touch(cover, &mut due, cover.set(p));
                     cover.remove_node(p, v);
