@@ -131,23 +131,48 @@ impl Cover {
     }
 
     /// Replaces set `p` by `set` (sorted, distinct), updating `P` and `D`.
+    /// A node in both the old and the new set keeps its membership: the
+    /// two sorted lists are walked together, and only the nodes that leave
+    /// or join touch their `P` (a merge's union holds the set it replaces).
     pub(crate) fn replace_set(&mut self, p: usize, set: Vec<u32>) {
         let old = std::mem::take(&mut self.sets[p]);
-        for &v in &old {
-            let m = &mut self.member[v as usize];
-            if let Ok(k) = m.binary_search(&(p as u32)) {
-                m.remove(k);
+        let (o, id) = (old.len(), p as u32);
+        let (mut a, mut b) = (0, 0);
+        loop {
+            match (old.get(a), set.get(b)) {
+                (Some(&x), Some(&y)) if x == y => {
+                    self.d[x as usize] = self.d[x as usize] - o + set.len();
+                    (a, b) = (a + 1, b + 1);
+                }
+                (Some(&x), Some(&y)) if x < y => {
+                    self.leave(x, id, o);
+                    a += 1;
+                }
+                (Some(&x), None) => {
+                    self.leave(x, id, o);
+                    a += 1;
+                }
+                (_, Some(&y)) => {
+                    let m = &mut self.member[y as usize];
+                    if let Err(k) = m.binary_search(&id) {
+                        m.insert(k, id);
+                    }
+                    self.d[y as usize] += set.len();
+                    b += 1;
+                }
+                (None, None) => break,
             }
-            self.d[v as usize] -= old.len();
-        }
-        for &v in &set {
-            let m = &mut self.member[v as usize];
-            if let Err(k) = m.binary_search(&(p as u32)) {
-                m.insert(k, p as u32);
-            }
-            self.d[v as usize] += set.len();
         }
         self.sets[p] = set;
+    }
+
+    /// Node `v` leaves set `id`, which had `len` nodes.
+    fn leave(&mut self, v: u32, id: u32, len: usize) {
+        let m = &mut self.member[v as usize];
+        if let Ok(k) = m.binary_search(&id) {
+            m.remove(k);
+        }
+        self.d[v as usize] -= len;
     }
 
     /// Removes the last set (undoes a [`Cover::push_set`]).
@@ -281,6 +306,37 @@ mod tests {
         // nothing to drop: unchanged
         assert_eq!(c.compact(), vec![0, 1, 2]);
         assert_eq!(c.sets(), fresh.sets());
+    }
+
+    #[test]
+    fn replaced_sets_keep_memberships_and_d_as_a_fresh_cover_has_them() {
+        // random replacements (overlapping, disjoint, emptying, refilling)
+        // against a cover built afresh from the same sets
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move |m: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x % m
+        };
+        let n = 12;
+        let mut sets: Vec<Vec<u32>> = vec![vec![0, 1, 2], vec![2, 3], vec![5, 6, 7, 8], vec![]];
+        let mut c = Cover::from_sets(n, sets.clone()).unwrap();
+        for _ in 0..400 {
+            let p = next(sets.len() as u64) as usize;
+            let mut new: Vec<u32> = (0..n as u32).filter(|_| next(3) == 0).collect();
+            if next(4) == 0 {
+                new.clear();
+            }
+            c.replace_set(p, new.clone());
+            new.sort_unstable();
+            sets[p] = new;
+            let fresh = Cover::from_sets(n, sets.clone()).unwrap();
+            for v in 0..n {
+                assert_eq!(c.memberships(v), fresh.memberships(v), "node {v}");
+                assert_eq!(c.d(v), fresh.d(v), "node {v}");
+            }
+        }
     }
 
     #[test]

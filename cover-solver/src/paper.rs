@@ -211,14 +211,13 @@ pub(crate) fn phase2(
         if hit {
             info.merge_limit_hit.push(i);
         }
-        // the subsets by size, then lexicographically
+        // the subsets by size, then lexicographically: the enumeration's
+        // pre-order is lexicographic among subsets of one size, so a
+        // stable sort by size alone gives that order
         let e = &enumerator;
         by_size.clear();
         by_size.extend(0..e.ends.len());
-        by_size.sort_by(|&a, &b| {
-            let (x, y) = (e.subset(a), e.subset(b));
-            x.len().cmp(&y.len()).then_with(|| x.cmp(y))
-        });
+        by_size.sort_by_key(|&k| e.subset(k).len());
         for &k in &by_size {
             let j = e.subset(k);
             live.clear();
