@@ -429,6 +429,116 @@ pub fn sorted_set_connected(
     found == count
 }
 
+/// Work space of [`cut_nodes`], reused from set to set.
+#[derive(Debug, Clone, Default)]
+pub struct CutScratch {
+    start: Vec<usize>,
+    adj: Vec<u32>,
+    order: Vec<u32>,
+    low: Vec<u32>,
+    parent: Vec<u32>,
+    next: Vec<usize>,
+    stack: Vec<u32>,
+    cut: Vec<bool>,
+}
+
+impl CutScratch {
+    /// After [`cut_nodes`] found the set connected: whether the rest is
+    /// disconnected without the set's `k`-th node.
+    pub fn is_cut(&self, k: usize) -> bool {
+        self.cut[k]
+    }
+}
+
+/// The cut nodes of a sorted set: whether the ascending, distinct `nodes`
+/// induce a connected subgraph of the communication network and, if so,
+/// for every position `k` ([`CutScratch::is_cut`]) whether the rest is
+/// disconnected without `nodes[k]`: the articulation points of the
+/// induced subgraph, by Tarjan's depth-first search. One search answers
+/// for every node of the set what [`sorted_set_connected`] with `skip`
+/// answers for one.
+///
+/// # Example
+/// ```
+/// use cover_graph::{cut_nodes, CommNetwork, CutScratch, EdgeList};
+/// // a path 0 - 1 - 2 - 3 and a triangle 3 - 4 - 5
+/// let e = EdgeList { edges: vec![(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (3, 5)] };
+/// let c = CommNetwork::from_edges(6, &e).unwrap();
+/// let mut s = CutScratch::default();
+/// assert!(cut_nodes(&c, &[0, 1, 2, 3, 4, 5], &mut s));
+/// let cuts: Vec<bool> = (0..6).map(|k| s.is_cut(k)).collect();
+/// assert_eq!(cuts, vec![false, true, true, true, false, false]);
+/// assert!(!cut_nodes(&c, &[0, 2], &mut s));
+/// ```
+pub fn cut_nodes(comm: &CommNetwork, nodes: &[u32], sc: &mut CutScratch) -> bool {
+    let len = nodes.len();
+    if len == 0 {
+        sc.cut.clear();
+        return true;
+    }
+    // the induced subgraph over positions, as compressed rows
+    sc.start.clear();
+    sc.adj.clear();
+    sc.start.push(0);
+    let (lo, hi) = (nodes[0], nodes[len - 1]);
+    for &u in nodes {
+        for &v in comm.neighbors(u as usize) {
+            if v >= lo && v <= hi {
+                if let Ok(q) = nodes.binary_search(&v) {
+                    sc.adj.push(q as u32);
+                }
+            }
+        }
+        sc.start.push(sc.adj.len());
+    }
+    // iterative depth-first search from position 0: discovery order,
+    // lowest order reached through one back edge, the next row entry
+    const NONE: u32 = u32::MAX;
+    reset(&mut sc.order, len, NONE);
+    reset(&mut sc.low, len, 0);
+    reset(&mut sc.parent, len, NONE);
+    reset(&mut sc.cut, len, false);
+    sc.next.clear();
+    sc.next.extend_from_slice(&sc.start[..len]);
+    let (mut time, mut root_children) = (1u32, 0);
+    sc.order[0] = 0;
+    sc.stack.clear();
+    sc.stack.push(0);
+    while let Some(&u) = sc.stack.last() {
+        let u = u as usize;
+        if sc.next[u] < sc.start[u + 1] {
+            let w = sc.adj[sc.next[u]] as usize;
+            sc.next[u] += 1;
+            if sc.order[w] == NONE {
+                (sc.order[w], sc.low[w], sc.parent[w]) = (time, time, u as u32);
+                time += 1;
+                root_children += usize::from(u == 0);
+                sc.stack.push(w as u32);
+            } else if w as u32 != sc.parent[u] {
+                sc.low[u] = sc.low[u].min(sc.order[w]);
+            }
+        } else {
+            sc.stack.pop();
+            let p = sc.parent[u];
+            if p != NONE {
+                let p = p as usize;
+                sc.low[p] = sc.low[p].min(sc.low[u]);
+                if p != 0 && sc.low[u] >= sc.order[p] {
+                    sc.cut[p] = true;
+                }
+            }
+        }
+    }
+    sc.cut[0] = root_children >= 2;
+    time as usize == len
+}
+
+/// `v` cleared to `len` copies of `x`.
+fn reset<T: Copy>(v: &mut Vec<T>, len: usize, x: T) {
+    v.clear();
+    v.resize(len, x);
+}
+
 /// [`induced_connected`] for at most three nodes, without a search: one or
 /// no node is connected, two need their edge, three need two of their
 /// three edges. (Most cover sets of a grid have two or three nodes.)

@@ -43,7 +43,8 @@ pub mod layout;
 mod network;
 
 pub use bfs::{
-    bfs_tree, induced_connected, path_union, shortest_path, sorted_set_connected, BfsScratch,
+    bfs_tree, cut_nodes, induced_connected, path_union, shortest_path, sorted_set_connected,
+    BfsScratch, CutScratch,
 };
 pub use edgelist::EdgeList;
 pub use error::{ComponentInfo, GraphError};

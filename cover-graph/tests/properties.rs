@@ -2,8 +2,8 @@
 //! computations (petgraph's algorithms, a plain BFS written here).
 
 use cover_graph::{
-    induced_connected, path_union, shortest_path, similarity, sorted_set_connected, BfsScratch,
-    CommNetwork, EdgeList, GraphError, PhysicalNetwork,
+    cut_nodes, induced_connected, path_union, shortest_path, similarity, sorted_set_connected,
+    BfsScratch, CommNetwork, CutScratch, EdgeList, GraphError, PhysicalNetwork,
 };
 use proptest::prelude::*;
 
@@ -249,5 +249,33 @@ proptest! {
         set.reverse();
         let mut work = vec![7; 3];
         prop_assert_eq!(sorted_set_connected(&comm, &set, skip, &mut work), connected);
+    }
+
+    /// `cut_nodes` on random sets: the set is connected as the plain
+    /// check says, and a node is a cut node exactly when the rest, without
+    /// it, is not connected (one scratch reused across sets).
+    #[test]
+    fn cut_nodes_are_the_nodes_whose_removal_disconnects(
+        n in 2u32..40,
+        e in edges(40, 80),
+        sets in proptest::collection::vec(proptest::collection::vec(0u32..40, 0..24), 1..4),
+    ) {
+        let mut e: Vec<(u32, u32)> = e.into_iter().filter(|&(a, b)| a < n && b < n).collect();
+        e.extend((1..n).map(|k| (k - 1, k)));
+        let comm = CommNetwork::from_edges(n as usize, &EdgeList { edges: e }).unwrap();
+        let (mut sc, mut work) = (CutScratch::default(), Vec::new());
+        for picks in sets {
+            let mut set: Vec<u32> = picks.iter().map(|v| v % n).collect();
+            set.sort_unstable();
+            set.dedup();
+            let connected = cut_nodes(&comm, &set, &mut sc);
+            prop_assert_eq!(connected, sorted_set_connected(&comm, &set, None, &mut work));
+            if connected {
+                for (k, &v) in set.iter().enumerate() {
+                    let rest = sorted_set_connected(&comm, &set, Some(v), &mut work);
+                    prop_assert_eq!(sc.is_cut(k), !rest, "node {}", v);
+                }
+            }
+        }
     }
 }

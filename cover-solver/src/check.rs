@@ -1,6 +1,6 @@
 //! Validity (MODEL.md §2), local Pareto-optimality and pruning.
 
-use cover_graph::{sorted_set_connected, PhysicalNetwork};
+use cover_graph::{cut_nodes, sorted_set_connected, CutScratch, PhysicalNetwork};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -80,33 +80,58 @@ pub fn validate(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<Violation> {
             out.push(Violation::Uncovered { node: i as u32 });
         }
     }
-    let mut work = Vec::new();
-    for (p, s) in cover.sets().iter().enumerate() {
-        // sorted and distinct, as every set of a cover: an id beyond the
-        // network would be the last
-        if s.last().is_some_and(|&v| v as usize >= n)
-            || !sorted_set_connected(comm, s, None, &mut work)
-        {
-            out.push(Violation::Disconnected { set: p });
-        }
-    }
+    // conditions 2 and 3 by chunks on the thread pool (the violations
+    // joined in order), so that they share the threads with the other
+    // checks evenly
+    let sets = cover.sets();
+    let disconnected: Vec<Vec<Violation>> = (0..sets.len())
+        .collect::<Vec<_>>()
+        .par_chunks(VALIDATE_CHUNK)
+        .map_init(Vec::new, |work, ids| {
+            ids.iter()
+                .copied()
+                // sorted and distinct, as every set of a cover: an id
+                // beyond the network would be the last
+                .filter(|&p| {
+                    let s = &sets[p];
+                    s.last().is_some_and(|&v| v as usize >= n)
+                        || !sorted_set_connected(comm, s, None, work)
+                })
+                .map(|set| Violation::Disconnected { set })
+                .collect()
+        })
+        .collect();
     // condition 3: `j ∈ O(P_i)` exactly when some set holds both, i.e.
     // `P_i ∩ P_j ≠ ∅` (a few set ids each: one pass over the physical
     // edges, not over every member of every set of every node)
-    for i in 0..n_check {
-        let mine = cover.memberships(i);
-        for &j in phys.neighbors(i) {
-            let seen = (j as usize) < n_check && intersects(mine, cover.memberships(j as usize));
-            if !seen {
-                out.push(Violation::MissingNeighbor {
-                    node: i as u32,
-                    neighbor: j,
-                });
+    let missing: Vec<Vec<Violation>> = (0..n_check)
+        .collect::<Vec<_>>()
+        .par_chunks(VALIDATE_CHUNK)
+        .map(|nodes| {
+            let mut out = Vec::new();
+            for &i in nodes {
+                let mine = cover.memberships(i);
+                for &j in phys.neighbors(i) {
+                    let seen =
+                        (j as usize) < n_check && intersects(mine, cover.memberships(j as usize));
+                    if !seen {
+                        out.push(Violation::MissingNeighbor {
+                            node: i as u32,
+                            neighbor: j,
+                        });
+                    }
+                }
             }
-        }
-    }
+            out
+        })
+        .collect();
+    out.extend(disconnected.into_iter().flatten());
+    out.extend(missing.into_iter().flatten());
     out
 }
+
+/// Sets or nodes per task of [`validate`].
+const VALIDATE_CHUNK: usize = 2048;
 
 /// An improving move of MODEL.md §2: it lowers some `D(P_i)`, raises none
 /// and keeps the cover valid.
@@ -149,7 +174,7 @@ fn can_delete_node(
     }
     // v's neighbours that it saw only through p
     for &j in phys.neighbors(vu) {
-        if s.binary_search(&j).is_ok() && cover.shared_sets(vu, j as usize) < 2 {
+        if s.binary_search(&j).is_ok() && !cover.share_two_sets(vu, j as usize) {
             return false;
         }
     }
@@ -159,7 +184,7 @@ fn can_delete_node(
         for &k in s {
             if k != v
                 && phys.neighbors(k as usize).binary_search(&v).is_ok()
-                && cover.shared_sets(k as usize, vu) < 2
+                && !cover.share_two_sets(k as usize, vu)
             {
                 return false;
             }
@@ -194,13 +219,16 @@ pub fn pareto_check(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<ParetoMove
     let ids: Vec<usize> = (0..cover.sets().len()).collect();
     let chunks: Vec<Vec<ParetoMove>> = ids
         .par_chunks(PARETO_CHUNK)
-        .map_init(Vec::new, |work, sets| {
-            let mut out = Vec::new();
-            for &p in sets {
-                moves_of_set(problem, cover, p, work, &mut out);
-            }
-            out
-        })
+        .map_init(
+            || (Vec::new(), CutScratch::default()),
+            |work, sets| {
+                let mut out = Vec::new();
+                for &p in sets {
+                    moves_of_set(problem, cover, p, work, &mut out);
+                }
+                out
+            },
+        )
         .collect();
     chunks.concat()
 }
@@ -214,15 +242,26 @@ fn moves_of_set(
     problem: &CoverProblem<'_>,
     cover: &Cover,
     p: usize,
-    work: &mut Vec<u32>,
+    work: &mut (Vec<u32>, CutScratch),
     out: &mut Vec<ParetoMove>,
 ) {
     let (phys, comm) = (problem.physical(), problem.communication());
     let s = cover.set(p);
     if s.len() >= 2 {
-        for &v in s {
-            // asked of few nodes: most fail the membership tests first
-            let connected_without = || sorted_set_connected(comm, s, Some(v), work);
+        // the set's cut nodes, found when a second node asks (most fail
+        // the membership tests first; one search answers for all nodes)
+        let (mut asked, mut cuts) = (0, None);
+        for (k, &v) in s.iter().enumerate() {
+            let connected_without = || {
+                asked += 1;
+                if s.len() <= 3 || asked == 1 {
+                    return sorted_set_connected(comm, s, Some(v), &mut work.0);
+                }
+                match *cuts.get_or_insert_with(|| cut_nodes(comm, s, &mut work.1)) {
+                    true => !work.1.is_cut(k),
+                    false => sorted_set_connected(comm, s, Some(v), &mut work.0),
+                }
+            };
             if can_delete_node(phys, cover, p, v, connected_without) {
                 out.push(ParetoMove::DeleteNode { set: p, node: v });
             }

@@ -125,6 +125,12 @@ impl Cover {
         self.d.iter().sum()
     }
 
+    /// Whether at least two sets contain both `a` and `b`
+    /// (`|P_a ∩ P_b| >= 2`).
+    pub(crate) fn share_two_sets(&self, a: usize, b: usize) -> bool {
+        share_two(&self.member[a], &self.member[b])
+    }
+
     /// Number of sets containing both `a` and `b` (`|P_a ∩ P_b|`).
     pub fn shared_sets(&self, a: usize, b: usize) -> usize {
         intersect_count(&self.member[a], &self.member[b])
@@ -280,9 +286,39 @@ pub(crate) fn intersect_into(a: &[u32], b: &[u32], out: &mut Vec<u32>) {
     }
 }
 
-/// Whether sorted `a` is a subset of sorted `b`.
+/// Whether sorted `a` is a subset of sorted `b` (stopping at the first
+/// element of `a` that `b` lacks).
 pub(crate) fn is_subset(a: &[u32], b: &[u32]) -> bool {
-    a.len() <= b.len() && intersect_count(a, b) == a.len()
+    if a.len() > b.len() {
+        return false;
+    }
+    let mut j = 0;
+    for &x in a {
+        while j < b.len() && b[j] < x {
+            j += 1;
+        }
+        if j == b.len() || b[j] != x {
+            return false;
+        }
+        j += 1;
+    }
+    true
+}
+
+/// Whether two ascending lists share at least two elements (stopping at
+/// the second).
+pub(crate) fn share_two(a: &[u32], b: &[u32]) -> bool {
+    let (mut i, mut j, mut c) = (0, 0, 0);
+    while i < a.len() && j < b.len() {
+        let (x, y) = (a[i], b[j]);
+        c += usize::from(x == y);
+        if c == 2 {
+            return true;
+        }
+        i += usize::from(x <= y);
+        j += usize::from(y <= x);
+    }
+    false
 }
 
 #[cfg(test)]
