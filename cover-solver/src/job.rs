@@ -9,10 +9,10 @@ use cover_graph::similarity;
 use serde::Serialize;
 
 use crate::{
-    lower_bounds, pareto_check, prune, validate, CoverCost, CoverError, CoverObjective,
-    CoverProblem, CoverSolution, CoverStats, CoverStrategy, Exact, ExactSettings, LowerBounds,
-    MultiStart, MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings,
-    ParetoMove, Violation,
+    lower_bounds, pareto_check, prune, validate, CoverError, CoverObjective, CoverProblem,
+    CoverSolution, CoverStats, CoverStrategy, Exact, ExactSettings, LowerBounds, MultiStart,
+    MultiStartSettings, PairMerge, PairMergeSettings, PaperGreedy, PaperGreedySettings, ParetoMove,
+    Violation,
 };
 
 /// Which strategy a [`CoverJob`] runs.
@@ -79,6 +79,23 @@ pub fn objective_name(o: CoverObjective) -> String {
         CoverObjective::Budget(b) => format!("budget:{b}"),
     }
 }
+
+/// [`crate::CoverCost::of`]'s messages, by chunks of nodes on the thread
+/// pool.
+fn messages(cover: &crate::Cover, comm: &cover_graph::CommNetwork) -> usize {
+    use rayon::prelude::*;
+    let nodes = cover.nodes().min(comm.nodes());
+    (0..nodes.div_ceil(MESSAGE_CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let from = c * MESSAGE_CHUNK;
+            crate::objective::messages_from(cover, comm, from..(from + MESSAGE_CHUNK).min(nodes))
+        })
+        .sum()
+}
+
+/// Nodes per task of [`messages`].
+const MESSAGE_CHUNK: usize = 4096;
 
 /// A cover job: the strategy and every setting of `cbdo cover`.
 #[derive(Debug, Clone, PartialEq)]
@@ -336,7 +353,7 @@ impl CoverJob {
             || {
                 rayon::join(
                     || CoverStats::new(problem, cover, self.n),
-                    || CoverCost::of(cover, problem.communication(), self.n).messages,
+                    || messages(cover, problem.communication()),
                 )
             },
         );

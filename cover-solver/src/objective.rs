@@ -42,19 +42,7 @@ impl CoverCost {
     pub fn of(cover: &Cover, comm: &CommNetwork, n: usize) -> Self {
         let total = n * cover.total();
         let max = n * cover.d_all().iter().copied().max().unwrap_or(0);
-        // a communication edge `u-v` carries one message per set holding
-        // both ends: `|P_u ∩ P_v|`, summed over the edges, is the count
-        // per set of the edges inside it
-        let nodes = cover.nodes().min(comm.nodes());
-        let mut messages = 0;
-        for u in 0..nodes {
-            let pu = cover.memberships(u);
-            for &v in comm.neighbors(u) {
-                if v as usize > u && (v as usize) < nodes {
-                    messages += intersect_count(pu, cover.memberships(v as usize));
-                }
-            }
-        }
+        let messages = messages_from(cover, comm, 0..cover.nodes().min(comm.nodes()));
         CoverCost {
             total,
             max,
@@ -79,6 +67,28 @@ impl CoverCost {
     pub fn value(&self, objective: CoverObjective, nodes: usize) -> f64 {
         objective.of(self.total as f64, self.max as f64, self.n, nodes)
     }
+}
+
+/// The messages per observer step sent from the nodes `from` to
+/// higher-numbered nodes: a communication edge `u-v` carries one message
+/// per set holding both ends, so `|P_u ∩ P_v|` summed over the edges is
+/// the count, per set, of the edges inside it.
+pub(crate) fn messages_from(
+    cover: &Cover,
+    comm: &CommNetwork,
+    from: std::ops::Range<usize>,
+) -> usize {
+    let nodes = cover.nodes().min(comm.nodes());
+    let mut messages = 0;
+    for u in from {
+        let pu = cover.memberships(u);
+        for &v in comm.neighbors(u) {
+            if v as usize > u && (v as usize) < nodes {
+                messages += intersect_count(pu, cover.memberships(v as usize));
+            }
+        }
+    }
+    messages
 }
 
 impl CoverObjective {

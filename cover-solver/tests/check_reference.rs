@@ -8,8 +8,8 @@ use std::collections::{BTreeSet, VecDeque};
 
 use cover_graph::{CommNetwork, PhysicalNetwork};
 use cover_solver::{
-    pareto_check, validate, Cover, CoverCost, CoverProblem, CoverStrategy, PaperGreedy, ParetoMove,
-    Violation,
+    pareto_check, validate, Cover, CoverCost, CoverJob, CoverProblem, CoverStrategy, PaperGreedy,
+    ParetoMove, Violation,
 };
 use proptest::prelude::*;
 
@@ -171,6 +171,10 @@ proptest! {
         let c = CommNetwork::from_edges(n, &comm).unwrap();
         let problem = CoverProblem::new(&p, &c).unwrap();
         let mut sets = PaperGreedy::default().solve(&problem).unwrap().cover.sets().to_vec();
+        // the whole job's count (by chunks on the pool) on the paper's cover
+        let report = CoverJob::default().run(&problem, &|_| {}).unwrap();
+        prop_assert_eq!(&report.sets, &sets);
+        prop_assert_eq!(report.messages, reference_messages(&c, &sets));
         let mut valid_sets = sets.clone();
         for &e in &changes {
             edit(&c, &mut sets, e);

@@ -117,6 +117,19 @@ fn matches_reference(name: &str) {
             sol.info.singletons_added as u64,
             rs["singletons_added"].as_u64().unwrap()
         );
+        // the whole job (its checks by chunks on the thread pool) reports
+        // the same cover, moves and message count
+        let job = cover_solver::CoverJob::default()
+            .run(&problem, &|_| {})
+            .unwrap();
+        assert_eq!(job.sets, sol.cover.sets(), "{name}: job's sets");
+        assert!(job.valid, "{name}: job's validity");
+        assert_eq!(serde_json::to_value(&job.pareto_moves).unwrap(), moves);
+        assert_eq!(
+            job.messages,
+            cover_solver::CoverCost::of(&sol.cover, &c, 2).messages,
+            "{name}: messages"
+        );
         println!(
             "{name:>15}: N={:5} sets={:4} n*D max/mean/min = {}/{:.2}/{} (traditional {}), lower-bound sum {} vs {} (gap {:.0} %), Pareto moves {}",
             problem.nodes(), stats.sets_count, stats.max_dim, stats.mean_dim, stats.min_dim,
