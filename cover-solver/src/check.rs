@@ -1,10 +1,9 @@
 //! Validity (MODEL.md §2), local Pareto-optimality and pruning.
 
 use cover_graph::{cut_nodes, sorted_set_connected, CutScratch, PhysicalNetwork};
-use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::cover::{intersects, is_subset};
+use crate::cover::{in_chunks, intersects, is_subset};
 use crate::{Cover, CoverProblem};
 
 /// One way in which a cover is not valid.
@@ -84,37 +83,30 @@ pub fn validate(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<Violation> {
     // joined in order), so that they share the threads with the other
     // checks evenly
     let sets = cover.sets();
-    let disconnected: Vec<Vec<Violation>> = (0..sets.len())
-        .collect::<Vec<_>>()
-        .par_chunks(VALIDATE_CHUNK)
-        .map_init(Vec::new, |work, ids| {
-            ids.iter()
-                .copied()
-                // sorted and distinct, as every set of a cover: an id
-                // beyond the network would be the last
-                .filter(|&p| {
-                    let s = &sets[p];
-                    s.last().is_some_and(|&v| v as usize >= n)
-                        || !sorted_set_connected(comm, s, None, work)
-                })
-                .map(|set| Violation::Disconnected { set })
-                .collect()
-        })
-        .collect();
+    let disconnected = in_chunks(sets.len(), VALIDATE_CHUNK, Vec::new, |work, ids, out| {
+        for p in ids {
+            // sorted and distinct, as every set of a cover: an id beyond
+            // the network would be the last
+            let s = &sets[p];
+            if s.last().is_some_and(|&v| v as usize >= n)
+                || !sorted_set_connected(comm, s, None, work)
+            {
+                out.push(Violation::Disconnected { set: p });
+            }
+        }
+    });
     // condition 3: `j ∈ O(P_i)` exactly when some set holds both, i.e.
     // `P_i ∩ P_j ≠ ∅` (a few set ids each: one pass over the physical
     // edges, not over every member of every set of every node)
-    let missing: Vec<Vec<Violation>> = (0..n_check)
-        .collect::<Vec<_>>()
-        .par_chunks(VALIDATE_CHUNK)
-        .map(|nodes| {
-            let mut out = Vec::new();
-            for &i in nodes {
+    let missing = in_chunks(
+        n_check,
+        VALIDATE_CHUNK,
+        || (),
+        |_, nodes, out| {
+            for i in nodes {
                 let mine = cover.memberships(i);
                 for &j in phys.neighbors(i) {
-                    let seen =
-                        (j as usize) < n_check && intersects(mine, cover.memberships(j as usize));
-                    if !seen {
+                    if (j as usize) >= n_check || !intersects(mine, cover.memberships(j as usize)) {
                         out.push(Violation::MissingNeighbor {
                             node: i as u32,
                             neighbor: j,
@@ -122,11 +114,10 @@ pub fn validate(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<Violation> {
                     }
                 }
             }
-            out
-        })
-        .collect();
-    out.extend(disconnected.into_iter().flatten());
-    out.extend(missing.into_iter().flatten());
+        },
+    );
+    out.extend(disconnected);
+    out.extend(missing);
     out
 }
 
@@ -216,21 +207,16 @@ fn superset_of(cover: &Cover, p: usize) -> Option<usize> {
 pub fn pareto_check(problem: &CoverProblem<'_>, cover: &Cover) -> Vec<ParetoMove> {
     // the sets are checked independently: by chunks on the thread pool,
     // each with its own work space, the chunks' moves joined in set order
-    let ids: Vec<usize> = (0..cover.sets().len()).collect();
-    let chunks: Vec<Vec<ParetoMove>> = ids
-        .par_chunks(PARETO_CHUNK)
-        .map_init(
-            || (Vec::new(), CutScratch::default()),
-            |work, sets| {
-                let mut out = Vec::new();
-                for &p in sets {
-                    moves_of_set(problem, cover, p, work, &mut out);
-                }
-                out
-            },
-        )
-        .collect();
-    chunks.concat()
+    in_chunks(
+        cover.sets().len(),
+        PARETO_CHUNK,
+        || (Vec::new(), CutScratch::default()),
+        |work, sets, out| {
+            for p in sets {
+                moves_of_set(problem, cover, p, work, out);
+            }
+        },
+    )
 }
 
 /// Sets per task of [`pareto_check`].

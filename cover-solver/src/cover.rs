@@ -4,6 +4,27 @@ use smallvec::SmallVec;
 
 use crate::CoverError;
 
+/// `f` over `0..len` cut into ranges of `chunk`, as tasks on the thread
+/// pool, each task with its own work space from `init`; what the tasks
+/// push is joined in the ranges' order.
+pub(crate) fn in_chunks<W, T: Send>(
+    len: usize,
+    chunk: usize,
+    init: impl Fn() -> W + Sync + Send,
+    f: impl Fn(&mut W, std::ops::Range<usize>, &mut Vec<T>) + Sync + Send,
+) -> Vec<T> {
+    use rayon::prelude::*;
+    let parts: Vec<Vec<T>> = (0..len.div_ceil(chunk))
+        .into_par_iter()
+        .map_init(init, |work, c| {
+            let mut out = Vec::new();
+            f(work, c * chunk..((c + 1) * chunk).min(len), &mut out);
+            out
+        })
+        .collect();
+    parts.into_iter().flatten().collect()
+}
+
 /// A node's memberships, held inline up to this many sets: on the
 /// 25,000-bus grid 98 % of the nodes are in at most four sets, and the
 /// allocation of one small vector per node was a tenth of the paper's
@@ -237,15 +258,17 @@ impl Cover {
     }
 }
 
-/// Size of the intersection of two sorted slices.
+/// Size of the intersection of two sorted slices, counted up to `limit`
+/// (the count stops there).
 ///
 /// Branch-free steps (both cursors advance by comparisons, not by a
 /// three-way branch): the lists here are a node's few set ids, whose
 /// order the branch predictor cannot learn (the message count on a
 /// 25,000-node grid: 1.03 → 0.83 ms).
-pub(crate) fn intersect_count(a: &[u32], b: &[u32]) -> usize {
+#[inline]
+fn intersect_count_up_to(a: &[u32], b: &[u32], limit: usize) -> usize {
     let (mut i, mut j, mut c) = (0, 0, 0);
-    while i < a.len() && j < b.len() {
+    while i < a.len() && j < b.len() && c < limit {
         let (x, y) = (a[i], b[j]);
         c += usize::from(x == y);
         i += usize::from(x <= y);
@@ -254,19 +277,19 @@ pub(crate) fn intersect_count(a: &[u32], b: &[u32]) -> usize {
     c
 }
 
-/// Whether two ascending lists share an element (branch-free steps, as
-/// [`intersect_count`]).
+/// Size of the intersection of two sorted slices.
+pub(crate) fn intersect_count(a: &[u32], b: &[u32]) -> usize {
+    intersect_count_up_to(a, b, usize::MAX)
+}
+
+/// Whether two ascending lists share an element.
 pub(crate) fn intersects(a: &[u32], b: &[u32]) -> bool {
-    let (mut i, mut j) = (0, 0);
-    while i < a.len() && j < b.len() {
-        let (x, y) = (a[i], b[j]);
-        if x == y {
-            return true;
-        }
-        i += usize::from(x < y);
-        j += usize::from(y < x);
-    }
-    false
+    intersect_count_up_to(a, b, 1) == 1
+}
+
+/// Whether two ascending lists share at least two elements.
+pub(crate) fn share_two(a: &[u32], b: &[u32]) -> bool {
+    intersect_count_up_to(a, b, 2) == 2
 }
 
 /// Intersection of two sorted slices into `out`.
@@ -303,22 +326,6 @@ pub(crate) fn is_subset(a: &[u32], b: &[u32]) -> bool {
         j += 1;
     }
     true
-}
-
-/// Whether two ascending lists share at least two elements (stopping at
-/// the second).
-pub(crate) fn share_two(a: &[u32], b: &[u32]) -> bool {
-    let (mut i, mut j, mut c) = (0, 0, 0);
-    while i < a.len() && j < b.len() {
-        let (x, y) = (a[i], b[j]);
-        c += usize::from(x == y);
-        if c == 2 {
-            return true;
-        }
-        i += usize::from(x <= y);
-        j += usize::from(y <= x);
-    }
-    false
 }
 
 #[cfg(test)]

@@ -83,15 +83,17 @@ pub fn objective_name(o: CoverObjective) -> String {
 /// [`crate::CoverCost::of`]'s messages, by chunks of nodes on the thread
 /// pool.
 fn messages(cover: &crate::Cover, comm: &cover_graph::CommNetwork) -> usize {
-    use rayon::prelude::*;
     let nodes = cover.nodes().min(comm.nodes());
-    (0..nodes.div_ceil(MESSAGE_CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let from = c * MESSAGE_CHUNK;
-            crate::objective::messages_from(cover, comm, from..(from + MESSAGE_CHUNK).min(nodes))
-        })
-        .sum()
+    crate::cover::in_chunks(
+        nodes,
+        MESSAGE_CHUNK,
+        || (),
+        |_, from, out| {
+            out.push(crate::objective::messages_from(cover, comm, from));
+        },
+    )
+    .into_iter()
+    .sum()
 }
 
 /// Nodes per task of [`messages`].
